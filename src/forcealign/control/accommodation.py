@@ -1,0 +1,87 @@
+"""Generalized accommodation control, paper Eq. 1.
+
+    X_c[k] = X_c[k-1] + exp(-K_a |f_ext|) * dX_r[k]
+
+The commanded pose advances along the reference by the reference's own step,
+scaled down exponentially by the contact force, so free motion tracks the
+reference exactly and contact slows the command to a crawl instead of winding
+up a large impedance error.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from pydrake.common.eigen_geometry import AngleAxis, Quaternion
+from pydrake.common.value import AbstractValue
+from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.systems.framework import BasicVector, Context, DiscreteValues, LeafSystem
+
+from forcealign.control.trajectory import PoseTrajectory, rotation_error
+
+
+class AccommodationController(LeafSystem):
+    """Input ``wrench`` (fx, fy, fz, tx, ty, tz); outputs ``X_WC`` (commanded pose)
+    and ``V_WC`` (commanded spatial velocity, angular first).
+
+    The reference trajectory is a context parameter, so one diagram serves every
+    episode: :meth:`reset` swaps it in per episode.
+    """
+
+    def __init__(self, period: float, gain: float):
+        super().__init__()
+        self._period = period
+        self._gain = gain
+        self._wrench = self.DeclareVectorInputPort("wrench", 6)
+        identity = PoseTrajectory(RigidTransform())
+        self._trajectory_index = self.DeclareAbstractParameter(AbstractValue.Make(identity))
+        # state: p_WC (3), quaternion wxyz (4), V_WC (6), force scale (1)
+        self._state = self.DeclareDiscreteState(np.array([0, 0, 0, 1, 0, 0, 0] + [0] * 6 + [1.0]))
+        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
+        self.DeclareAbstractOutputPort(
+            "X_WC", lambda: AbstractValue.Make(RigidTransform()), self._calc_pose,
+            prerequisites_of_calc={self.xd_ticket()},
+        )
+        self.DeclareVectorOutputPort("V_WC", 6, self._calc_velocity, prerequisites_of_calc={self.xd_ticket()})
+        self.DeclareVectorOutputPort("scale", 1, self._calc_scale, prerequisites_of_calc={self.xd_ticket()})
+
+    def wrench_input(self):
+        return self._wrench
+
+    def reset(self, context: Context, trajectory: PoseTrajectory) -> None:
+        """Start an episode at the trajectory's initial pose, at rest."""
+        context.get_mutable_abstract_parameter(self._trajectory_index).set_value(trajectory)
+        X0 = trajectory.pose(context.get_time())
+        context.SetDiscreteState(self._state, _pack(X0, np.zeros(6), 1.0))
+
+    def _update(self, context: Context, discrete_state: DiscreteValues) -> None:
+        trajectory: PoseTrajectory = context.get_abstract_parameter(self._trajectory_index).get_value()
+        t = context.get_time()
+        x = context.get_discrete_state(self._state).get_value()
+        force = np.linalg.norm(self._wrench.Eval(context)[:3])
+        scale = math.exp(-self._gain * force)
+        X_prev, X_next = trajectory.pose(t), trajectory.pose(t + self._period)
+        dp = X_next.translation() - X_prev.translation()
+        dw = rotation_error(X_next.rotation(), X_prev.rotation())
+        p = x[:3] + scale * dp
+        R = RotationMatrix(Quaternion(x[3:7] / np.linalg.norm(x[3:7])))
+        angle = np.linalg.norm(dw)
+        if angle > 0.0:
+            R = RotationMatrix(AngleAxis(scale * angle, dw / angle)).multiply(R)
+        V = np.concatenate([dw, dp]) * (scale / self._period)
+        discrete_state.set_value(self._state, _pack(RigidTransform(R, p), V, scale))
+
+    def _calc_pose(self, context: Context, output) -> None:
+        x = context.get_discrete_state(self._state).get_value()
+        output.set_value(RigidTransform(Quaternion(x[3:7] / np.linalg.norm(x[3:7])), x[:3]))
+
+    def _calc_velocity(self, context: Context, output: BasicVector) -> None:
+        output.SetFromVector(context.get_discrete_state(self._state).get_value()[7:13])
+
+    def _calc_scale(self, context: Context, output: BasicVector) -> None:
+        output.SetFromVector(context.get_discrete_state(self._state).get_value()[13:14])
+
+
+def _pack(X: RigidTransform, V: np.ndarray, scale: float) -> np.ndarray:
+    return np.concatenate([X.translation(), X.rotation().ToQuaternion().wxyz(), V, [scale]])

@@ -1,0 +1,53 @@
+"""Inverse kinematics for the tool tip by damped least squares.
+
+Deterministic and solver-free: the same target and seed give the same joint
+angles on every machine, which the datasets rely on. The redundant joint is
+pulled toward the seed posture in the Jacobian's null space.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.math import RigidTransform
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.multibody.tree import Frame, JacobianWrtVariable
+
+from forcealign.control.trajectory import rotation_error
+
+
+class IkFailure(RuntimeError):
+    pass
+
+
+def solve_tip_pose(
+    plant: MultibodyPlant,
+    frame: Frame,
+    X_WT: RigidTransform,
+    q_seed: np.ndarray,
+    *,
+    tolerance: float = 1e-9,
+    max_iterations: int = 200,
+    damping: float = 1e-3,
+) -> np.ndarray:
+    context = plant.CreateDefaultContext()
+    lower, upper = plant.GetPositionLowerLimits(), plant.GetPositionUpperLimits()
+    q = np.clip(np.asarray(q_seed, dtype=float), lower, upper)
+    for _ in range(max_iterations):
+        plant.SetPositions(context, q)
+        X = frame.CalcPoseInWorld(context)
+        error = np.concatenate(
+            [rotation_error(X_WT.rotation(), X.rotation()), X_WT.translation() - X.translation()]
+        )
+        if np.linalg.norm(error) < tolerance:
+            return q
+        J = plant.CalcJacobianSpatialVelocity(
+            context, JacobianWrtVariable.kQDot, frame, np.zeros(3), plant.world_frame(), plant.world_frame()
+        )
+        J_pinv = J.T @ np.linalg.inv(J @ J.T + damping**2 * np.eye(6))
+        null = np.eye(len(q)) - np.linalg.pinv(J) @ J
+        q = np.clip(q + J_pinv @ error + 0.1 * null @ (q_seed - q), lower, upper)
+    raise IkFailure(
+        f"no joint angles reach tip pose p={np.round(X_WT.translation(), 4).tolist()} "
+        f"within {tolerance} after {max_iterations} iterations (residual {np.linalg.norm(error):.2e}); "
+        "the target may be outside the arm's workspace"
+    )

@@ -1,0 +1,119 @@
+"""Library side of ``forcealign simulate``, ``sweep`` and ``demo``: run, write files, summarise."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+from forcealign.reports.plots import plot_sweep, plot_wrench_series
+from forcealign.scenario import PlanarPose, ScenarioConfig
+from forcealign.sim.episode import ProbeRequest, ProbeResult, ProbeSimulator
+from forcealign.sim.sweep import sweep
+
+
+def local_meshcat():
+    """A Meshcat server on localhost only: Drake's default host is every interface."""
+    from pydrake.geometry import Meshcat, MeshcatParams
+
+    return Meshcat(MeshcatParams(host="localhost"))
+
+
+def summarize(result: ProbeResult) -> str:
+    dx, dy, dth = result.misalignment
+    head = f"misalignment dx={dx * 1e3:+.2f} mm dy={dy * 1e3:+.2f} mm dtheta={math.degrees(dth):+.2f} deg"
+    if not result.ok:
+        return f"{head}\nstatus: failed ({result.error})"
+    f, t = np.round(result.wrench[:3], 3), np.round(result.wrench[3:], 4)
+    return "\n".join(
+        [
+            head,
+            f"settled force F_So_W (N): {f.tolist()}  torque (N m): {t.tolist()}",
+            f"engaged: {result.engaged}  peak |F|: {result.peak_force:.2f} N  "
+            f"first contact: {result.first_contact_time:.3f} s  settled {result.settle_time:.3f} s after contact",
+            f"socket tip p_WT (m): {np.round(result.tip_position, 5).tolist()}",
+            f"q (rad): {np.round(result.q, 4).tolist()}",
+            f"simulated {result.sim_time:.2f} s in {result.compute_time:.2f} s of compute",
+        ]
+    )
+
+
+def run_simulate(
+    scenario: ScenarioConfig,
+    misalignment: PlanarPose,
+    *,
+    screw_pose: PlanarPose | None = None,
+    json_path: Path | None = None,
+    plot: Path | None = None,
+    record: Path | None = None,
+) -> str:
+    meshcat = local_meshcat() if record is not None else None
+    result = ProbeSimulator(scenario, meshcat=meshcat).run(ProbeRequest(misalignment, screw_pose))
+    lines = [summarize(result)]
+    if json_path is not None:
+        _write_json(json_path, {"scenario": scenario.model_dump(), "result": result.to_dict()})
+        lines.append(f"wrote {json_path}")
+    if plot is not None and result.ok:
+        lines.append(f"wrote {plot_wrench_series(result, plot)}")
+    if meshcat is not None:
+        record.parent.mkdir(parents=True, exist_ok=True)
+        record.write_text(meshcat.StaticHtml())
+        lines.append(f"wrote {record}")
+    return "\n".join(lines)
+
+
+def run_sweep(
+    scenario: ScenarioConfig,
+    axis: str,
+    start: float,
+    stop: float,
+    steps: int,
+    *,
+    plot: Path | None = None,
+    json_path: Path | None = None,
+) -> str:
+    results = sweep(ProbeSimulator(scenario), axis, start, stop, steps)
+    index = ("x", "y", "theta").index(axis)
+    lines = [f"{'offset':>10} {'fx':>8} {'fy':>8} {'fz':>8} {'tx':>8} {'ty':>8} {'tz':>8}  engaged  peak|F|"]
+    for r in results:
+        w = r.wrench
+        lines.append(
+            f"{r.misalignment[index]:>10.4f} " + " ".join(f"{v:8.3f}" for v in w) + f"  {str(r.engaged):>7}  {r.peak_force:6.2f}"
+        )
+    if plot is not None:
+        lines.append(f"wrote {plot_sweep(results, axis, plot)}")
+    if json_path is not None:
+        _write_json(json_path, {"axis": axis, "results": [_settled(r) for r in results]})
+        lines.append(f"wrote {json_path}")
+    return "\n".join(lines)
+
+
+def run_demo(scenario: ScenarioConfig, out: Path) -> str:
+    """Aligned and misaligned probes with Figure 2, and a coarse x sweep with Figure 3."""
+    out.mkdir(parents=True, exist_ok=True)
+    simulator = ProbeSimulator(scenario)
+    lines = []
+    for name, misalignment in (("aligned", PlanarPose()), ("dx_5mm", PlanarPose(x=0.005))):
+        result = simulator.run(ProbeRequest(misalignment))
+        plot_wrench_series(result, out / f"figure2_{name}.png")
+        _write_json(out / f"probe_{name}.json", result.to_dict())
+        lines += [f"[{name}]", summarize(result)]
+    results = sweep(simulator, "x", -0.015, 0.015, 7)
+    plot_sweep(results, "x", out / "figure3_sweep_x.png")
+    _write_json(out / "sweep_x.json", {"axis": "x", "results": [_settled(r) for r in results]})
+    lines.append(f"wrote figures and records to {out}/")
+    return "\n".join(lines)
+
+
+def _settled(result: ProbeResult) -> dict:
+    record = result.to_dict()
+    record.pop("series_time")
+    record.pop("series_wrench")
+    return record
+
+
+def _write_json(path: Path, payload: dict) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(payload, indent=1, allow_nan=True))

@@ -1,0 +1,266 @@
+"""Typed scenario configuration: every physical and protocol constant lives here.
+
+A scenario is immutable once validated (pydantic ``frozen``), so a default can be
+shared by every caller and overridden only by building a new one
+(:func:`apply_overrides`). Units are SI throughout; angles are radians unless a
+field name says ``_deg``.
+
+Defaults follow the paper (Table IV and section III-A). Where the paper is
+ambiguous the choice is documented on the field.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any, Literal
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+
+
+class _Config(BaseModel):
+    # extra="forbid" turns a misspelled field into an error instead of a silent default.
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class FastenerConfig(_Config):
+    """Hex screw head and hex socket bit.
+
+    The paper's sizes are imperial hardware: 14.3 mm = 9/16 in, 15.8 mm ~ 5/8 in,
+    19.05 mm = 3/4 in. A 9/16 in head is specified *across flats* (the wrench
+    size), so both hexagons are read as across-flats sizes: the clearance of
+    1.5 mm is then the flat-to-flat play, and the head's across-corners size
+    (16.5 mm) exceeds the socket's across-flats size, which is what makes the
+    rotation matter.
+    """
+
+    head_across_flats: float = Field(0.0143, gt=0.0, lt=0.2, description="m")
+    head_height: float = Field(
+        0.006, gt=0.0, lt=0.1, description="m; 15/64 in, the ASME height of a 9/16 in head"
+    )
+    shank_length: float = Field(0.01905, gt=0.0, lt=0.5, description="m; visual only")
+    shank_diameter: float = Field(0.009525, gt=0.0, lt=0.1, description="m; 3/8 in, visual only")
+    socket_across_flats: float = Field(0.0158, gt=0.0, lt=0.2, description="m")
+    socket_depth: float = Field(
+        0.004,
+        gt=0.0,
+        lt=0.1,
+        description="m; cavity depth. Shallower than the head so a seated bit rests on the head top.",
+    )
+    socket_wall_thickness: float = Field(0.003, gt=0.0, lt=0.05, description="m")
+    bit_length: float = Field(0.10, gt=0.01, lt=0.5, description="m; sensor face to socket tip")
+    bit_mass: float = Field(0.25, gt=0.0, lt=10.0, description="kg; tool below the F/T sensor")
+
+    @property
+    def clearance(self) -> float:
+        """Flat-to-flat play between socket and head (m)."""
+        return self.socket_across_flats - self.head_across_flats
+
+    @model_validator(mode="after")
+    def _socket_fits_head(self) -> "FastenerConfig":
+        if self.clearance <= 0.0:
+            raise ValueError(
+                f"fastener.socket_across_flats = {self.socket_across_flats} m must exceed "
+                f"fastener.head_across_flats = {self.head_across_flats} m: the clearance "
+                f"{self.clearance:+.4g} m must be > 0 (the paper's is 0.0015 m)"
+            )
+        if self.socket_depth >= self.head_height:
+            raise ValueError(
+                f"fastener.socket_depth = {self.socket_depth} m must be less than "
+                f"fastener.head_height = {self.head_height} m, so a seated socket rests on the head top"
+            )
+        return self
+
+
+class ContactConfig(_Config):
+    """Contact parameters; defaults are the paper's Table IV."""
+
+    hydroelastic_modulus: float = Field(5e9, gt=0.0, description="Pa, screw and bit")
+    hunt_crossley_dissipation: float = Field(
+        10.0, ge=0.0, description="s/m; used by TAMSI and the lagged/similar approximations, not SAP"
+    )
+    static_friction: float = Field(0.7, ge=0.0, le=2.0, description="steel on steel")
+    dynamic_friction: float = Field(0.7, ge=0.0, le=2.0, description="steel on steel")
+    resolution_hint: float = Field(
+        1e-9, gt=0.0, description="m; Drake ignores it for the Box and Convex shapes we use"
+    )
+    margin: float = Field(1e-9, ge=0.0, lt=1e-3, description="m, hydroelastic proximity margin")
+    penetration_allowance: float = Field(1e-4, gt=0.0, description="m; point contact only")
+    stiction_tolerance: float = Field(0.01, gt=0.0, description="m/s; TAMSI only")
+
+    @model_validator(mode="after")
+    def _dynamic_not_above_static(self) -> "ContactConfig":
+        if self.dynamic_friction > self.static_friction:
+            raise ValueError(
+                f"contact.dynamic_friction = {self.dynamic_friction} must not exceed "
+                f"contact.static_friction = {self.static_friction}"
+            )
+        return self
+
+
+SolverName = Literal["sap", "tamsi", "lagged", "similar"]
+
+
+class SimulationConfig(_Config):
+    """Discrete plant settings.
+
+    ``solver`` defaults to SAP rather than the paper's TAMSI: TAMSI is deprecated in
+    Drake 1.51, and in our measurements both TAMSI and the lagged approximation let a
+    bit resting on the head creep sideways (friction 0.7 should hold it), while SAP
+    holds it (see README, "Solver choice").
+    """
+
+    time_step: float = Field(0.001, gt=0.0, le=0.02, description="s")
+    solver: SolverName = "sap"
+
+
+class ControllerConfig(_Config):
+    """Cartesian impedance (paper Eq. 2) and accommodation (Eq. 1) gains.
+
+    Eq. 2 multiplies the task-space command by the operational-space inertia
+    Lambda, so the stiffness and damping here are *per unit task-space mass*
+    (1/s^2 and 1/s): the closed loop behaves like x'' = K e + B e'. The
+    physical stiffness a contact sees is Lambda K.
+    """
+
+    translational_stiffness: tuple[float, float, float] = Field(
+        (900.0, 900.0, 900.0), description="1/s^2 in the task (tool tip) frame"
+    )
+    rotational_stiffness: tuple[float, float, float] = Field(
+        (900.0, 900.0, 900.0), description="1/s^2 in the task frame"
+    )
+    damping_ratio: float = Field(1.0, gt=0.0, le=5.0, description="B = 2 zeta sqrt(K)")
+    nullspace_stiffness: float = Field(20.0, ge=0.0, description="N m/rad, holds the elbow")
+    nullspace_damping: float = Field(2.0, ge=0.0, description="N m s/rad")
+    accommodation_gain: float = Field(0.15, ge=0.0, le=10.0, description="K_a, 1/N")
+
+    @field_validator("translational_stiffness", "rotational_stiffness")
+    @classmethod
+    def _positive(cls, value: tuple[float, float, float]) -> tuple[float, float, float]:
+        if any(not math.isfinite(k) or k <= 0.0 for k in value):
+            raise ValueError(f"every stiffness must be finite and > 0, got {value}")
+        return value
+
+
+class ProbeConfig(_Config):
+    """The probe protocol: approach, descend under accommodation, settle (paper II-B)."""
+
+    approach_height: float = Field(
+        0.03, gt=0.0, le=0.3, description="m, socket tip above the head top at the start"
+    )
+    standoff: float = Field(
+        0.003,
+        gt=0.0,
+        le=0.05,
+        description="m above the head top where the fast approach hands over to the slow contact phase",
+    )
+    approach_fraction: float = Field(
+        0.3,
+        gt=0.0,
+        lt=1.0,
+        description="share of descent_duration spent on the fast approach; the rest is the contact phase",
+    )
+    overtravel: float = Field(
+        0.003,
+        ge=0.0,
+        le=0.02,
+        description="m the trajectory ends below the seated pose, so a seated bit presses",
+    )
+    descent_duration: float = Field(4.0, gt=0.0, le=60.0, description="s (paper: 4 s)")
+    settle_duration: float = Field(2.0, ge=0.0, le=60.0, description="s (paper: 2 s)")
+    contact_threshold: float = Field(0.5, gt=0.0, description="N; |F| above this is contact")
+    settle_tolerance: float = Field(
+        0.5, gt=0.0, description="N; settled once |F - F_final| stays below this"
+    )
+    engaged_depth_fraction: float = Field(
+        0.5,
+        gt=0.0,
+        lt=1.0,
+        description="engaged once the tip is this fraction of socket_depth below the head top",
+    )
+    series_rate: float = Field(100.0, gt=0.0, le=10000.0, description="Hz of the recorded wrench series")
+
+
+class PlanarPose(_Config):
+    """A pose in the work surface plane: position (m) and rotation about world z (rad)."""
+
+    x: float = 0.0
+    y: float = 0.0
+    theta: float = 0.0
+
+    @field_validator("x", "y", "theta")
+    @classmethod
+    def _finite(cls, value: float) -> float:
+        if not math.isfinite(value):
+            raise ValueError(f"must be a finite number, got {value}")
+        return value
+
+    def __add__(self, other: "PlanarPose") -> "PlanarPose":
+        return PlanarPose(x=self.x + other.x, y=self.y + other.y, theta=self.theta + other.theta)
+
+    def as_tuple(self) -> tuple[float, float, float]:
+        return (self.x, self.y, self.theta)
+
+
+class SceneConfig(_Config):
+    """Where things are. The arm base is at the world origin and the screw lies in +x,
+    as in the paper ("base extending in the positive x direction")."""
+
+    screw_pose: PlanarPose = PlanarPose(x=0.55, y=0.0, theta=0.0)
+    surface_height: float = Field(0.0, ge=-0.5, le=0.8, description="m, work surface top in world")
+    arm_home: tuple[float, float, float, float, float, float, float] = Field(
+        (0.0, 0.6, 0.0, -1.6, 0.0, 0.95, 0.0),
+        description="rad; IK seed and null-space posture (elbow up, tool down)",
+    )
+
+
+class ScenarioConfig(_Config):
+    """Everything one probe episode depends on. The seed is part of the scenario."""
+
+    seed: int = Field(0, ge=0, lt=2**32)
+    fastener: FastenerConfig = FastenerConfig()
+    contact: ContactConfig = ContactConfig()
+    simulation: SimulationConfig = SimulationConfig()
+    controller: ControllerConfig = ControllerConfig()
+    probe: ProbeConfig = ProbeConfig()
+    scene: SceneConfig = SceneConfig()
+
+
+PRESET_DIR = Path(__file__).parent / "presets"
+
+
+def load_scenario(path: str | Path | None = None, overrides: list[str] | None = None) -> ScenarioConfig:
+    """Load a scenario from YAML (or the defaults), then apply ``key.path=value`` overrides."""
+    data: dict[str, Any] = {}
+    if path is not None:
+        text = Path(path).read_text()
+        loaded = yaml.safe_load(text)
+        if loaded is None:
+            loaded = {}
+        if not isinstance(loaded, dict):
+            raise ValueError(f"{path}: a scenario file must be a YAML mapping, got {type(loaded).__name__}")
+        data = loaded
+    return apply_overrides(data, overrides or [])
+
+
+def apply_overrides(base: dict[str, Any] | ScenarioConfig, overrides: list[str]) -> ScenarioConfig:
+    """Return a new scenario: ``base`` with each ``a.b.c=value`` (value parsed as YAML) applied."""
+    data = base.model_dump() if isinstance(base, ScenarioConfig) else _deep_copy(base)
+    for item in overrides:
+        key, sep, raw = item.partition("=")
+        if not sep or not key:
+            raise ValueError(f"override {item!r} must look like section.field=value, e.g. simulation.time_step=0.005")
+        node = data
+        parts = key.strip().split(".")
+        for part in parts[:-1]:
+            child = node.setdefault(part, {})
+            if not isinstance(child, dict):
+                raise ValueError(f"override {item!r}: {part!r} is a value, not a section")
+            node = child
+        node[parts[-1]] = yaml.safe_load(raw)
+    return ScenarioConfig.model_validate(data)
+
+
+def _deep_copy(data: dict[str, Any]) -> dict[str, Any]:
+    return {k: _deep_copy(v) if isinstance(v, dict) else v for k, v in data.items()}

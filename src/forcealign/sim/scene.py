@@ -1,0 +1,128 @@
+"""The probe diagram: plant, scene graph, accommodation + impedance control, wrist sensor.
+
+Built once per scenario and reused for every episode: the screw sits on a locked
+planar joint, so moving it per sample is a context change, not a rebuild.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.geometry import CollisionFilterDeclaration, GeometrySet, Meshcat, MeshcatVisualizer, SceneGraph
+from pydrake.math import RigidTransform
+from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant, MultibodyPlantConfig
+from pydrake.multibody.tree import FixedOffsetFrame, ModelInstanceIndex, PlanarJoint, SpatialInertia, UnitInertia
+from pydrake.systems.framework import Diagram, DiagramBuilder
+from pydrake.systems.primitives import VectorLogSink
+
+from forcealign.control.accommodation import AccommodationController
+from forcealign.control.impedance import CartesianImpedanceController
+from forcealign.scenario import ScenarioConfig
+from forcealign.sim.arm import SENSOR_JOINT, ArmHandles, add_arm_with_tool
+from forcealign.sim.parts import register_screw, register_surface
+from forcealign.sim.wrist_sensor import WristForceTorqueSensor
+
+
+@dataclass
+class ProbeScene:
+    diagram: Diagram
+    plant: MultibodyPlant
+    scene_graph: SceneGraph
+    arm: ArmHandles
+    screw: ModelInstanceIndex
+    screw_joint: PlanarJoint
+    control_plant: MultibodyPlant
+    control_arm: ArmHandles
+    accommodation: AccommodationController
+    impedance: CartesianImpedanceController
+    sensor: WristForceTorqueSensor
+    wrench_log: VectorLogSink
+    meshcat_visualizer: MeshcatVisualizer | None
+
+
+def plant_config(scenario: ScenarioConfig) -> MultibodyPlantConfig:
+    sim, contact = scenario.simulation, scenario.contact
+    return MultibodyPlantConfig(
+        time_step=sim.time_step,
+        discrete_contact_approximation=sim.solver,
+        # Strict: every pair has a compliant side, and a silent fallback to point
+        # contact would change the physics without telling anyone.
+        contact_model="hydroelastic",
+        penetration_allowance=contact.penetration_allowance,
+        stiction_tolerance=contact.stiction_tolerance,
+        # Sampled ports keep the previous episode's last reaction force in the
+        # reset context; unsampled ones are computed from the current state, at no
+        # extra cost because the step's contact solution is cached.
+        use_sampled_output_ports=False,
+    )
+
+
+def build_control_plant(scenario: ScenarioConfig) -> tuple[MultibodyPlant, ArmHandles]:
+    """The controller's model: arm and tool inertia, no world, no geometry."""
+    plant = MultibodyPlant(time_step=0.0)
+    handles = add_arm_with_tool(plant, scenario.fastener, contact=None)
+    plant.Finalize()
+    return plant, handles
+
+
+def build_probe_scene(scenario: ScenarioConfig, meshcat: Meshcat | None = None) -> ProbeScene:
+    builder = DiagramBuilder()
+    plant, scene_graph = AddMultibodyPlant(plant_config(scenario), builder)
+    arm = add_arm_with_tool(plant, scenario.fastener, scenario.contact)
+
+    screw = plant.AddModelInstance("screw")
+    screw_body = plant.AddRigidBody(
+        "screw", screw, SpatialInertia(0.02, np.zeros(3), UnitInertia.SolidCylinder(0.005, 0.02, [0, 0, 1]))
+    )
+    surface_frame = plant.AddFrame(
+        FixedOffsetFrame("work_surface", plant.world_frame(), RigidTransform([0.0, 0.0, scenario.scene.surface_height]))
+    )
+    screw_joint = plant.AddJoint(PlanarJoint("screw_pose", surface_frame, screw_body.body_frame()))
+    screw_ids = register_screw(plant, screw_body, scenario.fastener, scenario.contact)
+    nominal = scenario.scene.screw_pose
+    surface_ids = register_surface(plant, (nominal.x, nominal.y), scenario.scene.surface_height, scenario.contact)
+    plant.Finalize()
+    # The head stands on the surface by construction; their contact is not physics we model.
+    scene_graph.collision_filter_manager().Apply(
+        CollisionFilterDeclaration().ExcludeBetween(GeometrySet(list(screw_ids)), GeometrySet(list(surface_ids)))
+    )
+
+    control_plant, control_arm = build_control_plant(scenario)
+    controller = scenario.controller
+    accommodation = builder.AddSystem(AccommodationController(scenario.simulation.time_step, controller.accommodation_gain))
+    impedance = builder.AddSystem(
+        CartesianImpedanceController(control_plant, control_arm.tip_frame, controller, np.array(scenario.scene.arm_home))
+    )
+    sensor = builder.AddSystem(WristForceTorqueSensor(plant, plant.GetJointByName(SENSOR_JOINT), arm.tool))
+    builder.Connect(plant.get_state_output_port(arm.arm), impedance.arm_state_input())
+    builder.Connect(accommodation.GetOutputPort("X_WC"), impedance.pose_input())
+    builder.Connect(accommodation.GetOutputPort("V_WC"), impedance.velocity_input())
+    builder.Connect(impedance.get_output_port(), plant.get_actuation_input_port(arm.arm))
+    builder.Connect(plant.get_reaction_forces_output_port(), sensor.reaction_forces_input())
+    builder.Connect(plant.get_body_poses_output_port(), sensor.body_poses_input())
+    builder.Connect(sensor.get_output_port(), accommodation.wrench_input())
+    # Every step is logged: the peak force needs the full rate; the series is downsampled later.
+    wrench_log = builder.AddSystem(VectorLogSink(6, publish_period=scenario.simulation.time_step))
+    builder.Connect(sensor.get_output_port(), wrench_log.get_input_port())
+
+    visualizer = None
+    if meshcat is not None:
+        visualizer = MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat)
+    diagram = builder.Build()
+    return ProbeScene(
+        diagram=diagram,
+        plant=plant,
+        scene_graph=scene_graph,
+        arm=arm,
+        screw=screw,
+        screw_joint=screw_joint,
+        control_plant=control_plant,
+        control_arm=control_arm,
+        accommodation=accommodation,
+        impedance=impedance,
+        sensor=sensor,
+        wrench_log=wrench_log,
+        meshcat_visualizer=visualizer,
+    )
+

@@ -1,0 +1,83 @@
+"""The command line: outputs and files, and one clear line plus exit 2 for bad input."""
+
+import base64
+import json
+import re
+
+import pytest
+from typer.testing import CliRunner
+
+from forcealign.cli.main import app
+
+runner = CliRunner()
+FAST = ["--set", "simulation.time_step=0.005"]
+
+
+@pytest.mark.parametrize(
+    "args, expected",
+    [
+        (["--set", "fastener.socket_across_flats=0.0140"], "must exceed fastener.head_across_flats"),
+        (["--set", "fastener.head_across_flats=-0.01"], "fastener.head_across_flats: Input should be greater than 0"),
+        (["--set", "simulation.solver=pgs"], "simulation.solver: Input should be 'sap', 'tamsi', 'lagged' or 'similar'"),
+        (["--dx", "nan"], "--dx nan: must be a finite number"),
+        (["--dtheta", "inf"], "--dtheta inf: must be a finite number"),
+        (["--set", "fastener.head_acros_flats=0.01"], "fastener.head_acros_flats: unknown field; valid fields here: head_across_flats"),
+        (["--set", "simulation.time_step=0.5"], "valid range: > 0.0 and <= 0.02 s"),
+        (["--set", "timestep"], "must look like section.field=value"),
+        (["--config", "/nonexistent/scenario.yaml"], "no such file"),
+    ],
+)
+def test_bad_config_is_one_clear_line_and_exit_2(args, expected):
+    result = runner.invoke(app, ["simulate", *args])
+    assert result.exit_code == 2, result.output
+    lines = [line for line in result.stderr.splitlines() if line.strip()]
+    assert len(lines) == 1, result.stderr
+    assert lines[0].startswith("error: ")
+    assert expected in lines[0]
+    assert "Traceback" not in result.output + result.stderr
+
+
+def test_config_file_and_override_precedence(tmp_path):
+    config = tmp_path / "scenario.yaml"
+    config.write_text("simulation:\n  time_step: 0.004\nprobe:\n  settle_duration: 1.0\n")
+    out = tmp_path / "probe.json"
+    result = runner.invoke(app, ["simulate", "--config", str(config), "--set", "simulation.time_step=0.005", "--json", str(out)])
+    assert result.exit_code == 0, result.output
+    record = json.loads(out.read_text())
+    assert record["scenario"]["simulation"]["time_step"] == 0.005
+    assert record["scenario"]["probe"]["settle_duration"] == 1.0
+    assert record["result"]["sim_time"] == pytest.approx(5.0)
+
+
+def test_simulate_writes_json_plot_and_a_static_meshcat_recording(tmp_path):
+    paths = {k: tmp_path / f"probe.{k}" for k in ("json", "png", "html")}
+    result = runner.invoke(
+        app,
+        ["simulate", "--dx", "0.003", *FAST, "--json", str(paths["json"]), "--plot", str(paths["png"]), "--record", str(paths["html"])],
+    )
+    assert result.exit_code == 0, result.output
+    assert "settled force F_So_W" in result.output
+    record = json.loads(paths["json"].read_text())["result"]
+    assert record["status"] == "ok" and record["misalignment"] == [0.003, 0.0, 0.0]
+    assert len(record["series_wrench"]) == len(record["series_time"]) >= 500
+    assert paths["png"].read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    html = paths["html"].read_text()
+    commands = b"".join(base64.b64decode(chunk) for chunk in re.findall(r"base64,([A-Za-z0-9+/=]+)", html))
+    assert b"socket_bit" in commands and b"screw_head" in commands
+    assert b"set_animation" in commands
+
+
+def test_sweep_prints_a_row_per_offset_and_plots(tmp_path):
+    plot = tmp_path / "sweep.png"
+    result = runner.invoke(app, ["sweep", "--axis", "y", "--from", "-0.006", "--to", "0.006", "--steps", "3", *FAST, "--plot", str(plot)])
+    assert result.exit_code == 0, result.output
+    rows = [line for line in result.output.splitlines() if line.strip().startswith(("-0.0060", "0.0000", "0.0060"))]
+    assert len(rows) == 3
+    assert plot.exists()
+
+
+@pytest.mark.parametrize("args, expected", [(["--axis", "z"], "--axis 'z'"), (["--steps", "1"], "--steps 1")])
+def test_sweep_rejects_bad_arguments(args, expected):
+    result = runner.invoke(app, ["sweep", *args])
+    assert result.exit_code == 2
+    assert expected in result.stderr

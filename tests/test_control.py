@@ -1,0 +1,93 @@
+"""Controller pieces in isolation: accommodation law, rotation error, IK, trajectory."""
+
+import math
+
+import numpy as np
+import pytest
+from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ConstantVectorSource
+
+from forcealign.control.accommodation import AccommodationController
+from forcealign.control.ik import IkFailure, solve_tip_pose
+from forcealign.control.trajectory import PoseTrajectory, minimum_jerk, rotation_error
+from forcealign.scenario import ScenarioConfig
+from forcealign.sim.episode import tip_pose_over
+from forcealign.scenario import PlanarPose
+from forcealign.sim.scene import build_control_plant
+
+PERIOD = 0.001
+
+
+def _run_accommodation(force: float, gain: float, trajectory: PoseTrajectory, until: float) -> RigidTransform:
+    builder = DiagramBuilder()
+    controller = builder.AddSystem(AccommodationController(PERIOD, gain))
+    source = builder.AddSystem(ConstantVectorSource([0.0, 0.0, force, 0.0, 0.0, 0.0]))
+    builder.Connect(source.get_output_port(), controller.wrench_input())
+    diagram = builder.Build()
+    from pydrake.systems.analysis import Simulator
+
+    simulator = Simulator(diagram)
+    context = simulator.get_mutable_context()
+    controller.reset(controller.GetMyMutableContextFromRoot(context), trajectory)
+    simulator.AdvanceTo(until)
+    return controller.GetOutputPort("X_WC").Eval(controller.GetMyContextFromRoot(context))
+
+
+def _descent() -> PoseTrajectory:
+    return PoseTrajectory(RigidTransform([0.5, 0.0, 0.1])).then_move_to(
+        RigidTransform(RotationMatrix.MakeZRotation(0.3), [0.5, 0.0, 0.0]), 1.0
+    )
+
+
+def test_free_motion_tracks_the_reference_exactly():
+    X = _run_accommodation(0.0, 0.15, _descent(), 1.2)
+    assert np.allclose(X.translation(), [0.5, 0.0, 0.0], atol=1e-9)
+    assert np.allclose(X.rotation().matrix(), RotationMatrix.MakeZRotation(0.3).matrix(), atol=1e-9)
+
+
+@pytest.mark.parametrize("force", [2.0, 10.0])
+def test_contact_force_scales_progress_by_exp_minus_gain_force(force):
+    gain = 0.15
+    X = _run_accommodation(force, gain, _descent(), 1.2)
+    progress = (0.1 - X.translation()[2]) / 0.1
+    assert progress == pytest.approx(math.exp(-gain * force), rel=1e-6)
+    angle = RotationMatrix(X.rotation()).ToAngleAxis().angle()
+    assert angle == pytest.approx(0.3 * math.exp(-gain * force), rel=1e-6)
+
+
+def test_rotation_error_is_correct_near_180_degrees():
+    R = RotationMatrix.MakeZRotation(math.radians(179.0))
+    error = rotation_error(R, RotationMatrix())
+    assert np.allclose(error, [0.0, 0.0, math.radians(179.0)], atol=1e-9)
+    # The small-angle vee(skew) form would report sin(179 deg) ~ 0.017 rad here.
+    assert np.linalg.norm(error) > 3.0
+
+
+def test_minimum_jerk_starts_and_ends_at_rest():
+    eps = 1e-6
+    assert minimum_jerk(0.0) == 0.0 and minimum_jerk(1.0) == 1.0
+    assert minimum_jerk(eps) / eps < 1e-6
+    assert (1.0 - minimum_jerk(1.0 - eps)) / eps < 1e-6
+    assert minimum_jerk(0.5) == pytest.approx(0.5)
+
+
+def test_ik_reaches_a_probe_start_pose_and_is_deterministic():
+    scenario = ScenarioConfig()
+    plant, arm = build_control_plant(scenario)
+    target = tip_pose_over(PlanarPose(x=0.57, y=-0.03, theta=0.4), 0.04)
+    q1 = solve_tip_pose(plant, arm.tip_frame, target, np.array(scenario.scene.arm_home))
+    q2 = solve_tip_pose(plant, arm.tip_frame, target, np.array(scenario.scene.arm_home))
+    assert np.array_equal(q1, q2)
+    context = plant.CreateDefaultContext()
+    plant.SetPositions(context, q1)
+    X = arm.tip_frame.CalcPoseInWorld(context)
+    assert np.allclose(X.translation(), target.translation(), atol=1e-8)
+    assert np.allclose(X.rotation().matrix(), target.rotation().matrix(), atol=1e-8)
+
+
+def test_ik_outside_workspace_fails_with_a_clear_error():
+    scenario = ScenarioConfig()
+    plant, arm = build_control_plant(scenario)
+    with pytest.raises(IkFailure, match="outside the arm's workspace"):
+        solve_tip_pose(plant, arm.tip_frame, RigidTransform([2.0, 0.0, 0.0]), np.array(scenario.scene.arm_home))
