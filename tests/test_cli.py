@@ -10,7 +10,7 @@ from typer.testing import CliRunner
 from forcealign.cli.main import app
 
 runner = CliRunner()
-FAST = ["--set", "simulation.time_step=0.005"]
+FAST = ["--set", "simulation.time_step=0.01"]
 
 
 @pytest.mark.parametrize(
@@ -24,7 +24,7 @@ FAST = ["--set", "simulation.time_step=0.005"]
         (["--set", "fastener.head_acros_flats=0.01"], "fastener.head_acros_flats: unknown field; valid fields here: head_across_flats"),
         (["--set", "simulation.time_step=0.5"], "valid range: > 0.0 and <= 0.02 s"),
         (["--set", "timestep"], "must look like section.field=value"),
-        (["--config", "/nonexistent/scenario.yaml"], "no such file"),
+        (["--config", "/nonexistent/scenario.yaml"], "no such file or preset; presets: default, paper, reference"),
     ],
 )
 def test_bad_config_is_one_clear_line_and_exit_2(args, expected):
@@ -37,6 +37,17 @@ def test_bad_config_is_one_clear_line_and_exit_2(args, expected):
     assert "Traceback" not in result.output + result.stderr
 
 
+def test_presets_load_and_match_their_documentation():
+    from forcealign.scenario import ScenarioConfig, load_scenario
+
+    assert load_scenario("default") == ScenarioConfig()
+    paper, reference = load_scenario("paper"), load_scenario("reference")
+    assert paper.simulation.solver == "tamsi" and paper.simulation.time_step == 0.001
+    assert reference.simulation == paper.simulation.model_copy(update={"solver": "sap"})
+    assert reference.probe == paper.probe
+    assert paper.probe.descent_duration + paper.probe.settle_duration == 6.0
+
+
 def test_config_file_and_override_precedence(tmp_path):
     config = tmp_path / "scenario.yaml"
     config.write_text("simulation:\n  time_step: 0.004\nprobe:\n  settle_duration: 1.0\n")
@@ -46,7 +57,7 @@ def test_config_file_and_override_precedence(tmp_path):
     record = json.loads(out.read_text())
     assert record["scenario"]["simulation"]["time_step"] == 0.005
     assert record["scenario"]["probe"]["settle_duration"] == 1.0
-    assert record["result"]["sim_time"] == pytest.approx(5.0)
+    assert record["result"]["sim_time"] <= 2.8 + 1.0 + 1e-9
 
 
 def test_simulate_writes_json_plot_and_a_static_meshcat_recording(tmp_path):
@@ -59,7 +70,8 @@ def test_simulate_writes_json_plot_and_a_static_meshcat_recording(tmp_path):
     assert "settled force F_So_W" in result.output
     record = json.loads(paths["json"].read_text())["result"]
     assert record["status"] == "ok" and record["misalignment"] == [0.003, 0.0, 0.0]
-    assert len(record["series_wrench"]) == len(record["series_time"]) >= 500
+    assert len(record["series_wrench"]) == len(record["series_time"])
+    assert abs(len(record["series_time"]) - 100.0 * record["sim_time"]) <= 2  # 100 Hz series
     assert paths["png"].read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     html = paths["html"].read_text()
     commands = b"".join(base64.b64decode(chunk) for chunk in re.findall(r"base64,([A-Za-z0-9+/=]+)", html))

@@ -91,3 +91,17 @@ def test_ik_outside_workspace_fails_with_a_clear_error():
     plant, arm = build_control_plant(scenario)
     with pytest.raises(IkFailure, match="outside the arm's workspace"):
         solve_tip_pose(plant, arm.tip_frame, RigidTransform([2.0, 0.0, 0.0]), np.array(scenario.scene.arm_home))
+
+
+def test_displacements_add_up_to_the_pose_change():
+    trajectory = _descent().then_move_to(RigidTransform(RotationMatrix.MakeXRotation(0.2), [0.4, 0.1, 0.05]), 0.5)
+    times = np.arange(0.0, 1.7, PERIOD)
+    total_dw, total_dp = np.zeros(3), np.zeros(3)
+    for t in times:
+        dw, dp = trajectory.displacement(t, t + PERIOD)
+        total_dw, total_dp = total_dw + dw, total_dp + dp
+    start, end = trajectory.pose(0.0), trajectory.pose(2.0)
+    assert np.allclose(total_dp, end.translation() - start.translation(), atol=1e-12)
+    # Rotation vectors add exactly only about a fixed axis: check each segment's own.
+    dw_first, _ = trajectory.displacement(0.0, 1.0)
+    assert np.allclose(dw_first, [0.0, 0.0, 0.3], atol=1e-12)

@@ -15,8 +15,9 @@ import math
 from pathlib import Path
 from typing import Any, Literal
 
-import yaml
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+
+from forcealign.overrides import apply_dotted, read_mapping
 
 
 class _Config(BaseModel):
@@ -111,8 +112,16 @@ class SimulationConfig(_Config):
     holds it (see README, "Solver choice").
     """
 
-    time_step: float = Field(0.001, gt=0.0, le=0.02, description="s")
+    time_step: float = Field(
+        0.01,
+        gt=0.0,
+        le=0.02,
+        description="s; the paper's 1 ms is the reference preset, 10 ms stays within the fidelity tolerance",
+    )
     solver: SolverName = "sap"
+    # Table IV: hydroelastic. Strict by default: every pair has a compliant side, and
+    # a silent fallback to point contact would change the physics unannounced.
+    contact_model: Literal["hydroelastic", "hydroelastic_with_fallback", "point"] = "hydroelastic"
 
 
 class ControllerConfig(_Config):
@@ -132,7 +141,9 @@ class ControllerConfig(_Config):
     )
     damping_ratio: float = Field(1.0, gt=0.0, le=5.0, description="B = 2 zeta sqrt(K)")
     nullspace_stiffness: float = Field(20.0, ge=0.0, description="N m/rad, holds the elbow")
-    nullspace_damping: float = Field(2.0, ge=0.0, description="N m s/rad")
+    nullspace_damping: float = Field(
+        8.0, ge=0.0, description="N m s/rad; about critical for the elbow's ~1 kg m^2 null-space inertia"
+    )
     accommodation_gain: float = Field(0.15, ge=0.0, le=10.0, description="K_a, 1/N")
 
     @field_validator("translational_stiffness", "rotational_stiffness")
@@ -156,10 +167,13 @@ class ProbeConfig(_Config):
         description="m above the head top where the fast approach hands over to the slow contact phase",
     )
     approach_fraction: float = Field(
-        0.3,
-        gt=0.0,
+        0.0,
+        ge=0.0,
         lt=1.0,
-        description="share of descent_duration spent on the fast approach; the rest is the contact phase",
+        description=(
+            "share of descent_duration spent on the fast approach from approach_height to the standoff; "
+            "0 starts the bit at rest at the standoff, so the whole descent is the contact phase"
+        ),
     )
     overtravel: float = Field(
         0.003,
@@ -167,8 +181,17 @@ class ProbeConfig(_Config):
         le=0.02,
         description="m the trajectory ends below the seated pose, so a seated bit presses",
     )
-    descent_duration: float = Field(4.0, gt=0.0, le=60.0, description="s (paper: 4 s)")
+    descent_duration: float = Field(
+        2.8, gt=0.0, le=60.0, description="s; the paper's 4 s is a 1.2 s approach plus this contact phase"
+    )
     settle_duration: float = Field(2.0, ge=0.0, le=60.0, description="s (paper: 2 s)")
+    stop_when_settled: bool = Field(
+        True, description="end the settle phase early once the wrench has converged (cap: settle_duration)"
+    )
+    settled_window: float = Field(0.2, gt=0.0, le=5.0, description="s of wrench history the convergence test looks at")
+    settled_band: float = Field(
+        0.02, gt=0.0, description="N; converged once each force component varied less than this over the window"
+    )
     contact_threshold: float = Field(0.5, gt=0.0, description="N; |F| above this is contact")
     settle_tolerance: float = Field(
         0.5, gt=0.0, description="N; settled once |F - F_final| stays below this"
@@ -227,40 +250,34 @@ class ScenarioConfig(_Config):
     scene: SceneConfig = SceneConfig()
 
 
-PRESET_DIR = Path(__file__).parent / "presets"
+SCENARIO_PRESET_DIR = Path(__file__).parent / "presets" / "scenarios"
+
+
+def scenario_presets() -> list[str]:
+    return sorted(p.stem for p in SCENARIO_PRESET_DIR.glob("*.yaml"))
+
+
+def resolve_scenario(name_or_path: str | Path) -> Path:
+    """A YAML path, or the name of a shipped preset (``paper``, ``default``)."""
+    path = Path(name_or_path)
+    if path.is_file():
+        return path
+    preset = SCENARIO_PRESET_DIR / f"{name_or_path}.yaml"
+    if preset.is_file():
+        return preset
+    raise ValueError(
+        f"--config {name_or_path}: no such file or preset; presets: {', '.join(scenario_presets())}"
+    )
 
 
 def load_scenario(path: str | Path | None = None, overrides: list[str] | None = None) -> ScenarioConfig:
-    """Load a scenario from YAML (or the defaults), then apply ``key.path=value`` overrides."""
-    data: dict[str, Any] = {}
-    if path is not None:
-        text = Path(path).read_text()
-        loaded = yaml.safe_load(text)
-        if loaded is None:
-            loaded = {}
-        if not isinstance(loaded, dict):
-            raise ValueError(f"{path}: a scenario file must be a YAML mapping, got {type(loaded).__name__}")
-        data = loaded
+    """Load a scenario from YAML or a preset name (or the defaults), then apply
+    ``key.path=value`` overrides (values parsed as YAML)."""
+    data = read_mapping(resolve_scenario(path), "scenario") if path is not None else {}
     return apply_overrides(data, overrides or [])
 
 
 def apply_overrides(base: dict[str, Any] | ScenarioConfig, overrides: list[str]) -> ScenarioConfig:
-    """Return a new scenario: ``base`` with each ``a.b.c=value`` (value parsed as YAML) applied."""
-    data = base.model_dump() if isinstance(base, ScenarioConfig) else _deep_copy(base)
-    for item in overrides:
-        key, sep, raw = item.partition("=")
-        if not sep or not key:
-            raise ValueError(f"override {item!r} must look like section.field=value, e.g. simulation.time_step=0.005")
-        node = data
-        parts = key.strip().split(".")
-        for part in parts[:-1]:
-            child = node.setdefault(part, {})
-            if not isinstance(child, dict):
-                raise ValueError(f"override {item!r}: {part!r} is a value, not a section")
-            node = child
-        node[parts[-1]] = yaml.safe_load(raw)
-    return ScenarioConfig.model_validate(data)
-
-
-def _deep_copy(data: dict[str, Any]) -> dict[str, Any]:
-    return {k: _deep_copy(v) if isinstance(v, dict) else v for k, v in data.items()}
+    """A new scenario: ``base`` with each ``a.b.c=value`` applied; ``base`` is not changed."""
+    data = base.model_dump() if isinstance(base, ScenarioConfig) else base
+    return ScenarioConfig.model_validate(apply_dotted(data, overrides, "simulation.time_step=0.005"))

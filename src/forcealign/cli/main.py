@@ -16,7 +16,9 @@ from forcealign.scenario import PlanarPose, ScenarioConfig, load_scenario
 
 app = typer.Typer(add_completion=False, no_args_is_help=True, help="Find a screw by feel.")
 
-ConfigOption = Annotated[Optional[Path], typer.Option("--config", help="Scenario YAML file.")]
+ConfigOption = Annotated[
+    Optional[str], typer.Option("--config", help="Scenario YAML file, or a preset name: default, paper.")
+]
 SetOption = Annotated[
     Optional[list[str]],
     typer.Option("--set", help="Dotted override, e.g. --set simulation.time_step=0.005 (repeatable)."),
@@ -37,9 +39,7 @@ def _reports_usage_errors(command: Callable) -> Callable:
     return wrapper
 
 
-def _scenario(config: Optional[Path], overrides: Optional[list[str]]) -> ScenarioConfig:
-    if config is not None and not config.is_file():
-        raise UsageError(f"--config {config}: no such file")
+def _scenario(config: Optional[str], overrides: Optional[list[str]]) -> ScenarioConfig:
     try:
         return load_scenario(config, overrides or [])
     except ValidationError as exc:
@@ -111,6 +111,100 @@ def demo(
     from forcealign.reports.probe import run_demo
 
     typer.echo(run_demo(_scenario(config, set_), out))
+
+
+@app.command()
+@_reports_usage_errors
+def collect(
+    out: Annotated[Path, typer.Option(help="Dataset folder; rerun the same command to resume.")],
+    preset: Annotated[Optional[str], typer.Option(help="A Table I preset (see `forcealign datasets`).")] = None,
+    spec: Annotated[Optional[Path], typer.Option(help="A custom dataset spec YAML.")] = None,
+    scale: Annotated[float, typer.Option(help="Shrink every grid count by this factor, e.g. 0.25.")] = 1.0,
+    workers: Annotated[int, typer.Option(help="Parallel simulations.")] = 2,
+    backend: Annotated[str, typer.Option(help="process (local pool) or ray.")] = "process",
+    address: Annotated[Optional[str], typer.Option(help="Ray cluster address (auto, or host:port); needs --backend ray.")] = None,
+    set_: SetOption = None,
+    shard_size: Annotated[int, typer.Option(help="Rows per Parquet shard.")] = 256,
+    progress: Annotated[bool, typer.Option(help="Show a progress bar.")] = True,
+) -> None:
+    """Collect (or resume) a dataset of probe episodes."""
+    from forcealign.data import DatasetError, DatasetSpec, load_spec
+    from forcealign.data import collect as collect_dataset
+    from forcealign.data import preset as dataset_preset
+
+    if (preset is None) == (spec is None):
+        raise UsageError("give exactly one of --preset NAME or --spec FILE.yaml")
+    if backend not in ("process", "ray"):
+        raise UsageError(f"--backend {backend!r}: must be process or ray")
+    if address is not None and backend != "ray":
+        raise UsageError("--address needs --backend ray")
+    try:
+        chosen = dataset_preset(preset) if preset is not None else load_spec(spec)
+        chosen = chosen.scaled(scale).with_overrides(set_ or [])
+        report = collect_dataset(
+            chosen, out, workers=workers, backend=backend, address=address, shard_size=shard_size, progress=progress
+        )
+    except ValidationError as exc:
+        raise UsageError(describe_validation_error(exc, DatasetSpec)) from None
+    except (DatasetError, ValueError) as exc:
+        raise UsageError(str(exc)) from None
+    typer.echo(
+        f"{out}: planned {report.planned}, already stored {report.skipped}, simulated {report.simulated} "
+        f"({report.ok} ok, {report.failed} failed) in {report.wall_seconds:.1f} s; "
+        f"{'complete' if report.complete else 'incomplete: rerun to resume'}"
+    )
+
+
+@app.command()
+@_reports_usage_errors
+def datasets(
+    measure: Annotated[bool, typer.Option(help="Measure the per-sample cost on this machine first (a few probes).")] = False,
+    cost: Annotated[Optional[float], typer.Option(help="Per-sample cost in core-seconds, instead of measuring.")] = None,
+    workers: Annotated[int, typer.Option(help="Workers for the wall-time estimate.")] = 2,
+) -> None:
+    """List the dataset presets with sample counts and estimated compute time."""
+    from forcealign.data import DatasetError, list_presets, measure_sample_cost
+    from forcealign.data import preset as dataset_preset
+
+    try:
+        if measure:
+            cost = measure_sample_cost(dataset_preset("fixed-xyt-s"), samples=3)
+        summaries = list_presets(sample_cost_s=cost, workers=workers)
+    except DatasetError as exc:
+        raise UsageError(str(exc)) from None
+    if cost is not None:
+        typer.echo(f"per-sample cost: {cost:.3f} core-s; wall time with {workers} workers")
+    typer.echo(f"{'preset':<20} {'samples':>9} {'paper h':>8} {'core h':>8} {'wall h':>8}  description")
+    for s in summaries:
+        hours = lambda v: f"{v / 3600:8.2f}" if v is not None else f"{'-':>8}"  # noqa: E731
+        paper = f"{s.paper_hours:8.1f}" if s.paper_hours is not None else f"{'-':>8}"
+        typer.echo(f"{s.name:<20} {s.samples:>9,} {paper} {hours(s.core_seconds)} {hours(s.wall_seconds)}  {s.description}")
+
+
+@app.command()
+@_reports_usage_errors
+def train(
+    data: Annotated[Path, typer.Option(help="Dataset folder (from `forcealign collect`).")],
+    out: Annotated[Path, typer.Option(help="Model folder to write.")],
+    ensemble: Annotated[Optional[int], typer.Option(help="Number of networks (different seeds).")] = None,
+    unseen: Annotated[Optional[Path], typer.Option(help="Held-out dataset for the 'unseen data' loss.")] = None,
+    preset: Annotated[str, typer.Option(help="Training preset: fixed (200 epochs) or unfixed (1000).")] = "fixed",
+    config: Annotated[Optional[Path], typer.Option("--config", help="Training config YAML.")] = None,
+    set_: Annotated[Optional[list[str]], typer.Option("--set", help="Dotted override, e.g. --set optimiser.lr=0.0005.")] = None,
+    progress: Annotated[bool, typer.Option(help="Show a progress bar per epoch.")] = True,
+) -> None:
+    """Train the paper's MLP (or an ensemble) to predict the misalignment; prints the Table II row."""
+    from forcealign.data import DatasetError
+    from forcealign.learn import LearnError, TrainingConfig, load_training_config
+    from forcealign.learn import train as train_model
+
+    try:
+        training = load_training_config(preset, config, set_ or [])
+        train_model(data, out, training, ensemble=ensemble, unseen=unseen, task=preset, progress=progress, log=typer.echo)
+    except ValidationError as exc:
+        raise UsageError(describe_validation_error(exc, TrainingConfig)) from None
+    except (ValueError, LearnError, DatasetError) as exc:
+        raise UsageError(str(exc)) from None
 
 
 def main() -> None:

@@ -6,6 +6,10 @@ The commanded pose advances along the reference by the reference's own step,
 scaled down exponentially by the contact force, so free motion tracks the
 reference exactly and contact slows the command to a crawl instead of winding
 up a large impedance error.
+
+An optional force limit latches an abort: from the first step whose |f| exceeds
+it, the command stops advancing until a new reference is set, so a fastening
+attempt backs off instead of pushing through.
 """
 
 from __future__ import annotations
@@ -18,7 +22,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.framework import BasicVector, Context, DiscreteValues, LeafSystem
 
-from forcealign.control.trajectory import PoseTrajectory, rotation_error
+from forcealign.control.trajectory import PoseTrajectory
 
 
 class AccommodationController(LeafSystem):
@@ -26,7 +30,7 @@ class AccommodationController(LeafSystem):
     and ``V_WC`` (commanded spatial velocity, angular first).
 
     The reference trajectory is a context parameter, so one diagram serves every
-    episode: :meth:`reset` swaps it in per episode.
+    episode: :meth:`reset` swaps it in per episode, :meth:`set_trajectory` mid-episode.
     """
 
     def __init__(self, period: float, gain: float):
@@ -36,8 +40,9 @@ class AccommodationController(LeafSystem):
         self._wrench = self.DeclareVectorInputPort("wrench", 6)
         identity = PoseTrajectory(RigidTransform())
         self._trajectory_index = self.DeclareAbstractParameter(AbstractValue.Make(identity))
-        # state: p_WC (3), quaternion wxyz (4), V_WC (6), force scale (1)
-        self._state = self.DeclareDiscreteState(np.array([0, 0, 0, 1, 0, 0, 0] + [0] * 6 + [1.0]))
+        self._force_limit_index = self.DeclareAbstractParameter(AbstractValue.Make(math.inf))
+        # state: p_WC (3), quaternion wxyz (4), V_WC (6), force scale (1), aborted (1)
+        self._state = self.DeclareDiscreteState(np.array([0, 0, 0, 1, 0, 0, 0] + [0] * 6 + [1.0, 0.0]))
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
         self.DeclareAbstractOutputPort(
             "X_WC", lambda: AbstractValue.Make(RigidTransform()), self._calc_pose,
@@ -49,32 +54,47 @@ class AccommodationController(LeafSystem):
     def wrench_input(self):
         return self._wrench
 
-    def reset(self, context: Context, trajectory: PoseTrajectory) -> None:
+    def reset(self, context: Context, trajectory: PoseTrajectory, force_limit: float = math.inf) -> None:
         """Start an episode at the trajectory's initial pose, at rest."""
+        context.get_mutable_abstract_parameter(self._force_limit_index).set_value(force_limit)
         context.get_mutable_abstract_parameter(self._trajectory_index).set_value(trajectory)
         X0 = trajectory.pose(context.get_time())
-        context.SetDiscreteState(self._state, _pack(X0, np.zeros(6), 1.0))
+        context.SetDiscreteState(self._state, np.concatenate([X0.translation(), X0.rotation().ToQuaternion().wxyz(), np.zeros(6), [1.0, 0.0]]))
+
+    def set_trajectory(self, context: Context, trajectory: PoseTrajectory) -> None:
+        """Follow a new reference from the current command on (its displacements, not
+        its absolute poses, move the command), and clear a force-limit abort."""
+        context.get_mutable_abstract_parameter(self._trajectory_index).set_value(trajectory)
+        x = context.get_discrete_state(self._state).get_value().copy()
+        x[14] = 0.0
+        context.SetDiscreteState(self._state, x)
+
+    def aborted(self, context: Context) -> bool:
+        return bool(context.get_discrete_state(self._state).get_value()[14])
+
+    def commanded_pose(self, context: Context) -> RigidTransform:
+        x = context.get_discrete_state(self._state).get_value()
+        return RigidTransform(Quaternion(x[3:7]), x[:3])
 
     def _update(self, context: Context, discrete_state: DiscreteValues) -> None:
         trajectory: PoseTrajectory = context.get_abstract_parameter(self._trajectory_index).get_value()
         t = context.get_time()
         x = context.get_discrete_state(self._state).get_value()
         force = np.linalg.norm(self._wrench.Eval(context)[:3])
-        scale = math.exp(-self._gain * force)
-        X_prev, X_next = trajectory.pose(t), trajectory.pose(t + self._period)
-        dp = X_next.translation() - X_prev.translation()
-        dw = rotation_error(X_next.rotation(), X_prev.rotation())
+        aborted = x[14] or force > context.get_abstract_parameter(self._force_limit_index).get_value()
+        scale = 0.0 if aborted else math.exp(-self._gain * force)
+        dw, dp = trajectory.displacement(t, t + self._period)
         p = x[:3] + scale * dp
-        R = RotationMatrix(Quaternion(x[3:7] / np.linalg.norm(x[3:7])))
+        quaternion = x[3:7]
         angle = np.linalg.norm(dw)
         if angle > 0.0:
-            R = RotationMatrix(AngleAxis(scale * angle, dw / angle)).multiply(R)
+            R = RotationMatrix(AngleAxis(scale * angle, dw / angle)).multiply(RotationMatrix(Quaternion(quaternion)))
+            quaternion = R.ToQuaternion().wxyz()
         V = np.concatenate([dw, dp]) * (scale / self._period)
-        discrete_state.set_value(self._state, _pack(RigidTransform(R, p), V, scale))
+        discrete_state.set_value(self._state, np.concatenate([p, quaternion, V, [scale, float(aborted)]]))
 
     def _calc_pose(self, context: Context, output) -> None:
-        x = context.get_discrete_state(self._state).get_value()
-        output.set_value(RigidTransform(Quaternion(x[3:7] / np.linalg.norm(x[3:7])), x[:3]))
+        output.set_value(self.commanded_pose(context))
 
     def _calc_velocity(self, context: Context, output: BasicVector) -> None:
         output.SetFromVector(context.get_discrete_state(self._state).get_value()[7:13])
@@ -82,6 +102,3 @@ class AccommodationController(LeafSystem):
     def _calc_scale(self, context: Context, output: BasicVector) -> None:
         output.SetFromVector(context.get_discrete_state(self._state).get_value()[13:14])
 
-
-def _pack(X: RigidTransform, V: np.ndarray, scale: float) -> np.ndarray:
-    return np.concatenate([X.translation(), X.rotation().ToQuaternion().wxyz(), V, [scale]])

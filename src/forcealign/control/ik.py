@@ -2,7 +2,9 @@
 
 Deterministic and solver-free: the same target and seed give the same joint
 angles on every machine, which the datasets rely on. The redundant joint is
-pulled toward the seed posture in the Jacobian's null space.
+pulled toward the seed posture in the Jacobian's null space until that pull
+vanishes, which is also the rest posture of the impedance controller's
+null-space term: an episode then starts without the elbow drifting.
 """
 
 from __future__ import annotations
@@ -26,7 +28,7 @@ def solve_tip_pose(
     q_seed: np.ndarray,
     *,
     tolerance: float = 1e-9,
-    max_iterations: int = 200,
+    max_iterations: int = 500,
     damping: float = 1e-3,
 ) -> np.ndarray:
     context = plant.CreateDefaultContext()
@@ -38,14 +40,14 @@ def solve_tip_pose(
         error = np.concatenate(
             [rotation_error(X_WT.rotation(), X.rotation()), X_WT.translation() - X.translation()]
         )
-        if np.linalg.norm(error) < tolerance:
-            return q
         J = plant.CalcJacobianSpatialVelocity(
             context, JacobianWrtVariable.kQDot, frame, np.zeros(3), plant.world_frame(), plant.world_frame()
         )
+        posture_pull = (np.eye(len(q)) - np.linalg.pinv(J) @ J) @ (q_seed - q)
+        if np.linalg.norm(error) < tolerance and np.linalg.norm(posture_pull) < tolerance:
+            return q
         J_pinv = J.T @ np.linalg.inv(J @ J.T + damping**2 * np.eye(6))
-        null = np.eye(len(q)) - np.linalg.pinv(J) @ J
-        q = np.clip(q + J_pinv @ error + 0.1 * null @ (q_seed - q), lower, upper)
+        q = np.clip(q + J_pinv @ error + 0.5 * posture_pull, lower, upper)
     raise IkFailure(
         f"no joint angles reach tip pose p={np.round(X_WT.translation(), 4).tolist()} "
         f"within {tolerance} after {max_iterations} iterations (residual {np.linalg.norm(error):.2e}); "

@@ -23,6 +23,9 @@ from forcealign.control.trajectory import rotation_error
 from forcealign.scenario import ControllerConfig
 
 
+_ORIGIN = np.zeros(3)
+
+
 class CartesianImpedanceController(LeafSystem):
     """Inputs ``arm_state`` (q, v), ``X_WC`` and ``V_WC``; output ``torque``.
 
@@ -34,10 +37,13 @@ class CartesianImpedanceController(LeafSystem):
         super().__init__()
         self._plant = plant
         self._plant_context = plant.CreateDefaultContext()
+        self._world = plant.world_frame()
         self._frame = task_frame
         self._n = plant.num_positions()
         self._K = np.concatenate([config.rotational_stiffness, config.translational_stiffness])
         self._B = 2.0 * config.damping_ratio * np.sqrt(self._K)
+        # Equal gains on all three axes of a block are frame-independent: skip the rotations.
+        self._isotropic = bool(np.all(self._K[:3] == self._K[0]) and np.all(self._K[3:] == self._K[3]))
         self._k_posture = config.nullspace_stiffness
         self._d_posture = config.nullspace_damping
         self._q_posture = np.asarray(q_posture, dtype=float)
@@ -65,35 +71,31 @@ class CartesianImpedanceController(LeafSystem):
         plant.SetPositionsAndVelocities(ctx, x)
 
         X_WT = self._frame.CalcPoseInWorld(ctx)
-        J = plant.CalcJacobianSpatialVelocity(
-            ctx, JacobianWrtVariable.kV, self._frame, np.zeros(3), plant.world_frame(), plant.world_frame()
-        )
-        M = plant.CalcMassMatrix(ctx)
-        M_inv_JT = np.linalg.solve(M, J.T)
-        Lambda = np.linalg.inv(J @ M_inv_JT)
+        J = plant.CalcJacobianSpatialVelocity(ctx, JacobianWrtVariable.kV, self._frame, _ORIGIN, self._world, self._world)
+        M_inv_JT = np.linalg.solve(plant.CalcMassMatrix(ctx), J.T)
+        Lambda_inv = J @ M_inv_JT
 
-        # Gains are diagonal in the task frame T: K_W = R_WT K_T R_WT^T per 3x3 block.
-        R_WT = X_WT.rotation().matrix()
         error = np.concatenate(
             [rotation_error(X_WC.rotation(), X_WT.rotation()), X_WC.translation() - X_WT.translation()]
         )
         velocity_error = V_WC - J @ v
-        F = np.concatenate(
-            [
-                _task_gain(R_WT, self._K[:3]) @ error[:3] + _task_gain(R_WT, self._B[:3]) @ velocity_error[:3],
-                _task_gain(R_WT, self._K[3:]) @ error[3:] + _task_gain(R_WT, self._B[3:]) @ velocity_error[3:],
-            ]
-        )
-        tau = J.T @ (Lambda @ F) + plant.CalcBiasTerm(ctx) - plant.CalcGravityGeneralizedForces(ctx)
-
-        # Dynamically consistent null-space projector N^T = I - J^T Jbar^T, Jbar = M^-1 J^T Lambda.
-        N_T = np.eye(self._n) - J.T @ (Lambda @ M_inv_JT.T)
-        tau += N_T @ (self._k_posture * (self._q_posture - q) - self._d_posture * v)
+        if self._isotropic:
+            F = self._K * error + self._B * velocity_error
+        else:
+            # Gains are diagonal in the task frame T: K_W = R_WT K_T R_WT^T per 3x3 block.
+            R_WT = X_WT.rotation().matrix()
+            F = np.concatenate(
+                [
+                    R_WT @ (self._K[:3] * (R_WT.T @ error[:3]) + self._B[:3] * (R_WT.T @ velocity_error[:3])),
+                    R_WT @ (self._K[3:] * (R_WT.T @ error[3:]) + self._B[3:] * (R_WT.T @ velocity_error[3:])),
+                ]
+            )
+        # J^T Lambda F + N^T tau_posture with the dynamically consistent null-space
+        # projector N^T = I - J^T Lambda J M^-1, folded into one 6x6 solve.
+        tau_posture = self._k_posture * (self._q_posture - q) - self._d_posture * v
+        task = np.linalg.solve(Lambda_inv, F - M_inv_JT.T @ tau_posture)
+        tau = J.T @ task + tau_posture + plant.CalcBiasTerm(ctx) - plant.CalcGravityGeneralizedForces(ctx)
         output.SetFromVector(np.clip(tau, -self._torque_limit, self._torque_limit))
-
-
-def _task_gain(R_WT: np.ndarray, diagonal: np.ndarray) -> np.ndarray:
-    return R_WT @ np.diag(diagonal) @ R_WT.T
 
 
 def _actuators(plant: MultibodyPlant):

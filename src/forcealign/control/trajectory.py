@@ -2,7 +2,9 @@
 
 A minimum-jerk timing law starts and ends each segment at rest, so the
 accommodation controller never sees a step in the reference (the paper's solver
-crashes came from abrupt trajectory changes).
+crashes came from abrupt trajectory changes). Each segment turns about one fixed
+axis, so the reference's displacement between two times is exact and cheap
+(:meth:`PoseTrajectory.displacement`), which the accommodation law needs every step.
 """
 
 from __future__ import annotations
@@ -19,21 +21,24 @@ def minimum_jerk(s: float) -> float:
     return s * s * s * (10.0 - 15.0 * s + 6.0 * s * s)
 
 
-def interpolate(X_start: RigidTransform, X_end: RigidTransform, s: float) -> RigidTransform:
-    """Straight line in position, constant-axis rotation in orientation."""
-    p = (1.0 - s) * X_start.translation() + s * X_end.translation()
-    R_delta = X_start.rotation().inverse().multiply(X_end.rotation())
-    angle_axis = R_delta.ToAngleAxis()
-    R = X_start.rotation().multiply(RotationMatrix(AngleAxis(s * angle_axis.angle(), angle_axis.axis())))
-    return RigidTransform(R, p)
-
-
 @dataclass(frozen=True)
 class Segment:
     start_time: float
     duration: float
     X_start: RigidTransform
-    X_end: RigidTransform
+    translation: np.ndarray  # p_end - p_start, in W
+    angle: float  # rotation from start to end about ...
+    axis_W: np.ndarray  # ... this unit axis, in W
+
+    def progress(self, t: float) -> float:
+        return minimum_jerk((t - self.start_time) / self.duration)
+
+    def pose(self, s: float) -> RigidTransform:
+        p = self.X_start.translation() + s * self.translation
+        if self.angle == 0.0:
+            return RigidTransform(self.X_start.rotation(), p)
+        R = RotationMatrix(AngleAxis(s * self.angle, self.axis_W)).multiply(self.X_start.rotation())
+        return RigidTransform(R, p)
 
 
 class PoseTrajectory:
@@ -47,7 +52,11 @@ class PoseTrajectory:
     def then_move_to(self, X_end: RigidTransform, duration: float) -> "PoseTrajectory":
         if not duration > 0.0:
             raise ValueError(f"segment duration must be > 0 s, got {duration}")
-        self._segments.append(Segment(self._end_time, duration, self._X_end, X_end))
+        rotation = rotation_error(X_end.rotation(), self._X_end.rotation())
+        angle = float(np.linalg.norm(rotation))
+        axis = rotation / angle if angle > 0.0 else np.array([0.0, 0.0, 1.0])
+        translation = X_end.translation() - self._X_end.translation()
+        self._segments.append(Segment(self._end_time, duration, self._X_end, translation, angle, axis))
         self._X_end = X_end
         self._end_time += duration
         return self
@@ -62,9 +71,19 @@ class PoseTrajectory:
     def pose(self, t: float) -> RigidTransform:
         for seg in self._segments:
             if t < seg.start_time + seg.duration:
-                s = minimum_jerk((t - seg.start_time) / seg.duration)
-                return interpolate(seg.X_start, seg.X_end, s)
+                return seg.pose(seg.progress(t))
         return self._X_end
+
+    def displacement(self, t0: float, t1: float) -> tuple[np.ndarray, np.ndarray]:
+        """(rotation vector in W, translation in W) the reference moves from t0 to t1."""
+        dp, dw = np.zeros(3), np.zeros(3)
+        for seg in self._segments:
+            if seg.start_time + seg.duration <= t0 or seg.start_time >= t1:
+                continue
+            ds = seg.progress(t1) - seg.progress(t0)
+            dp += ds * seg.translation
+            dw += (ds * seg.angle) * seg.axis_W
+        return dw, dp
 
 
 def rotation_error(R_desired: RotationMatrix, R: RotationMatrix) -> np.ndarray:

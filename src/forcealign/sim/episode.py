@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 import time
+from contextlib import contextmanager
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
@@ -67,6 +68,11 @@ class ProbeResult:
         return asdict(self)
 
 
+def describe_failure(exc: BaseException) -> str:
+    """The first line of a simulation failure, short enough for a record."""
+    return f"{type(exc).__name__}: {exc}".splitlines()[0][:500]
+
+
 def tip_pose_over(pose: PlanarPose, z: float) -> RigidTransform:
     """Socket tip at height z over a planar pose, bit pointing down, flats at pose.theta."""
     R = RotationMatrix.MakeZRotation(pose.theta).multiply(RotationMatrix.MakeXRotation(math.pi))
@@ -92,21 +98,37 @@ class ProbeSimulator:
         probe = self.scenario.probe
         return probe.descent_duration + probe.settle_duration
 
+    @property
+    def contact_duration(self) -> float:
+        probe = self.scenario.probe
+        return probe.descent_duration * (1.0 - probe.approach_fraction)
+
+    def contact_phase(self, estimate: PlanarPose) -> tuple[RigidTransform, RigidTransform]:
+        """Start (at rest at the standoff) and end (overtravel below seated) of the
+        slow descent over ``estimate``, which lasts :attr:`contact_duration`."""
+        probe = self.scenario.probe
+        return (
+            tip_pose_over(estimate, self.head_top + probe.standoff),
+            tip_pose_over(estimate, self.seated_tip_z - probe.overtravel),
+        )
+
     def plan(self, estimate: PlanarPose) -> PoseTrajectory:
         """Fast to a standoff over the head, then slowly through the contact.
 
         The impact impulse of a stiff contact scales with the approach speed
         (about m_eff v / time_step), so the slow phase is what keeps the peak
-        force under the paper's 40 N.
+        force under the paper's 40 N. With approach_fraction 0 the bit starts at
+        the standoff: the contact phase, which alone shapes the settled wrench, is
+        unchanged and the free-space approach costs nothing.
         """
         probe = self.scenario.probe
-        approach_time = probe.approach_fraction * probe.descent_duration
+        X_standoff, X_end = self.contact_phase(estimate)
+        approach_time = probe.descent_duration - self.contact_duration
+        if approach_time == 0.0:
+            return PoseTrajectory(X_standoff).then_move_to(X_end, self.contact_duration)
+        X_start = tip_pose_over(estimate, self.head_top + probe.approach_height)
         return (
-            PoseTrajectory(tip_pose_over(estimate, self.head_top + probe.approach_height))
-            .then_move_to(tip_pose_over(estimate, self.head_top + probe.standoff), approach_time)
-            .then_move_to(
-                tip_pose_over(estimate, self.seated_tip_z - probe.overtravel), probe.descent_duration - approach_time
-            )
+            PoseTrajectory(X_start).then_move_to(X_standoff, approach_time).then_move_to(X_end, self.contact_duration)
         )
 
     def run(self, request: ProbeRequest) -> ProbeResult:
@@ -121,22 +143,73 @@ class ProbeSimulator:
             misalignment=request.misalignment.as_tuple(),
         )
         try:
-            self._reset(true_pose, self.plan(estimate))
-            visualizer = self.scene.meshcat_visualizer
-            if visualizer is not None:
-                visualizer.StartRecording(set_transforms_while_recording=False)
-            self._simulator.AdvanceTo(self.duration)
-            if visualizer is not None:
-                visualizer.StopRecording()
-                visualizer.PublishRecording()
-            self._measure(result)
+            self.reset(true_pose, self.plan(estimate))
+            with self.recording():
+                self.advance_to(self.scenario.probe.descent_duration)
+                self.settle(self.duration)
+            self.measure(result)
         except (RuntimeError, IkFailure) as exc:
-            result.status, result.error = "failed", f"{type(exc).__name__}: {exc}".splitlines()[0][:500]
-        result.sim_time = self._simulator.get_context().get_time()
+            result.status, result.error = "failed", describe_failure(exc)
+        result.sim_time = self.time
         result.compute_time = time.perf_counter() - start
         return result
 
-    def _reset(self, true_pose: PlanarPose, trajectory: PoseTrajectory) -> None:
+    # The pieces below are the episode's building blocks, shared with the fastening loop.
+
+    @property
+    def time(self) -> float:
+        return self._simulator.get_context().get_time()
+
+    @property
+    def accommodation_context(self):
+        return self.scene.accommodation.GetMyMutableContextFromRoot(self._simulator.get_mutable_context())
+
+    @contextmanager
+    def recording(self):
+        """Record what runs inside into the Meshcat animation, if there is a Meshcat."""
+        visualizer = self.scene.meshcat_visualizer
+        if visualizer is None:
+            yield
+            return
+        visualizer.StartRecording(set_transforms_while_recording=False)
+        try:
+            yield
+        finally:
+            visualizer.StopRecording()
+            visualizer.PublishRecording()
+
+    def advance_to(self, t: float, poll_period: float | None = None) -> bool:
+        """Simulate to ``t``; with ``poll_period``, stop early (returning False) once the
+        accommodation controller's force limit has latched an abort."""
+        if poll_period is None:
+            self._simulator.AdvanceTo(t)
+            return True
+        accommodation, context = self.scene.accommodation, self.accommodation_context
+        while self.time < t - 1e-9:
+            self._simulator.AdvanceTo(min(self.time + poll_period, t))
+            if accommodation.aborted(context):
+                return False
+        return True
+
+    def settle(self, deadline: float) -> None:
+        """Hold until ``deadline``, or only until the wrench has converged if the
+        protocol says so (every force component within settled_band over settled_window)."""
+        probe = self.scenario.probe
+        if not probe.stop_when_settled:
+            self._simulator.AdvanceTo(deadline)
+            return
+        step = self.scenario.simulation.time_step
+        check_every = max(probe.settled_window / 4.0, step)
+        window_samples = int(round(probe.settled_window / step)) + 1
+        log = self.scene.wrench_log.FindLog(self._simulator.get_context())
+        while self.time < deadline - 1e-9:
+            self._simulator.AdvanceTo(min(self.time + check_every, deadline))
+            recent = log.data()[:3, -window_samples:]
+            if recent.shape[1] == window_samples and np.all(np.ptp(recent, axis=1) < probe.settled_band):
+                return
+
+    def reset(self, true_pose: PlanarPose, trajectory: PoseTrajectory, force_limit: float = math.inf) -> None:
+        """Time 0, screw at ``true_pose``, arm at rest at the trajectory's first pose."""
         scene = self.scene
         q0 = solve_tip_pose(
             scene.control_plant,
@@ -151,16 +224,18 @@ class ProbeSimulator:
         scene.plant.SetPositions(plant_context, scene.arm.arm, q0)
         scene.plant.SetPositions(plant_context, scene.screw, np.array(true_pose.as_tuple()))
         scene.screw_joint.Lock(plant_context)
-        scene.accommodation.reset(scene.accommodation.GetMyMutableContextFromRoot(context), trajectory)
+        scene.accommodation.reset(self.accommodation_context, trajectory, force_limit)
         scene.wrench_log.FindMutableLog(context).Clear()
         self._simulator.Initialize()
 
-    def _measure(self, result: ProbeResult) -> None:
+    def measure(self, result: ProbeResult, since: float = 0.0) -> None:
+        """Fill ``result`` from the current state and the wrench logged from ``since`` on."""
         scene, probe = self.scene, self.scenario.probe
         context = self._simulator.get_context()
         plant_context = scene.plant.GetMyContextFromRoot(context)
         log = scene.wrench_log.FindLog(context)
-        times, wrenches = log.sample_times(), log.data().T
+        keep = log.sample_times() >= since - 1e-9
+        times, wrenches = log.sample_times()[keep], log.data().T[keep]
         final = scene.sensor.get_output_port().Eval(scene.sensor.GetMyContextFromRoot(context))
         force = np.linalg.norm(wrenches[:, :3], axis=1)
 

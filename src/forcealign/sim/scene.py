@@ -46,9 +46,7 @@ def plant_config(scenario: ScenarioConfig) -> MultibodyPlantConfig:
     return MultibodyPlantConfig(
         time_step=sim.time_step,
         discrete_contact_approximation=sim.solver,
-        # Strict: every pair has a compliant side, and a silent fallback to point
-        # contact would change the physics without telling anyone.
-        contact_model="hydroelastic",
+        contact_model=sim.contact_model,
         penetration_allowance=contact.penetration_allowance,
         stiction_tolerance=contact.stiction_tolerance,
         # Sampled ports keep the previous episode's last reaction force in the

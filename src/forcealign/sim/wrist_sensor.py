@@ -57,5 +57,10 @@ class WristForceTorqueSensor(LeafSystem):
         R_WS = self._poses.Eval(context)[self._body_index].rotation()
         force_W = -(R_WS @ F_S_S.translational()) - self._weight_W
         p_SoScm_W = R_WS @ self._p_SoScm_S
-        torque_W = -(R_WS @ F_S_S.rotational()) - np.cross(p_SoScm_W, self._weight_W)
+        torque_W = -(R_WS @ F_S_S.rotational()) - _cross(p_SoScm_W, self._weight_W)
         output.SetFromVector(np.concatenate([force_W, torque_W]))
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a x b for 3-vectors; np.cross costs ~20x more per call, and this runs every step."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])

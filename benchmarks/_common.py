@@ -1,0 +1,31 @@
+"""Shared helpers for the benchmark scripts (not a test: prints figures, never fails on speed)."""
+
+from __future__ import annotations
+
+import platform
+import time
+
+import numpy as np
+
+from forcealign.scenario import PlanarPose, ScenarioConfig
+from forcealign.sim.episode import ProbeRequest, ProbeResult, ProbeSimulator
+
+# The paper: 41^3 = 68,921 samples in 8.5 h on 32 parallel simulations.
+PAPER_CORE_SECONDS_PER_SAMPLE = 8.5 * 3600.0 * 32 / 41**3
+
+
+def machine() -> str:
+    import os
+
+    return f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}"
+
+
+def core_seconds(scenario: ScenarioConfig, misalignments: list[PlanarPose]) -> tuple[float, list[ProbeResult]]:
+    """Mean single-core CPU seconds per probe (process time, so other load does not count)."""
+    simulator = ProbeSimulator(scenario)
+    results, costs = [], []
+    for misalignment in misalignments:
+        start = time.process_time()
+        results.append(simulator.run(ProbeRequest(misalignment)))
+        costs.append(time.process_time() - start)
+    return float(np.mean(costs)), results

@@ -1,0 +1,61 @@
+"""Dotted ``section.field=value`` overrides and YAML mappings, shared by every typed config.
+
+Values are parsed as YAML, so ``--set probe.stop_when_settled=false`` gives a bool
+and ``--set controller.translational_stiffness=[400,400,900]`` a list.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+
+def read_mapping(path: str | Path, what: str) -> dict[str, Any]:
+    loaded = yaml.safe_load(Path(path).read_text())
+    if loaded is None:
+        return {}
+    if not isinstance(loaded, dict):
+        raise ValueError(f"{path}: a {what} file must be a YAML mapping, got {type(loaded).__name__}")
+    return loaded
+
+
+def merge(base: dict[str, Any], patch: dict[str, Any]) -> dict[str, Any]:
+    """A new mapping: ``patch`` laid over ``base``, section by section; neither is changed."""
+    merged = dict(base)
+    for key, value in patch.items():
+        if isinstance(value, dict) and isinstance(merged.get(key), dict):
+            merged[key] = merge(merged[key], value)
+        else:
+            merged[key] = value
+    return merged
+
+
+def apply_dotted(data: dict[str, Any], overrides: list[str], example: str) -> dict[str, Any]:
+    """``data`` with each ``a.b.c=value`` applied; ``example`` shows the form in the error."""
+    for item in overrides:
+        key, sep, raw = item.partition("=")
+        parts = key.strip().split(".")
+        if not sep or not all(parts):
+            raise ValueError(f"override {item!r} must look like section.field=value, e.g. {example}")
+        patch: dict[str, Any] = {}
+        node = patch
+        for part in parts[:-1]:
+            node = node.setdefault(part, {})
+        node[parts[-1]] = yaml.safe_load(raw)
+        for depth in range(1, len(parts)):
+            value = _lookup(data, parts[:depth])
+            if value is not None and not isinstance(value, dict):
+                raise ValueError(f"override {item!r}: {'.'.join(parts[:depth])} is a value, not a section")
+        data = merge(data, patch)
+    return data
+
+
+def _lookup(data: dict[str, Any], parts: list[str]) -> Any:
+    node: Any = data
+    for part in parts:
+        if not isinstance(node, dict) or part not in node:
+            return None
+        node = node[part]
+    return node

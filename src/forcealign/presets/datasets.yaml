@@ -1,0 +1,96 @@
+# Dataset presets: the six datasets of the paper's Table I, plus a tiny smoke preset.
+#
+# Every field not given takes the DatasetSpec default (forcealign/data/spec.py), which
+# is the paper's section III-A: screw poses in a 10 cm x 10 cm envelope around the
+# scene's nominal pose (x, y offsets in [-0.05, 0.05] m), screw angles in [-30, 30] deg
+# (0.5236 rad), misalignments dx, dy in [-15, 15] mm and dtheta in [-30, 30] deg.
+# counts are (x, y, theta) for screw_poses and (dx, dy, dtheta) for misalignments.
+# "Large sets: linear interpolation between the bounds" -> sampling: grid.
+# "Small sets: randomly sampled from the ranges" -> sampling: random, with the product
+# of the counts drawn uniformly (every screw pose gets its own misalignments).
+#
+# How Table I's garbled text was read (columns: screw X, Y, angular positions;
+# X, Y, angular misalignments; hours). The hours imply core-seconds per sample at the
+# paper's 32 parallel simulations: hours * 3600 * 32 / samples.
+#
+#   fixed-xyt-l        "1 1 1 41 41 41 8.5"   -> 1 pose x 41^3 = 68,921; 14.2 core-s/sample
+#   fixed-xyt-s        "1 1 1 11 11 11 0.1"   -> 1 pose x 11^3 = 1,331;  8.7 core-s/sample
+#   unfixed-xy-xyt-l   "1 9 9 21 21 21 11"    -> read as 9 x 9 x 1 poses (the name says the angle
+#                      is fixed, so the leading 1 is the angular column shifted to the front)
+#                      x 21^3 = 750,141 samples. The 11 h do NOT fit this count (1.7 core-s
+#                      per sample, against ~14 for the other large sets); 9 poses in all
+#                      (83,349 samples, 15.2 core-s) would fit the time. We keep the count
+#                      columns, the table's subject, literal; `--scale` makes it tractable.
+#   unfixed-xy-xyt-s   "1 4 4 5 5 5 0.5"      -> same shift: 4 x 4 x 1 = 16 poses x 5^3 = 2,000
+#                      samples; 28.8 core-s/sample (small runs carry start-up overhead).
+#   unfixed-xyt-xyt-l  "unfixed-xyt-xyt- | 1 5 | 4 | 4 | 15 | 15 | 15 | 27.0": the "1" is the
+#                      name's final "l" (the caption itself prints Large as "(1)"), so the
+#                      counts are 5 x 4 x 4 = 80 poses x 15^3 = 270,000; 11.5 core-s/sample.
+#   unfixed-xyt-xyt-s  "unfixed-xyt-xyt- | s 3 | 3 | 3 | 3 | 3 | 3 | 0.1": "s" is the name's
+#                      suffix; 3 x 3 x 3 = 27 poses x 3^3 = 729 samples; 15.8 core-s/sample.
+#
+# paper_hours is Table I's collection time, kept for comparison in `forcealign datasets`.
+
+presets:
+  fixed-xyt-l:
+    paper_hours: 8.5
+    spec:
+      description: Fixed screw pose, 41^3 grid of misalignments (training set).
+      sampling: grid
+      screw_poses: {kind: fixed, counts: [1, 1, 1]}
+      misalignments: {counts: [41, 41, 41]}
+
+  fixed-xyt-s:
+    paper_hours: 0.1
+    spec:
+      description: Fixed screw pose, 1,331 random misalignments (test set).
+      sampling: random
+      seed: 1
+      screw_poses: {kind: fixed, counts: [1, 1, 1]}
+      misalignments: {counts: [11, 11, 11]}
+
+  unfixed-xy-xyt-l:
+    paper_hours: 11.0
+    spec:
+      description: 9 x 9 grid of screw x-y positions, 21^3 grid of misalignments each (training set).
+      sampling: grid
+      screw_poses: {kind: xy, counts: [9, 9, 1]}
+      misalignments: {counts: [21, 21, 21]}
+
+  unfixed-xy-xyt-s:
+    paper_hours: 0.5
+    spec:
+      description: 16 random screw x-y positions, 125 random misalignments each (test set).
+      sampling: random
+      seed: 2
+      screw_poses: {kind: xy, counts: [4, 4, 1]}
+      misalignments: {counts: [5, 5, 5]}
+
+  unfixed-xyt-xyt-l:
+    paper_hours: 27.0
+    spec:
+      description: 5 x 4 x 4 grid of screw x-y-theta poses, 15^3 grid of misalignments each (training set).
+      sampling: grid
+      screw_poses: {kind: xyt, counts: [5, 4, 4]}
+      misalignments: {counts: [15, 15, 15]}
+
+  unfixed-xyt-xyt-s:
+    paper_hours: 0.1
+    spec:
+      description: 27 random screw x-y-theta poses, 27 random misalignments each (test set).
+      sampling: random
+      seed: 3
+      screw_poses: {kind: xyt, counts: [3, 3, 3]}
+      misalignments: {counts: [3, 3, 3]}
+
+  # Not in the paper: 8 short, coarse-step episodes (~0.3 s each) to try the pipeline.
+  smoke:
+    spec:
+      description: "Pipeline check, not for learning: 2^3 misalignment grid, 5 ms step, 1 s descent, 0.5 s settle."
+      sampling: grid
+      screw_poses: {kind: fixed, counts: [1, 1, 1]}
+      misalignments: {counts: [2, 2, 2]}
+      overrides:
+        - simulation.time_step=0.005
+        - probe.descent_duration=1.0
+        - probe.settle_duration=0.5
