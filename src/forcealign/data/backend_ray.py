@@ -1,0 +1,72 @@
+"""Ray backend: the same work on a Ray cluster, one actor (one simulator) per worker.
+
+Ray is optional and imported only here. ``address=None`` starts a private local Ray
+with ``workers`` CPUs; ``"auto"`` or ``"ray://host:10001"`` joins a running cluster,
+whose nodes need forcealign installed in the same version (info.json records it).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Iterator
+
+from forcealign.data.errors import CollectionError
+from forcealign.data.plan import SampleRequest
+from forcealign.data.runner import RunnerFactory, run_sample
+from forcealign.scenario import ScenarioConfig
+
+QUEUE_PER_ACTOR = 2
+
+
+class _SimulatorActor:
+    def __init__(self, scenario_json: str, factory: RunnerFactory):
+        self._runner = factory(ScenarioConfig.model_validate_json(scenario_json))
+
+    def run(self, request: SampleRequest) -> dict:
+        return run_sample(self._runner, request)
+
+
+def run_ray(
+    scenario: ScenarioConfig,
+    requests: Iterable[SampleRequest],
+    workers: int,
+    factory: RunnerFactory,
+    address: str | None = None,
+) -> Iterator[dict]:
+    """Yield one row per request, in completion order."""
+    try:
+        import ray
+    except ImportError as exc:
+        raise CollectionError("backend 'ray' needs Ray: pip install 'ray==2.60.0'") from exc
+
+    started_here = not ray.is_initialized()
+    if started_here:
+        if address is None:
+            ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False, logging_level="warning")
+        else:
+            ray.init(address=address, log_to_driver=False, logging_level="warning")
+    try:
+        actor_class = ray.remote(num_cpus=1)(_SimulatorActor)
+        actors = [actor_class.remote(scenario.model_dump_json(), factory) for _ in range(workers)]
+        pending = iter(requests)
+        in_flight: dict = {}  # object ref -> index of the actor running it
+        load = [0] * workers
+        while True:
+            for index, actor in enumerate(actors):
+                while load[index] < QUEUE_PER_ACTOR and (request := next(pending, None)) is not None:
+                    in_flight[actor.run.remote(request)] = index
+                    load[index] += 1
+            if not in_flight:
+                return
+            done, _ = ray.wait(list(in_flight), num_returns=1)
+            for ref in done:
+                load[in_flight.pop(ref)] -= 1
+                try:
+                    yield ray.get(ref)
+                except ray.exceptions.RayActorError as exc:
+                    raise CollectionError(
+                        "a Ray actor died (a crash inside the simulator, or a lost node); the finished samples "
+                        "are saved: rerun the same command to resume"
+                    ) from exc
+    finally:
+        if started_here:
+            ray.shutdown()

@@ -1,0 +1,163 @@
+"""``info.json``: what a dataset folder holds and what made it, checked on every load."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import platform
+import subprocess
+from dataclasses import asdict
+from importlib import metadata
+from pathlib import Path
+from typing import Any
+
+from pydantic import Field, ValidationError
+
+import forcealign
+from forcealign.data.errors import DatasetFormatError
+from forcealign.data.schema import FEATURES
+from forcealign.data.spec import DatasetSpec, StrictModel
+from forcealign.scenario import ScenarioConfig
+
+FORMAT = "forcealign-dataset"
+# Bump when a reader of the old layout would misread the new one (columns, files, meaning).
+FORMAT_VERSION = 1
+INFO_FILE = "info.json"
+
+
+class FeatureInfo(StrictModel):
+    dtype: str
+    shape: tuple[int, ...]
+    unit: str
+    frame: str
+    description: str
+
+
+class Versions(StrictModel):
+    forcealign: str
+    drake: str
+    python: str
+    numpy: str
+    pyarrow: str
+    simulation_code: str = Field(description="sha256 of the source that decides a sample's numbers")
+
+
+class Counts(StrictModel):
+    planned: int = Field(ge=0)
+    written: int = Field(0, ge=0, description="rows in shards")
+    ok: int = Field(0, ge=0)
+    failed: int = Field(0, ge=0)
+
+
+class DatasetInfo(StrictModel):
+    format: str
+    format_version: int
+    spec: DatasetSpec
+    seed: int
+    # A plain mapping, not a ScenarioConfig: a dataset must stay readable after the
+    # scenario model gains or renames a field. Resuming compares it with the current one.
+    scenario: dict[str, Any] = Field(description="the resolved scenario every sample ran in")
+    features: dict[str, FeatureInfo]
+    versions: Versions
+    git_commit: str | None
+    counts: Counts
+
+
+def current_versions() -> Versions:
+    def version(package: str) -> str:
+        try:
+            return metadata.version(package)
+        except metadata.PackageNotFoundError:
+            return "unknown"
+
+    return Versions(
+        forcealign=forcealign.__version__,
+        drake=version("drake"),
+        python=platform.python_version(),
+        numpy=version("numpy"),
+        pyarrow=version("pyarrow"),
+        simulation_code=simulation_code_hash(),
+    )
+
+
+# What a sample's numbers depend on. The package version alone misses edits between
+# releases, and a resumed dataset must not mix rows from two simulators.
+_SIMULATION_SOURCES = ("sim", "control", "geometry", "models", "scenario.py", "data/runner.py", "data/plan.py")
+
+
+def simulation_code_hash() -> str:
+    root = Path(forcealign.__file__).parent
+    digest = hashlib.sha256()
+    for name in _SIMULATION_SOURCES:
+        target = root / name
+        files = sorted(target.rglob("*")) if target.is_dir() else [target]
+        for path in files:
+            if path.is_file() and "__pycache__" not in path.parts:
+                digest.update(path.relative_to(root).as_posix().encode() + b"\0" + path.read_bytes())
+    return digest.hexdigest()
+
+
+def git_commit() -> str | None:
+    """The source checkout's commit, or None outside a git checkout (e.g. an installed wheel)."""
+    try:
+        out = subprocess.run(
+            ["git", "rev-parse", "HEAD"],
+            cwd=Path(forcealign.__file__).parent,
+            capture_output=True,
+            text=True,
+            timeout=5,
+        )
+    except (OSError, subprocess.TimeoutExpired):
+        return None
+    return out.stdout.strip() if out.returncode == 0 else None
+
+
+def new_info(spec: DatasetSpec, scenario: ScenarioConfig) -> DatasetInfo:
+    return DatasetInfo(
+        format=FORMAT,
+        format_version=FORMAT_VERSION,
+        spec=spec,
+        seed=spec.seed,
+        scenario=scenario.model_dump(mode="json"),
+        features={name: FeatureInfo(**asdict(f)) for name, f in FEATURES.items()},
+        versions=current_versions(),
+        git_commit=git_commit(),
+        counts=Counts(planned=spec.sample_count),
+    )
+
+
+def read_info(folder: Path) -> DatasetInfo:
+    path = folder / INFO_FILE
+    if not path.is_file():
+        raise DatasetFormatError(f"{path}: missing; {folder} is not a forcealign dataset folder")
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise DatasetFormatError(f"{path}: corrupted, not valid JSON ({exc})") from exc
+    if not isinstance(data, dict) or data.get("format") != FORMAT:
+        found = data.get("format") if isinstance(data, dict) else type(data).__name__
+        raise DatasetFormatError(f"{path}: not a forcealign dataset (expected \"format\": \"{FORMAT}\", found {found!r})")
+    version = data.get("format_version")
+    if version != FORMAT_VERSION:
+        raise DatasetFormatError(
+            f"{path}: dataset format version {version!r}, but forcealign {forcealign.__version__} reads "
+            f"version {FORMAT_VERSION} only; use the forcealign version that wrote it "
+            f"({data.get('versions', {}).get('forcealign', 'unknown')}) or collect it again"
+        )
+    try:
+        info = DatasetInfo.model_validate(data)
+    except ValidationError as exc:
+        problems = "; ".join(f"{'.'.join(map(str, e['loc']))}: {e['msg']}" for e in exc.errors()[:5])
+        writer = data.get("versions", {}).get("forcealign", "unknown") if isinstance(data.get("versions"), dict) else "?"
+        raise DatasetFormatError(
+            f"{path}: corrupted, edited, or written by an incompatible forcealign (it names {writer}, "
+            f"git {data.get('git_commit')}; this is {forcealign.__version__}): {problems}"
+        ) from exc
+    expected = {name: FeatureInfo(**asdict(f)) for name, f in FEATURES.items()}
+    if info.features != expected:
+        raise DatasetFormatError(f"{path}: its feature list differs from format version {FORMAT_VERSION}'s")
+    return info
+
+
+def info_json(info: DatasetInfo) -> str:
+    return info.model_dump_json(indent=2) + "\n"

@@ -1,0 +1,210 @@
+"""Opening a dataset folder for collection: create it or resume it, then add rows."""
+
+from __future__ import annotations
+
+import fcntl
+import time
+from pathlib import Path
+from typing import IO
+
+import numpy as np
+import pyarrow as pa
+
+from forcealign.data.errors import DatasetFormatError, DatasetWriteError, ResumeMismatchError
+from forcealign.data.info import INFO_FILE, DatasetInfo, info_json, new_info, read_info
+from forcealign.data.plan import SamplePlan
+from forcealign.data.schema import rows_to_table
+from forcealign.data.spec import DatasetSpec
+from forcealign.data.storage import (
+    JOURNAL_FILE,
+    SHARD_DIR,
+    Journal,
+    read_journal,
+    read_shards,
+    remove_temp_files,
+    shard_path,
+    shard_paths,
+    write_shard,
+    write_text_atomic,
+)
+from forcealign.scenario import ScenarioConfig
+
+LOCK_FILE = ".lock"
+
+
+def _differences(old: object, new: object, prefix: str = "") -> list[str]:
+    if isinstance(old, dict) and isinstance(new, dict):
+        found = []
+        for key in sorted(set(old) | set(new), key=str):
+            found += _differences(old.get(key), new.get(key), f"{prefix}.{key}" if prefix else str(key))
+        return found
+    return [] if old == new else [f"{prefix}: {old!r} in the folder, {new!r} now"]
+
+
+class DatasetWriter:
+    """Owns a dataset folder during a collection run (an exclusive lock keeps out a second run)."""
+
+    def __init__(
+        self, folder: Path, lock: IO, info: DatasetInfo, existing: pa.Table, shard_size: int, flush_interval_s: float
+    ):
+        self.folder = folder
+        self._lock = lock
+        self.info = info
+        self.done_ids: set[int] = set(existing.column("sample_id").to_pylist())
+        statuses = existing.column("status").to_pylist()
+        # ok and failed count every finished row; info.json's counts only those in shards.
+        self.ok = statuses.count("ok")
+        self.failed = len(statuses) - self.ok
+        self._shard_counts = info.counts.model_copy(
+            update={"written": len(statuses), "ok": self.ok, "failed": self.failed}
+        )
+        self._shard_size = shard_size
+        self._flush_interval_s = flush_interval_s
+        self._buffer: list[dict] = []
+        self._last_flush = time.monotonic()
+        indices = [int(p.stem.split("-")[1]) for p in shard_paths(folder)]
+        self._next_shard = max(indices, default=-1) + 1
+        self._journal = Journal(folder / JOURNAL_FILE)
+
+    @classmethod
+    def open(
+        cls,
+        folder: Path,
+        spec: DatasetSpec,
+        scenario: ScenarioConfig,
+        plan: SamplePlan,
+        shard_size: int = 256,
+        flush_interval_s: float = 60.0,
+    ) -> "DatasetWriter":
+        try:
+            (folder / SHARD_DIR).mkdir(parents=True, exist_ok=True)
+            lock = open(folder / LOCK_FILE, "a")
+        except OSError as exc:
+            raise DatasetWriteError(f"{folder}: cannot create the dataset folder ({exc.strerror or exc})") from exc
+        try:
+            fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            lock.close()
+            raise DatasetWriteError(f"{folder}: another collect run is writing to this folder") from None
+        try:
+            info = cls._open_info(folder, spec, scenario)
+            remove_temp_files(folder)
+            existing = read_shards(folder, len(plan))
+            _check_against_plan(folder, existing, plan)
+            writer = cls(folder, lock, info, existing, shard_size, flush_interval_s)
+            writer._recover_journal(len(plan))
+        except BaseException:
+            lock.close()
+            raise
+        return writer
+
+    @staticmethod
+    def _open_info(folder: Path, spec: DatasetSpec, scenario: ScenarioConfig) -> DatasetInfo:
+        fresh = new_info(spec, scenario)
+        if not (folder / INFO_FILE).exists():
+            if shard_paths(folder) or any(p.name not in (SHARD_DIR, LOCK_FILE) for p in folder.iterdir()):
+                raise DatasetFormatError(f"{folder}: not empty and has no {INFO_FILE}; refusing to collect into it")
+            write_text_atomic(folder / INFO_FILE, info_json(fresh))
+            return fresh
+        stored = read_info(folder)
+        diffs = _differences(stored.spec.model_dump(mode="json"), spec.model_dump(mode="json"))
+        diffs = [f"spec.{d}" for d in diffs if not d.startswith("description")]
+        diffs += [f"scenario.{d}" for d in _differences(stored.scenario, fresh.scenario)]
+        for key in ("drake", "simulation_code"):
+            old, new = getattr(stored.versions, key), getattr(fresh.versions, key)
+            if old != new:
+                diffs.append(f"versions.{key}: {old} in the folder, {new} now")
+        if diffs:
+            raise ResumeMismatchError(
+                f"{folder / INFO_FILE}: this folder holds a different dataset, so it cannot be resumed:\n  "
+                + "\n  ".join(diffs[:10])
+                + "\nuse another --out folder, or the spec that made this one"
+            )
+        return stored
+
+    def _recover_journal(self, planned: int) -> None:
+        rows = [r for r in read_journal(self._journal.path) if r["sample_id"] not in self.done_ids]
+        if any(not 0 <= r["sample_id"] < planned for r in rows):
+            raise DatasetFormatError(f"{self._journal.path}: sample ids outside the plan's [0, {planned})")
+        unique = {r["sample_id"]: r for r in rows}  # a row journalled twice is the same sample
+        for row in unique.values():
+            self._count(row)
+        self._buffer = list(unique.values())
+        self.done_ids |= set(unique)
+        self.flush()
+
+    def add(self, row: dict) -> None:
+        """Journal a finished row; write a shard when the buffer is full or old enough."""
+        self._journal.append(row)
+        self._count(row)
+        self._buffer.append(row)
+        self.done_ids.add(row["sample_id"])
+        if len(self._buffer) >= self._shard_size or time.monotonic() - self._last_flush >= self._flush_interval_s:
+            self.flush()
+
+    def flush(self) -> None:
+        self._last_flush = time.monotonic()
+        if not self._buffer:
+            return
+        path = shard_path(self.folder, self._next_shard)
+        try:
+            write_shard(path, rows_to_table(self._buffer))
+        except DatasetWriteError as exc:
+            raise DatasetWriteError(
+                f"{exc}; the {self._next_shard} shards before it in {self.folder / SHARD_DIR} are intact and "
+                f"readable, and its rows are kept in {JOURNAL_FILE}: free space or fix permissions, then rerun "
+                f"the same command to resume"
+            ) from exc
+        self._next_shard += 1
+        ok = sum(row["status"] == "ok" for row in self._buffer)
+        counts = self._shard_counts
+        self._shard_counts = counts.model_copy(update={
+            "written": counts.written + len(self._buffer),
+            "ok": counts.ok + ok,
+            "failed": counts.failed + len(self._buffer) - ok,
+        })
+        self._buffer = []
+        self._journal.clear()
+        self.info = self.info.model_copy(update={"counts": self._shard_counts})
+        write_text_atomic(self.folder / INFO_FILE, info_json(self.info))
+
+    def _count(self, row: dict) -> None:
+        if row["status"] == "ok":
+            self.ok += 1
+        else:
+            self.failed += 1
+
+    def close(self) -> None:
+        try:
+            self.flush()
+        finally:
+            self._release()
+
+    def abort(self) -> None:
+        """Close after an error: try to write a last shard, but let the first error be the one seen;
+        rows that do not make it into a shard stay in the journal for the next run."""
+        try:
+            self.flush()
+        except DatasetWriteError:
+            pass
+        finally:
+            self._release()
+
+    def _release(self) -> None:
+        self._journal.close()
+        self._lock.close()
+
+
+def _check_against_plan(folder: Path, existing: pa.Table, plan: SamplePlan) -> None:
+    """Stored rows must be the plan's requests: catches a plan that changed under the same spec
+    (e.g. a numpy whose random stream differs)."""
+    if not len(existing):
+        return
+    ids = existing.column("sample_id").to_numpy()
+    misalignment = np.array(existing.column("misalignment").to_pylist())
+    screw = np.array(existing.column("screw_pose").to_pylist())
+    if not (np.array_equal(misalignment, plan.misalignments[ids]) and np.array_equal(screw, plan.screw_poses[ids])):
+        raise ResumeMismatchError(
+            f"{folder}: stored samples do not match this spec's sample plan (same spec, different plan: "
+            f"was it made by another numpy version?); collect into a new folder"
+        )

@@ -1,0 +1,121 @@
+"""Collection with the real simulator (cheap episodes): worker-count independence,
+SIGKILL and resume, injected failures, and the Ray backend."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+from test_data_helpers import CRASHING_ID, FAILING_IDS, SMALL_SPEC, crashing_runner, deterministic, failing_runner
+
+from forcealign.data import CollectionError, collect, load_dataset, measure_sample_cost, preset
+from forcealign.data.storage import JOURNAL_FILE, shard_paths
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory):
+    """SMALL_SPEC collected by one worker: what every other run must reproduce."""
+    folder = tmp_path_factory.mktemp("reference") / "ds"
+    report = collect(SMALL_SPEC, folder, workers=1, progress=False)
+    assert report.complete and report.simulated == 27
+    return load_dataset(folder)
+
+
+def test_reference_rows_are_real_probes(reference):
+    assert len(reference) == 27 and reference.info.counts.failed == 0
+    arrays = reference.arrays(["wrench", "misalignment", "screw_pose", "estimated_pose"])
+    np.testing.assert_allclose(arrays["estimated_pose"], arrays["screw_pose"] + arrays["misalignment"])
+    assert np.all(np.isfinite(arrays["wrench"]))
+    assert np.median(arrays["wrench"][:, 2]) > 1.0  # the bit pushes down on the head: +z force on the bit
+    assert len(np.unique(arrays["screw_pose"], axis=0)) == 3
+
+
+def test_two_workers_give_identical_rows(reference, tmp_path):
+    report = collect(SMALL_SPEC, tmp_path / "ds", workers=2, progress=False, shard_size=5)
+    assert report.complete and report.simulated == 27
+    two = load_dataset(tmp_path / "ds")
+    assert len(shard_paths(tmp_path / "ds")) == 6
+    assert deterministic(two.table).equals(deterministic(reference.table))
+    again = collect(SMALL_SPEC, tmp_path / "ds", workers=2, progress=False)  # finished: nothing to do
+    assert again.skipped == 27 and again.simulated == 0
+
+
+def _rows_on_disk(folder: Path) -> int:
+    sharded = sum(pq.read_metadata(p).num_rows for p in shard_paths(folder))
+    journal = folder / JOURNAL_FILE
+    return sharded + (journal.read_text().count("\n") if journal.exists() else 0)
+
+
+def test_sigkill_then_resume_has_exactly_the_planned_samples(reference, tmp_path):
+    folder = tmp_path / "ds"
+    spec_file = tmp_path / "spec.json"
+    spec_file.write_text(SMALL_SPEC.model_dump_json())
+    script = (
+        "from forcealign.data import DatasetSpec, collect\n"
+        "if __name__ == '__main__':\n"
+        f"    spec = DatasetSpec.model_validate_json(open({str(spec_file)!r}).read())\n"
+        f"    collect(spec, {str(folder)!r}, workers=2, progress=False, shard_size=3)\n"
+    )
+    # A session of its own, so that killing its group takes the spawned workers too.
+    run = subprocess.Popen([sys.executable, "-c", script], start_new_session=True)
+    try:
+        deadline = time.monotonic() + 120
+        while not (folder.exists() and shard_paths(folder) and _rows_on_disk(folder) >= 4):
+            assert run.poll() is None, "the collection ended before it could be killed"
+            assert time.monotonic() < deadline, "no shard appeared in time"
+            time.sleep(0.02)
+    finally:
+        os.killpg(run.pid, signal.SIGKILL)
+        run.wait()
+    assert run.returncode == -signal.SIGKILL
+
+    before = load_dataset(folder)
+    assert 3 <= len(before) < 27 and len(set(before.sample_ids)) == len(before)
+    report = collect(SMALL_SPEC, folder, workers=2, progress=False, shard_size=3)
+    assert report.skipped >= 4 and report.skipped + report.simulated == 27 and report.complete
+
+    resumed = load_dataset(folder)
+    np.testing.assert_array_equal(resumed.sample_ids, np.arange(27))  # no gaps, no duplicates
+    assert deterministic(resumed.table).equals(deterministic(reference.table))
+    assert resumed.info.counts.written == 27 and not list(folder.rglob(".tmp-*"))
+
+
+def test_an_injected_simulation_failure_becomes_a_failed_row(reference, tmp_path):
+    report = collect(SMALL_SPEC, tmp_path / "ds", workers=2, progress=False, runner_factory=failing_runner)
+    assert report.complete and report.failed == len(FAILING_IDS) and report.ok == 27 - len(FAILING_IDS)
+    dataset = load_dataset(tmp_path / "ds")
+    failed = [row for row in dataset.rows() if row["status"] == "failed"]
+    assert {row["sample_id"] for row in failed} == FAILING_IDS
+    assert failed[0]["error"] == "RuntimeError: injected solver failure in sample 1"  # first line only
+    assert np.isnan(failed[0]["wrench"]).all()
+    assert failed[0]["misalignment"] == reference.table.column("misalignment")[1].as_py()
+    survivors = np.array([i not in FAILING_IDS for i in range(27)])
+    assert deterministic(dataset.table).filter(survivors).equals(deterministic(reference.table).filter(survivors))
+    assert dataset.info.counts.failed == len(FAILING_IDS)
+
+
+def test_ray_backend_gives_the_process_pool_rows(reference, tmp_path):
+    pytest.importorskip("ray")
+    report = collect(SMALL_SPEC, tmp_path / "ds", workers=2, backend="ray", progress=False)
+    assert report.complete
+    assert deterministic(load_dataset(tmp_path / "ds").table).equals(deterministic(reference.table))
+
+
+def test_a_dead_worker_stops_the_run_and_keeps_what_finished(tmp_path):
+    folder = tmp_path / "ds"
+    with pytest.raises(CollectionError, match="a worker process died .* rerun the same command to resume"):
+        collect(SMALL_SPEC, folder, workers=1, progress=False, runner_factory=crashing_runner)
+    kept = load_dataset(folder)
+    assert len(kept) < 27 and set(kept.sample_ids) <= set(range(CRASHING_ID))
+
+
+def test_measured_sample_cost_is_a_real_episode_time():
+    cost = measure_sample_cost(preset("smoke"), samples=1)
+    assert 0.01 < cost < 30.0

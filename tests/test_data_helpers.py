@@ -1,0 +1,100 @@
+"""Shared pieces of the data tests (no tests here). Runner factories live in a module,
+not in a test body, because spawned workers import them by name."""
+
+from __future__ import annotations
+
+import math
+
+import pyarrow as pa
+
+from forcealign.data import DETERMINISTIC_COLUMNS, DatasetSpec, MisalignmentSetSpec, PoseSetSpec, plan_samples
+from forcealign.data.runner import probe_runner, run_sample
+from forcealign.data.writer import DatasetWriter
+
+# ~0.3 s per episode instead of ~4 s: coarse step, short descent and settle.
+CHEAP = ("simulation.time_step=0.005", "probe.descent_duration=1.0", "probe.settle_duration=0.5")
+
+# Random sampling over screw x and misalignments: 3 poses x 9 misalignments = 27 samples.
+SMALL_SPEC = DatasetSpec(
+    name="test-small",
+    sampling="random",
+    seed=7,
+    screw_poses=PoseSetSpec(kind="xyt", counts=(3, 1, 1)),
+    misalignments=MisalignmentSetSpec(counts=(3, 3, 1)),
+    overrides=CHEAP,
+)
+
+FAILING_IDS = frozenset({1, 5})
+
+
+def fake_runner(scenario):
+    """A pure-Python stand-in for the simulator: rows that depend on the request only."""
+
+    def run(request):
+        dx, dy, dtheta = request.misalignment
+        failed = request.sample_id % 5 == 3
+        return {
+            "status": "failed" if failed else "ok",
+            "error": "RuntimeError: fake solver failure" if failed else "",
+            "screw_pose": request.screw_pose,
+            "estimated_pose": tuple(p + m for p, m in zip(request.screw_pose, request.misalignment)),
+            "misalignment": request.misalignment,
+            "wrench": (dx, dy, 10.0, dtheta, 0.0, float(request.sample_id)),
+            "q": tuple(float(request.sample_id + k) for k in range(7)),
+            "tip_position": (request.screw_pose[0] + dx, request.screw_pose[1] + dy, 0.002),
+            "tip_quaternion": (0.0, 1.0, 0.0, 0.0),
+            "engaged": abs(dx) < 0.001,
+            "peak_force": 12.0,
+            "first_contact_time": 0.5,
+            "settle_time": math.nan if failed else 0.25,
+            "sim_time": 1.5,
+            "compute_time": 0.01,
+            "series_time": [0.0, 0.01],
+            "series_wrench": [[0.0] * 6, [dx, dy, 10.0, 0.0, 0.0, 0.0]],
+        }
+
+    return run
+
+
+def failing_runner(scenario):
+    """The real simulator, except that the requests in FAILING_IDS raise as a solver crash would."""
+    simulate = probe_runner(scenario)
+
+    def run(request):
+        if request.sample_id in FAILING_IDS:
+            raise RuntimeError(f"injected solver failure in sample {request.sample_id}\nsecond line")
+        return simulate(request)
+
+    return run
+
+
+def write_fake_dataset(folder, spec: DatasetSpec, shard_size: int = 4, ids=None) -> None:
+    """Store fake rows in ``folder`` the way collect does, without worker processes."""
+    scenario = spec.scenario_config()
+    plan = plan_samples(spec, scenario)
+    runner = fake_runner(scenario)
+    writer = DatasetWriter.open(folder, spec, scenario, plan, shard_size=shard_size)
+    for sample_id in range(len(plan)) if ids is None else ids:
+        writer.add(run_sample(runner, plan.request(sample_id)))
+    writer.close()
+
+
+def deterministic(table: pa.Table) -> pa.Table:
+    return table.select(list(DETERMINISTIC_COLUMNS))
+
+
+CRASHING_ID = 6
+
+
+def crashing_runner(scenario):
+    """Fake rows, but the worker process dies outright on CRASHING_ID, as a segfault would."""
+    import os
+
+    fake = fake_runner(scenario)
+
+    def run(request):
+        if request.sample_id == CRASHING_ID:
+            os._exit(139)
+        return fake(request)
+
+    return run
