@@ -1,0 +1,31 @@
+"""Paper Eq. 3: L = MSE(x) + MSE(y) + r MSE(theta), in m and rad.
+
+The value is m^2 + r rad^2 (the paper's Table II labels it "m"); it is what
+Table II reports, without the L2 term (that one lives in the optimiser, see
+``fit.fit_network``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+
+def axis_weights(radius: float) -> np.ndarray:
+    return np.array([1.0, 1.0, radius])
+
+
+def misalignment_loss(prediction: torch.Tensor, target: torch.Tensor, weights: torch.Tensor) -> torch.Tensor:
+    """Eq. 3 on (N, 3) tensors of (dx, dy, dtheta)."""
+    return ((prediction - target).square().mean(dim=0) * weights).sum()
+
+
+def misalignment_loss_np(prediction: np.ndarray, target: np.ndarray, radius: float) -> float:
+    """Eq. 3 in float64, for reports."""
+    return float(((prediction - target) ** 2).mean(axis=0) @ axis_weights(radius))
+
+
+def baseline_loss(target: np.ndarray, radius: float) -> float:
+    """Eq. 3 of always predicting the mean of ``target``: the loss a model must beat."""
+    return float(target.var(axis=0) @ axis_weights(radius))
+
