@@ -1,0 +1,1 @@
+"""Closed-loop fastening: probe, predict, raise, re-align, retry (paper III-C)."""

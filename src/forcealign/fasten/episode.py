@@ -1,0 +1,184 @@
+"""The closed fastening loop in simulation: probe, predict, raise, re-align, retry.
+
+Each attempt starts at rest at the standoff over the current estimate and runs the
+probe's own contact phase and settle, so the model is asked about exactly the
+contact it was trained on. After a miss the bit rises straight up, moves and turns
+to the corrected estimate, and comes down to the standoff, all with minimum-jerk
+moves inside the configured speed and acceleration limits. A descent whose force
+passes the limit is aborted (the accommodation controller stops advancing) and
+counts as an attempt.
+
+The controller's knowledge: the estimate, the wrist wrench, joint angles and tip
+pose, and its own commands. The true pose only places the screw in the plant and,
+once a trial is over, names the cause of a failure (:func:`diagnose`).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+from pydrake.geometry import Meshcat
+from pydrake.math import RigidTransform
+
+from forcealign.control.ik import IkFailure
+from forcealign.control.trajectory import PoseTrajectory, rotation_error
+from forcealign.fasten.config import FasteningConfig, move_duration
+from forcealign.fasten.records import AttemptRecord, FasteningTrial, TrialResult
+from forcealign.geometry.hexagon import head_fits_socket
+from forcealign.scenario import FastenerConfig, PlanarPose, ScenarioConfig
+from forcealign.sim.episode import ProbeResult, ProbeSimulator, describe_failure, tip_pose_over
+
+
+class FasteningSimulator:
+    """Built once (diagram and predictor); :meth:`run` resets it per trial."""
+
+    def __init__(self, scenario: ScenarioConfig, config: FasteningConfig, predictor, meshcat: Meshcat | None = None):
+        self.scenario = scenario
+        self.config = config
+        self.predictor = predictor
+        self.probe = ProbeSimulator(scenario, meshcat=meshcat)
+
+    def run(self, trial: FasteningTrial) -> TrialResult:
+        start = time.perf_counter()
+        result = TrialResult(
+            trial_id=trial.trial_id,
+            status="ok",
+            error="",
+            success=False,
+            attempts=0,
+            peak_force=0.0,
+            failure_cause="",
+            ood_attempts=0,
+            true_pose=trial.true_pose.as_tuple(),
+            initial_estimate=trial.estimate.as_tuple(),
+            final_estimate=trial.estimate.as_tuple(),
+        )
+        try:
+            with self.probe.recording():
+                estimate = self._fasten(trial.true_pose, trial.estimate, result)
+            if not result.success:
+                aborted_only = all(a.aborted for a in result.attempt_log)
+                result.failure_cause = "force_limit" if aborted_only else diagnose(trial, estimate, self.scenario.fastener)
+        except (RuntimeError, IkFailure) as exc:
+            result.status, result.error, result.failure_cause = "failed", describe_failure(exc), "simulation_failure"
+        result.peak_force = max((a.peak_force for a in result.attempt_log if math.isfinite(a.peak_force)), default=0.0)
+        result.sim_time = self.probe.time
+        result.compute_time = time.perf_counter() - start
+        return result
+
+    def _fasten(self, true_pose: PlanarPose, estimate: PlanarPose, result: TrialResult) -> PlanarPose:
+        """Attempts until engaged or out of attempts; returns the last estimate."""
+        probe, config = self.probe, self.config
+        probe.reset(true_pose, probe.plan(estimate), config.force_limit)
+        descent = self.scenario.probe.descent_duration  # the first attempt is exactly a probe
+        for attempt in range(1, config.max_attempts + 1):
+            result.attempts = attempt
+            record, reading = self._attempt(estimate, descent)
+            result.attempt_log.append(record)
+            if record.engaged:
+                result.success = True
+                break
+            if not record.aborted:
+                estimate = self._correct(estimate, record, reading)
+                result.ood_attempts += int(record.ood)
+            result.final_estimate = estimate.as_tuple()
+            if attempt < config.max_attempts:
+                self._reposition(estimate)
+                descent = probe.contact_duration
+        return estimate
+
+    def _attempt(self, estimate: PlanarPose, descent: float) -> tuple[AttemptRecord, ProbeResult]:
+        """A descent already planned to last ``descent``, then the settle; measured like a probe."""
+        probe = self.probe
+        started = probe.time
+        completed = probe.advance_to(started + descent, poll_period=self.config.poll_period)
+        if completed:
+            probe.settle(probe.time + self.scenario.probe.settle_duration)
+        reading = ProbeResult(
+            status="ok", error="", screw_pose=(math.nan,) * 3, estimated_pose=estimate.as_tuple(), misalignment=(math.nan,) * 3
+        )
+        probe.measure(reading, since=started)
+        record = AttemptRecord(
+            estimate=estimate.as_tuple(),
+            wrench=reading.wrench,
+            engaged=completed and reading.engaged,
+            peak_force=reading.peak_force,
+            aborted=not completed,
+        )
+        return record, reading
+
+    def _correct(self, estimate: PlanarPose, record: AttemptRecord, reading: ProbeResult) -> PlanarPose:
+        """The model says the estimate is off by m, so the screw is at estimate - m."""
+        said = self.predictor.estimate(
+            {
+                "wrench": np.asarray(reading.wrench),
+                "q": np.asarray(reading.q),
+                "tip_position": np.asarray(reading.tip_position),
+                "tip_quaternion": np.asarray(reading.tip_quaternion),
+                "estimated_pose": np.asarray(estimate.as_tuple()),
+            }
+        )
+        mean = np.array(said.mean, dtype=float)
+        limit_xy, limit_theta = self.config.max_correction
+        lateral = float(np.hypot(mean[0], mean[1]))
+        if lateral > limit_xy:
+            mean[:2] *= limit_xy / lateral
+        mean[2] = float(np.clip(mean[2], -limit_theta, limit_theta))
+        record.correction = (float(mean[0]), float(mean[1]), float(mean[2]))
+        record.spread = float(said.spread)
+        record.ood = bool(said.ood)
+        return PlanarPose(x=estimate.x - mean[0], y=estimate.y - mean[1], theta=estimate.theta - mean[2])
+
+    def _reposition(self, estimate: PlanarPose) -> None:
+        """Up, across and down to the standoff over ``estimate``, then the contact phase
+        is queued. Planned in two parts: the command only follows the reference's
+        displacements, so the second part starts from wherever the rise really ended."""
+        probe, config = self.probe, self.config
+        accommodation, context = probe.scene.accommodation, probe.accommodation_context
+        X_now = accommodation.commanded_pose(context)
+        X_raised = RigidTransform(X_now.rotation(), [*X_now.translation()[:2], probe.head_top + config.raise_height])
+        rise = self._move_time(X_now, X_raised)
+        accommodation.set_trajectory(context, PoseTrajectory(X_now, start_time=probe.time).then_move_to(X_raised, rise))
+        probe.advance_to(probe.time + rise)
+
+        X_now = accommodation.commanded_pose(context)
+        X_standoff, X_end = probe.contact_phase(estimate)
+        X_over = RigidTransform(X_standoff.rotation(), [*X_standoff.translation()[:2], X_now.translation()[2]])
+        across, down = self._move_time(X_now, X_over), self._move_time(X_over, X_standoff)
+        trajectory = PoseTrajectory(X_now, start_time=probe.time)
+        for X_target, duration in ((X_over, across), (X_standoff, down)):
+            if duration > 0.0:
+                trajectory.then_move_to(X_target, duration)
+        if config.dwell > 0.0:
+            trajectory.then_hold(config.dwell)
+        trajectory.then_move_to(X_end, probe.contact_duration)
+        accommodation.set_trajectory(context, trajectory)
+        probe.advance_to(trajectory.end_time - probe.contact_duration)
+
+    def _move_time(self, X_from: RigidTransform, X_to: RigidTransform) -> float:
+        config = self.config
+        distance = float(np.linalg.norm(X_to.translation() - X_from.translation()))
+        angle = float(np.linalg.norm(rotation_error(X_to.rotation(), X_from.rotation())))
+        return max(
+            move_duration(distance, config.max_speed, config.max_acceleration),
+            move_duration(angle, config.max_angular_speed, config.max_angular_acceleration),
+        )
+
+
+def diagnose(trial: FasteningTrial, final_estimate: PlanarPose, fastener: FastenerConfig) -> str:
+    """Why a trial that ran out of attempts failed, judged with the true pose (which
+    only the evaluation has): the model's last estimate would not fit the head
+    ('model_inaccuracy'), or it would and the bit still did not engage ('out_of_attempts')."""
+    true = trial.true_pose
+    c, s = math.cos(true.theta), math.sin(true.theta)
+    ex, ey = final_estimate.x - true.x, final_estimate.y - true.y
+    fits = head_fits_socket(
+        fastener.head_across_flats,
+        fastener.socket_across_flats,
+        c * ex + s * ey,
+        -s * ex + c * ey,
+        final_estimate.theta - true.theta,
+    )
+    return "out_of_attempts" if fits else "model_inaccuracy"

@@ -1,0 +1,58 @@
+"""What one fastening trial takes and gives back.
+
+The controller sees a trial's ``estimate`` only; ``true_pose`` places the screw in
+the simulation and is used afterwards, by the evaluation, to diagnose failures.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field
+
+from forcealign.scenario import PlanarPose
+
+NAN3 = (math.nan,) * 3
+
+FAILURE_CAUSES = ("model_inaccuracy", "force_limit", "simulation_failure", "out_of_attempts")
+
+
+@dataclass(frozen=True)
+class FasteningTrial:
+    trial_id: int
+    true_pose: PlanarPose
+    estimate: PlanarPose  # the noisy pose estimate handed to the controller
+
+
+@dataclass
+class AttemptRecord:
+    """One descent: where it aimed, what it felt, and what the model said."""
+
+    estimate: tuple[float, float, float]
+    wrench: tuple[float, ...]
+    engaged: bool
+    peak_force: float
+    aborted: bool  # the force limit stopped the descent
+    correction: tuple[float, float, float] = NAN3  # predicted misalignment (dx, dy, dtheta)
+    spread: float = math.nan
+    ood: bool = False
+
+
+@dataclass
+class TrialResult:
+    trial_id: int
+    status: str  # "ok", or "failed" when the simulation itself broke
+    error: str
+    success: bool
+    attempts: int
+    peak_force: float
+    failure_cause: str  # "" on success, else one of FAILURE_CAUSES
+    ood_attempts: int  # attempts whose features the model flagged out of distribution
+    true_pose: tuple[float, float, float]
+    initial_estimate: tuple[float, float, float]
+    final_estimate: tuple[float, float, float]
+    sim_time: float = 0.0
+    compute_time: float = 0.0
+    attempt_log: list[AttemptRecord] = field(default_factory=list)
+
+    def to_dict(self) -> dict:
+        return asdict(self)

@@ -1,0 +1,93 @@
+"""The fastening loop itself, checked without learning: an oracle that knows the true
+misalignment, a predictor that always says zero, a force-limit abort, a simulation failure."""
+
+import math
+
+import numpy as np
+import pytest
+
+from forcealign.fasten.config import FasteningConfig, move_duration
+from forcealign.fasten.episode import FasteningSimulator
+from forcealign.fasten.predictors import OraclePredictor, ZeroPredictor
+from forcealign.fasten.records import FasteningTrial
+from forcealign.geometry.hexagon import head_fits_socket
+from forcealign.scenario import PlanarPose, ScenarioConfig
+
+NOMINAL = ScenarioConfig().scene.screw_pose
+
+
+def _trials(count: int, seed: int, vary_screw: bool) -> list[FasteningTrial]:
+    rng = np.random.default_rng(seed)
+    trials = []
+    for i in range(count):
+        true = NOMINAL + PlanarPose(x=rng.uniform(-0.05, 0.05), y=rng.uniform(-0.05, 0.05)) if vary_screw else NOMINAL
+        noise = PlanarPose(x=rng.uniform(-0.015, 0.015), y=rng.uniform(-0.015, 0.015), theta=rng.uniform(-math.pi / 6, math.pi / 6))
+        trials.append(FasteningTrial(i, true, true + noise))
+    return trials
+
+
+class _PerTrialOracle:
+    """The oracle needs each trial's truth; the simulator is reused across trials."""
+
+    def __init__(self):
+        self.true_pose = NOMINAL
+
+    def estimate(self, features):
+        return OraclePredictor(self.true_pose).estimate(features)
+
+
+@pytest.mark.parametrize("vary_screw", [False, True], ids=["fixed", "xy"])
+def test_an_oracle_fastens_every_trial_in_at_most_two_attempts(vary_screw):
+    oracle = _PerTrialOracle()
+    simulator = FasteningSimulator(ScenarioConfig(), FasteningConfig(), oracle)
+    for trial in _trials(4, seed=1 + vary_screw, vary_screw=vary_screw):
+        oracle.true_pose = trial.true_pose
+        result = simulator.run(trial)
+        assert result.status == "ok", result.error
+        assert result.success and result.attempts <= 2, result.to_dict()
+        assert result.failure_cause == ""
+        assert result.peak_force < 40.0
+        final = np.subtract(result.final_estimate, result.true_pose)
+        assert np.allclose(final, 0.0, atol=1e-9)
+
+
+def test_with_zero_predictions_success_is_what_the_clearance_allows():
+    fastener = ScenarioConfig().fastener
+    simulator = FasteningSimulator(ScenarioConfig(), FasteningConfig(max_attempts=2), ZeroPredictor())
+    rng = np.random.default_rng(3)
+    # Half the estimates inside the fit region, half outside, so both outcomes occur.
+    noises = [PlanarPose(x=rng.uniform(-4e-4, 4e-4), y=rng.uniform(-4e-4, 4e-4), theta=rng.uniform(-0.15, 0.15)) for _ in range(3)]
+    noises += [PlanarPose(x=rng.uniform(0.002, 0.012), y=rng.uniform(-0.012, 0.012), theta=rng.uniform(-0.5, 0.5)) for _ in range(3)]
+    for i, noise in enumerate(noises):
+        result = simulator.run(FasteningTrial(i, NOMINAL, NOMINAL + noise))
+        fits = head_fits_socket(fastener.head_across_flats, fastener.socket_across_flats, noise.x, noise.y, noise.theta)
+        assert result.success == fits, (noise, result.to_dict())
+        if not fits:
+            assert result.attempts == 2 and result.failure_cause == "model_inaccuracy"
+            # Nothing corrects the estimate, so every attempt aims at the same place.
+            assert result.attempt_log[0].estimate == result.attempt_log[1].estimate
+
+
+def test_a_force_limit_abort_is_recorded_and_the_trial_completes():
+    simulator = FasteningSimulator(ScenarioConfig(), FasteningConfig(max_attempts=2, force_limit=3.0), ZeroPredictor())
+    result = simulator.run(FasteningTrial(0, NOMINAL, NOMINAL + PlanarPose(x=0.006)))
+    assert result.status == "ok"
+    assert not result.success and result.attempts == 2
+    assert all(a.aborted for a in result.attempt_log)
+    assert result.failure_cause == "force_limit"
+
+
+def test_a_simulation_failure_is_recorded_with_its_cause():
+    simulator = FasteningSimulator(ScenarioConfig(), FasteningConfig(), ZeroPredictor())
+    result = simulator.run(FasteningTrial(7, NOMINAL, PlanarPose(x=2.0)))  # far outside the arm's reach
+    assert result.status == "failed" and result.failure_cause == "simulation_failure"
+    assert "outside the arm's workspace" in result.error
+    # The same simulator carries on with the next trial.
+    assert simulator.run(FasteningTrial(8, NOMINAL, NOMINAL)).success
+
+
+def test_moves_respect_the_speed_and_acceleration_limits():
+    duration = move_duration(0.02, max_speed=0.05, max_acceleration=0.25)
+    assert 1.875 * 0.02 / duration <= 0.05 + 1e-12
+    assert 5.774 * 0.02 / duration**2 <= 0.25 + 1e-12
+    assert move_duration(0.0, 0.05, 0.25) == 0.0
