@@ -207,6 +207,47 @@ def train(
         raise UsageError(str(exc)) from None
 
 
+@app.command()
+@_reports_usage_errors
+def fasten(
+    model: Annotated[Optional[Path], typer.Option(help="Trained model folder (`forcealign train --out`).")] = None,
+    reference: Annotated[
+        Optional[str], typer.Option(help="Instead of a model: oracle (told the true pose) or zero; checks the loop.")
+    ] = None,
+    dx: Annotated[float, typer.Option(help="Estimate error in world x (m).")] = 0.0,
+    dy: Annotated[float, typer.Option(help="Estimate error in world y (m).")] = 0.0,
+    dtheta: Annotated[float, typer.Option(help="Estimate error about world z (rad).")] = 0.0,
+    screw_x: Annotated[float, typer.Option(help="True screw x offset from the nominal pose (m).")] = 0.0,
+    screw_y: Annotated[float, typer.Option(help="True screw y offset from the nominal pose (m).")] = 0.0,
+    screw_theta: Annotated[float, typer.Option(help="True screw rotation offset (rad).")] = 0.0,
+    max_attempts: Annotated[int, typer.Option(help="Give up after this many descents.")] = 10,
+    config: ConfigOption = None,
+    set_: SetOption = None,
+    json_path: Annotated[Optional[Path], typer.Option("--json", help="Write the trial record as JSON.")] = None,
+    record: Annotated[Optional[Path], typer.Option(help="Meshcat recording as static HTML.")] = None,
+) -> None:
+    """One fastening trial: probe, predict, raise, re-align and retry until engaged."""
+    from forcealign.fasten.config import FasteningConfig
+    from forcealign.learn import LearnError
+    from forcealign.reports.fastening import run_fasten
+
+    if (model is None) == (reference is None):
+        raise UsageError("give exactly one of --model DIR or --reference oracle|zero")
+    if reference not in (None, "oracle", "zero"):
+        raise UsageError(f"--reference {reference!r}: must be oracle or zero")
+    scenario = _scenario(config, set_)
+    error = _misalignment(dx, dy, dtheta)
+    try:
+        offset = PlanarPose(x=screw_x, y=screw_y, theta=screw_theta)
+        fastening = FasteningConfig(max_attempts=max_attempts)
+    except ValidationError as exc:
+        raise UsageError(describe_validation_error(exc, FasteningConfig)) from None
+    try:
+        typer.echo(run_fasten(scenario, fastening, offset, error, model=model, reference=reference, json_path=json_path, record=record))
+    except LearnError as exc:
+        raise UsageError(str(exc)) from None
+
+
 def main() -> None:
     app(prog_name="forcealign")
 
