@@ -10,9 +10,7 @@ import argparse
 import numpy as np
 from _common import PAPER_CORE_SECONDS_PER_SAMPLE, core_seconds, machine
 
-from forcealign.scenario import PlanarPose, ScenarioConfig, apply_overrides
-
-PAPER_PROTOCOL = ["simulation.solver=tamsi", "simulation.time_step=0.001", "probe.descent_duration=4", "probe.settle_duration=2"]
+from forcealign.scenario import PlanarPose, ScenarioConfig, load_scenario
 
 
 def main() -> None:
@@ -25,7 +23,11 @@ def main() -> None:
         for x, y, t in zip(rng.uniform(-0.015, 0.015, args.samples), rng.uniform(-0.015, 0.015, args.samples), rng.uniform(-0.5, 0.5, args.samples))
     ]
     print(f"machine: {machine()}; {args.samples} misalignments; paper: {PAPER_CORE_SECONDS_PER_SAMPLE:.1f} core-s/sample")
-    rows = [("paper protocol (TAMSI, 1 ms, 4 s + 2 s)", apply_overrides(ScenarioConfig(), PAPER_PROTOCOL)), ("default", ScenarioConfig())]
+    rows = [
+        ("paper protocol (TAMSI, 1 ms, 4 s + 2 s)", load_scenario("paper")),
+        ("reference (SAP, 1 ms, 4 s + 2 s)", load_scenario("reference")),
+        ("default (SAP, 10 ms, contact phase only)", ScenarioConfig()),
+    ]
     baseline = None
     for name, scenario in rows:
         cost, results = core_seconds(scenario, misalignments)

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import math
 from pathlib import Path
 
@@ -12,7 +11,7 @@ from forcealign.fasten.config import FasteningConfig
 from forcealign.fasten.episode import FasteningSimulator
 from forcealign.fasten.predictors import OraclePredictor, ZeroPredictor, learned_predictor
 from forcealign.fasten.records import FasteningTrial, TrialResult
-from forcealign.reports.probe import local_meshcat
+from forcealign.reports.probe import local_meshcat, write_json, write_recording
 from forcealign.scenario import PlanarPose, ScenarioConfig
 
 
@@ -55,11 +54,7 @@ def run_fasten(
     result = simulator.run(FasteningTrial(0, true_pose, true_pose + estimate_error))
     lines = [summarize_trial(result)]
     if json_path is not None:
-        json_path.parent.mkdir(parents=True, exist_ok=True)
-        json_path.write_text(json.dumps(result.to_dict(), indent=1))
-        lines.append(f"wrote {json_path}")
+        lines.append(f"wrote {write_json(json_path, result.to_dict())}")
     if meshcat is not None:
-        record.parent.mkdir(parents=True, exist_ok=True)
-        record.write_text(meshcat.StaticHtml())
-        lines.append(f"wrote {record}")
+        lines.append(f"wrote {write_recording(meshcat, record)}")
     return "\n".join(lines)

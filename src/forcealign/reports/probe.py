@@ -53,14 +53,11 @@ def run_simulate(
     result = ProbeSimulator(scenario, meshcat=meshcat).run(ProbeRequest(misalignment, screw_pose))
     lines = [summarize(result)]
     if json_path is not None:
-        _write_json(json_path, {"scenario": scenario.model_dump(), "result": result.to_dict()})
-        lines.append(f"wrote {json_path}")
+        lines.append(f"wrote {write_json(json_path, {'scenario': scenario.model_dump(), 'result': result.to_dict()})}")
     if plot is not None and result.ok:
         lines.append(f"wrote {plot_wrench_series(result, plot)}")
     if meshcat is not None:
-        record.parent.mkdir(parents=True, exist_ok=True)
-        record.write_text(meshcat.StaticHtml())
-        lines.append(f"wrote {record}")
+        lines.append(f"wrote {write_recording(meshcat, record)}")
     return "\n".join(lines)
 
 
@@ -85,7 +82,7 @@ def run_sweep(
     if plot is not None:
         lines.append(f"wrote {plot_sweep(results, axis, plot)}")
     if json_path is not None:
-        _write_json(json_path, {"axis": axis, "results": [_settled(r) for r in results]})
+        write_json(json_path, {"axis": axis, "results": [_settled(r) for r in results]})
         lines.append(f"wrote {json_path}")
     return "\n".join(lines)
 
@@ -98,11 +95,11 @@ def run_demo(scenario: ScenarioConfig, out: Path) -> str:
     for name, misalignment in (("aligned", PlanarPose()), ("dx_5mm", PlanarPose(x=0.005))):
         result = simulator.run(ProbeRequest(misalignment))
         plot_wrench_series(result, out / f"figure2_{name}.png")
-        _write_json(out / f"probe_{name}.json", result.to_dict())
+        write_json(out / f"probe_{name}.json", result.to_dict())
         lines += [f"[{name}]", summarize(result)]
     results = sweep(simulator, "x", -0.015, 0.015, 7)
     plot_sweep(results, "x", out / "figure3_sweep_x.png")
-    _write_json(out / "sweep_x.json", {"axis": "x", "results": [_settled(r) for r in results]})
+    write_json(out / "sweep_x.json", {"axis": "x", "results": [_settled(r) for r in results]})
     lines.append(f"wrote figures and records to {out}/")
     return "\n".join(lines)
 
@@ -114,6 +111,14 @@ def _settled(result: ProbeResult) -> dict:
     return record
 
 
-def _write_json(path: Path, payload: dict) -> None:
+def write_json(path: Path, payload: dict) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(payload, indent=1, allow_nan=True))
+    return path
+
+
+def write_recording(meshcat, path: Path) -> Path:
+    """The Meshcat scene and its recorded animation as one self-contained HTML page."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(meshcat.StaticHtml())
+    return path

@@ -35,29 +35,25 @@ SHAFT_RADIUS = 0.008
 FLOOR_THICKNESS = 0.003
 
 
-def _friction(contact: ContactConfig) -> CoulombFriction:
-    return CoulombFriction(contact.static_friction, contact.dynamic_friction)
-
-
-def compliant_properties(contact: ContactConfig) -> ProximityProperties:
+def _material(contact: ContactConfig) -> ProximityProperties:
     props = ProximityProperties()
     AddContactMaterial(
         dissipation=contact.hunt_crossley_dissipation,
-        friction=_friction(contact),
+        friction=CoulombFriction(contact.static_friction, contact.dynamic_friction),
         properties=props,
     )
+    return props
+
+
+def compliant_properties(contact: ContactConfig) -> ProximityProperties:
+    props = _material(contact)
     AddCompliantHydroelasticProperties(contact.resolution_hint, contact.hydroelastic_modulus, props)
     props.AddProperty("hydroelastic", "margin", contact.margin)
     return props
 
 
 def rigid_properties(contact: ContactConfig) -> ProximityProperties:
-    props = ProximityProperties()
-    AddContactMaterial(
-        dissipation=contact.hunt_crossley_dissipation,
-        friction=_friction(contact),
-        properties=props,
-    )
+    props = _material(contact)
     AddRigidHydroelasticProperties(contact.resolution_hint, props)
     return props
 

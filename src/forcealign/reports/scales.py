@@ -1,0 +1,48 @@
+"""How much of the paper a reproduction redoes: the presets of ``presets/reproduce.yaml``."""
+
+from __future__ import annotations
+
+from functools import cache
+from pathlib import Path
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field
+
+SCALES_FILE = Path(__file__).parents[1] / "presets" / "reproduce.yaml"
+
+
+class ReproduceScale(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    name: str
+    description: str = ""
+    datasets: dict[str, float] = Field(default_factory=dict, description="dataset preset -> scale in (0, 1]")
+    epochs: dict[str, int] = Field(default_factory=dict, description="training preset -> epochs")
+    overrides: tuple[str, ...] = Field(
+        (), description="scenario overrides for every dataset, and so for the fastening (it runs in the model's scenario)"
+    )
+    ensemble: int = Field(3, ge=1, le=64, description="networks per model: 2+ gives the spread OOD flag")
+    trials: int = Field(200, ge=1, le=100_000)
+
+    def dataset_scale(self, preset: str) -> float:
+        return self.datasets.get(preset, 1.0)
+
+    def training_overrides(self, preset: str) -> list[str]:
+        epochs = [f"epochs={self.epochs[preset]}"] if preset in self.epochs else []
+        return [*epochs, f"ensemble={self.ensemble}"]
+
+
+@cache
+def _entries() -> dict[str, dict]:
+    return dict(yaml.safe_load(SCALES_FILE.read_text())["scales"])
+
+
+def scale_names() -> list[str]:
+    return list(_entries())
+
+
+def load_scale(name: str) -> ReproduceScale:
+    entries = _entries()
+    if name not in entries:
+        raise ValueError(f"unknown reproduce scale {name!r}; the scales are: {', '.join(entries)}")
+    return ReproduceScale.model_validate({"name": name, **entries[name]})
