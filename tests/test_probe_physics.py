@@ -92,3 +92,11 @@ def test_sensor_reads_the_sum_of_contact_forces_on_the_bit(simulator):
     assert contacts.num_hydroelastic_contacts() > 0
     # Settled, so the tool's acceleration is negligible and the weld carries exactly the contact.
     assert np.allclose(result.wrench[:3], total, atol=0.05), (result.wrench[:3], total)
+
+
+@pytest.mark.parametrize("misalignment", [PlanarPose(x=-0.0118, y=-0.01468, theta=-0.0663), PlanarPose(x=0.015, y=0.015)])
+def test_a_socket_that_misses_the_head_lands_on_the_surface_below_40_newtons(simulator, misalignment):
+    result = simulator.run(ProbeRequest(misalignment))
+    assert result.ok and not result.engaged
+    assert result.tip_position[2] == pytest.approx(ScenarioConfig().scene.surface_height, abs=0.3e-3)
+    assert result.peak_force < 40.0

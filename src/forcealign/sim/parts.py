@@ -1,8 +1,9 @@
 """The hex head, the hex socket bit and the work surface, generated from the config.
 
 Contact pairs: socket vs head and socket vs surface. Drake's strict hydroelastic
-model needs one compliant side per pair, so the socket and the head are compliant
-(Table IV modulus) and the surface is rigid. The arm has no collision geometry.
+model needs one compliant side per pair; all three are compliant with the Table IV
+modulus (see :func:`register_surface` for why the surface is too). The arm has no
+collision geometry.
 """
 
 from __future__ import annotations
@@ -14,7 +15,6 @@ import numpy as np
 from pydrake.geometry import (
     AddCompliantHydroelasticProperties,
     AddContactMaterial,
-    AddRigidHydroelasticProperties,
     Box,
     Convex,
     Cylinder,
@@ -35,26 +35,15 @@ SHAFT_RADIUS = 0.008
 FLOOR_THICKNESS = 0.003
 
 
-def _material(contact: ContactConfig) -> ProximityProperties:
+def compliant_properties(contact: ContactConfig) -> ProximityProperties:
     props = ProximityProperties()
     AddContactMaterial(
         dissipation=contact.hunt_crossley_dissipation,
         friction=CoulombFriction(contact.static_friction, contact.dynamic_friction),
         properties=props,
     )
-    return props
-
-
-def compliant_properties(contact: ContactConfig) -> ProximityProperties:
-    props = _material(contact)
     AddCompliantHydroelasticProperties(contact.resolution_hint, contact.hydroelastic_modulus, props)
     props.AddProperty("hydroelastic", "margin", contact.margin)
-    return props
-
-
-def rigid_properties(contact: ContactConfig) -> ProximityProperties:
-    props = _material(contact)
-    AddRigidHydroelasticProperties(contact.resolution_hint, props)
     return props
 
 
@@ -136,11 +125,16 @@ def register_screw(
 def register_surface(
     plant: MultibodyPlant, center_xy: tuple[float, float], height: float, contact: ContactConfig
 ) -> tuple[GeometryId, ...]:
-    """A rigid slab whose top face is the work surface the screw stands in."""
+    """A slab whose top face is the work surface the screw stands in.
+
+    Compliant like the head: a socket that misses the head lands here, and a rigid
+    slab against the thin-walled socket made a contact so stiff that at a 10 ms step
+    the landing bounced and spiked past 100 N (1 ms: under 20 N).
+    """
     thickness = 0.04
     X_WS = RigidTransform(RollPitchYaw(0, 0, 0), [center_xy[0], center_xy[1], height - thickness / 2.0])
     shape = Box(0.3, 0.3, thickness)
     world = plant.world_body()
-    surface_id = plant.RegisterCollisionGeometry(world, X_WS, shape, "work_surface", rigid_properties(contact))
+    surface_id = plant.RegisterCollisionGeometry(world, X_WS, shape, "work_surface", compliant_properties(contact))
     plant.RegisterVisualGeometry(world, X_WS, shape, "work_surface", SURFACE)
     return (surface_id,)
