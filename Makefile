@@ -16,7 +16,7 @@ $(STAMP): requirements.lock pyproject.toml
 	@touch $(STAMP)
 
 demo: $(STAMP)
-	$(VENV)/bin/forcealign demo --out out/demo
+	$(VENV)/bin/forcealign reproduce --scale demo --out out/demo
 
 test: $(STAMP)
 	$(PY) -m pytest -q

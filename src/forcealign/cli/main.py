@@ -102,19 +102,6 @@ def sweep(
 
 @app.command()
 @_reports_usage_errors
-def demo(
-    out: Annotated[Path, typer.Option(help="Output folder.")] = Path("out/demo"),
-    config: ConfigOption = None,
-    set_: SetOption = None,
-) -> None:
-    """The small default job: one aligned and one misaligned probe, and an x sweep, with plots."""
-    from forcealign.reports.probe import run_demo
-
-    typer.echo(run_demo(_scenario(config, set_), out))
-
-
-@app.command()
-@_reports_usage_errors
 def collect(
     out: Annotated[Path, typer.Option(help="Dataset folder; rerun the same command to resume.")],
     preset: Annotated[Optional[str], typer.Option(help="A Table I preset (see `forcealign datasets`).")] = None,
@@ -245,6 +232,64 @@ def fasten(
     try:
         typer.echo(run_fasten(scenario, fastening, offset, error, model=model, reference=reference, json_path=json_path, record=record))
     except LearnError as exc:
+        raise UsageError(str(exc)) from None
+
+
+@app.command()
+@_reports_usage_errors
+def evaluate(
+    model: Annotated[Path, typer.Option(help="Trained model folder (`forcealign train --out`).")],
+    task: Annotated[str, typer.Option(help="fixed, xy or xyt (presets/tasks.yaml), or a task YAML.")],
+    out: Annotated[Path, typer.Option(help="Evaluation folder; rerun to resume or extend.")],
+    trials: Annotated[int, typer.Option(help="Number of fastening trials.")] = 200,
+    workers: Annotated[int, typer.Option(help="Parallel simulations.")] = 2,
+    seed: Annotated[int, typer.Option(help="Seed of the trials (true poses and estimate noise).")] = 0,
+    set_: SetOption = None,
+    progress: Annotated[bool, typer.Option(help="Show a progress bar.")] = True,
+) -> None:
+    """Run fastening trials with a trained model and print the Table III row beside the paper's."""
+    from forcealign.evaluate import EvaluationError, evaluate as run_evaluation, training_scenario
+    from forcealign.learn import LearnError
+    from forcealign.scenario import apply_overrides
+
+    try:
+        scenario = apply_overrides(training_scenario(model), set_) if set_ else None
+        summary = run_evaluation(
+            model, task, out, trials=trials, workers=workers, seed=seed, scenario=scenario, progress=progress, log=typer.echo
+        )
+    except ValidationError as exc:
+        raise UsageError(describe_validation_error(exc, ScenarioConfig)) from None
+    except (EvaluationError, LearnError, ValueError) as exc:
+        raise UsageError(str(exc)) from None
+    typer.echo(summary.to_markdown())
+
+
+@app.command()
+@_reports_usage_errors
+def reproduce(
+    scale: Annotated[str, typer.Option(help="demo (minutes), small (about an hour here) or paper (Table I, for a cluster).")] = "demo",
+    out: Annotated[Path, typer.Option(help="Report folder; rerun to resume.")] = Path("report"),
+    workers: Annotated[int, typer.Option(help="Parallel simulations.")] = 2,
+    backend: Annotated[str, typer.Option(help="Collection backend: process or ray.")] = "process",
+    address: Annotated[Optional[str], typer.Option(help="Ray cluster address; needs --backend ray.")] = None,
+    progress: Annotated[bool, typer.Option(help="Show progress bars.")] = True,
+) -> None:
+    """Collect, train and evaluate all three tasks, and write the report (Tables I-III, Figures 2-4)."""
+    from forcealign.data import DatasetError
+    from forcealign.evaluate import EvaluationError
+    from forcealign.learn import LearnError
+    from forcealign.reports.reproduce import reproduce as run_reproduce
+    from forcealign.reports.scales import scale_names
+
+    if scale not in scale_names():
+        raise UsageError(f"--scale {scale!r}: must be one of {', '.join(scale_names())}")
+    if backend not in ("process", "ray"):
+        raise UsageError(f"--backend {backend!r}: must be process or ray")
+    if address is not None and backend != "ray":
+        raise UsageError("--address needs --backend ray")
+    try:
+        run_reproduce(scale, out, workers=workers, backend=backend, address=address, progress=progress, log=typer.echo)
+    except (DatasetError, EvaluationError, LearnError, ValueError) as exc:
         raise UsageError(str(exc)) from None
 
 

@@ -96,6 +96,8 @@ class FasteningSimulator:
         completed = probe.advance_to(started + descent, poll_period=self.config.poll_period)
         if completed:
             probe.settle(probe.time + self.scenario.probe.settle_duration)
+            # The limit latches on any step, the settle's included.
+            completed = not probe.scene.accommodation.aborted(probe.accommodation_context)
         reading = ProbeResult(
             status="ok", error="", screw_pose=(math.nan,) * 3, estimated_pose=estimate.as_tuple(), misalignment=(math.nan,) * 3
         )

@@ -1,4 +1,4 @@
-"""Library side of ``forcealign simulate``, ``sweep`` and ``demo``: run, write files, summarise."""
+"""Library side of ``forcealign simulate`` and ``sweep``: run, write files, summarise."""
 
 from __future__ import annotations
 
@@ -84,23 +84,6 @@ def run_sweep(
     if json_path is not None:
         write_json(json_path, {"axis": axis, "results": [_settled(r) for r in results]})
         lines.append(f"wrote {json_path}")
-    return "\n".join(lines)
-
-
-def run_demo(scenario: ScenarioConfig, out: Path) -> str:
-    """Aligned and misaligned probes with Figure 2, and a coarse x sweep with Figure 3."""
-    out.mkdir(parents=True, exist_ok=True)
-    simulator = ProbeSimulator(scenario)
-    lines = []
-    for name, misalignment in (("aligned", PlanarPose()), ("dx_5mm", PlanarPose(x=0.005))):
-        result = simulator.run(ProbeRequest(misalignment))
-        plot_wrench_series(result, out / f"figure2_{name}.png")
-        write_json(out / f"probe_{name}.json", result.to_dict())
-        lines += [f"[{name}]", summarize(result)]
-    results = sweep(simulator, "x", -0.015, 0.015, 7)
-    plot_sweep(results, "x", out / "figure3_sweep_x.png")
-    write_json(out / "sweep_x.json", {"axis": "x", "results": [_settled(r) for r in results]})
-    lines.append(f"wrote figures and records to {out}/")
     return "\n".join(lines)
 
 

@@ -1,0 +1,153 @@
+"""An evaluation folder and how it survives a crash.
+
+    <folder>/evaluation.json   what the trials depend on (task, seed, predictor, scenario, code)
+    <folder>/trials.jsonl      one TrialResult per line, appended and fsynced as each trial ends
+    <folder>/summary.json      the Table III row (rewritten atomically after every run)
+    <folder>/summary.md
+    <folder>/.lock             flock held by the one run writing the folder
+
+A SIGKILL loses only the trials in flight; a torn last journal line (killed
+mid-write) is cut off on the next open, and the rerun simulates those trials again.
+"""
+
+from __future__ import annotations
+
+import fcntl
+import hashlib
+import json
+import os
+from pathlib import Path
+from typing import IO, Any
+
+import forcealign
+from forcealign.data.errors import DatasetError
+from forcealign.data.info import current_versions
+from forcealign.data.storage import Journal, read_journal, write_text_atomic
+from forcealign.evaluate.codec import trial_from_dict
+from forcealign.evaluate.errors import EvaluationError, EvaluationMismatchError
+from forcealign.fasten.records import TrialResult
+
+FORMAT, FORMAT_VERSION = "forcealign-evaluation", 1
+MANIFEST_FILE, JOURNAL_FILE, LOCK_FILE = "evaluation.json", "trials.jsonl", ".lock"
+
+# Beyond the probe's own sources (data.info): the loop, the tasks and the inference code decide a trial too.
+_TRIAL_SOURCES = ("fasten", "learn")
+
+
+def code_fingerprint() -> dict[str, str]:
+    root = Path(forcealign.__file__).parent
+    digest = hashlib.sha256()
+    for name in _TRIAL_SOURCES:
+        for path in sorted((root / name).rglob("*.py")):
+            digest.update(path.relative_to(root).as_posix().encode() + b"\0" + path.read_bytes())
+    versions = current_versions()
+    return {"drake": versions.drake, "simulation_code": versions.simulation_code, "trial_code": digest.hexdigest()}
+
+
+def new_manifest(task: dict, seed: int, predictor: dict, scenario: dict, fastening: dict) -> dict[str, Any]:
+    manifest = {
+        "format": FORMAT,
+        "format_version": FORMAT_VERSION,
+        "task": task,
+        "seed": seed,
+        "predictor": predictor,
+        "scenario": scenario,
+        "fastening": fastening,
+        "code": code_fingerprint(),
+    }
+    return json.loads(json.dumps(manifest))  # tuples as lists, exactly as a stored manifest reads back
+
+
+def _differences(old: Any, new: Any, prefix: str) -> list[str]:
+    if isinstance(old, dict) and isinstance(new, dict):
+        return [d for key in sorted(set(old) | set(new)) for d in _differences(old.get(key), new.get(key), f"{prefix}.{key}")]
+    return [] if old == new else [f"{prefix}: {old!r} in the folder, {new!r} now"]
+
+
+class EvaluationFolder:
+    """Owns an evaluation folder during a run: the lock, the manifest check and the journal."""
+
+    def __init__(self, folder: Path, lock: IO, done: dict[int, TrialResult]):
+        self.folder = folder
+        self._lock = lock
+        self.done = done
+        self._journal = Journal(folder / JOURNAL_FILE)
+
+    @classmethod
+    def open(cls, folder: Path, manifest: dict[str, Any]) -> "EvaluationFolder":
+        try:
+            folder.mkdir(parents=True, exist_ok=True)
+            lock = open(folder / LOCK_FILE, "a")
+        except OSError as exc:
+            raise EvaluationError(f"{folder}: cannot create the evaluation folder ({exc.strerror or exc})") from exc
+        try:
+            fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            lock.close()
+            raise EvaluationError(f"{folder}: another evaluation is writing to this folder") from None
+        try:
+            _check_manifest(folder, manifest)
+            done = _recover(folder / JOURNAL_FILE)
+            return cls(folder, lock, done)
+        except BaseException:
+            lock.close()
+            raise
+
+    def add(self, row: dict) -> TrialResult:
+        self._journal.append(row)
+        result = trial_from_dict(row)
+        self.done[result.trial_id] = result
+        return result
+
+    def write(self, name: str, text: str) -> Path:
+        write_text_atomic(self.folder / name, text)
+        return self.folder / name
+
+    def close(self) -> None:
+        self._journal.close()
+        self._lock.close()
+
+
+def _check_manifest(folder: Path, manifest: dict[str, Any]) -> None:
+    path = folder / MANIFEST_FILE
+    if not path.exists():
+        if any(p.name != LOCK_FILE for p in folder.iterdir()):
+            raise EvaluationError(f"{folder}: not empty and has no {MANIFEST_FILE}; refusing to evaluate into it")
+        write_text_atomic(path, json.dumps(manifest, indent=2) + "\n")
+        return
+    try:
+        stored = json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError) as exc:
+        raise EvaluationError(f"{path}: unreadable ({exc}); evaluate into a new folder") from exc
+    if not isinstance(stored, dict) or stored.get("format") != FORMAT:
+        raise EvaluationError(f"{path}: not a forcealign evaluation folder")
+    diffs = [d for key in manifest for d in _differences(stored.get(key), manifest[key], key)]
+    if diffs:
+        raise EvaluationMismatchError(
+            f"{path}: this folder holds an evaluation of a different task, seed, model, scenario or code, so it "
+            "cannot be resumed:\n  " + "\n  ".join(diffs[:10]) + "\nuse another --out folder, or the settings that made this one"
+        )
+
+
+def _recover(path: Path) -> dict[int, TrialResult]:
+    """Finished trials in the journal, after cutting off a torn last line (so the next append starts clean)."""
+    if path.exists():
+        data = path.read_bytes()
+        if data and not data.endswith(b"\n"):
+            with open(path, "r+b") as file:
+                file.truncate(data.rfind(b"\n") + 1)
+                os.fsync(file.fileno())
+    return read_results(path.parent)
+
+
+def read_results(folder: Path) -> dict[int, TrialResult]:
+    """The finished trials of an evaluation folder, read only (no lock, nothing repaired)."""
+    try:
+        rows = read_journal(folder / JOURNAL_FILE)
+        results = [trial_from_dict(row) for row in rows]
+    except (DatasetError, ValueError, TypeError) as exc:
+        raise EvaluationError(f"{folder / JOURNAL_FILE}: corrupted journal ({exc})") from exc
+    done: dict[int, TrialResult] = {}
+    for result in results:
+        done.setdefault(result.trial_id, result)
+    return done

@@ -1,0 +1,135 @@
+"""Worker processes: each builds one fastening simulator and one predictor, once, and runs trials.
+
+A predictor factory travels to spawned workers by pickling, so it must be a small
+picklable object (a model folder's path, not the loaded model), and it names what
+its predictions depend on (``fingerprint``) so a resume can refuse a different one.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import multiprocessing
+import time
+from collections.abc import Iterable, Iterator, Mapping
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Protocol
+
+import numpy as np
+
+from forcealign.evaluate.errors import EvaluationError
+from forcealign.fasten.config import FasteningConfig
+from forcealign.fasten.episode import FasteningSimulator
+from forcealign.fasten.predictors import learned_predictor
+from forcealign.fasten.records import FasteningTrial, TrialResult
+from forcealign.learn import Estimate
+from forcealign.learn.card import CARD_FILE
+from forcealign.scenario import ScenarioConfig
+
+# Trials queued per worker: enough to hide the hand-over, few enough that a kill loses little.
+QUEUE_PER_WORKER = 2
+
+
+class Predictor(Protocol):
+    def estimate(self, features: Mapping[str, np.ndarray]) -> Estimate: ...
+
+
+class PredictorFactory(Protocol):
+    """Picklable; called once in each worker."""
+
+    def fingerprint(self) -> dict[str, Any]: ...
+
+    def __call__(self) -> Predictor: ...
+
+
+@dataclass(frozen=True)
+class ModelPredictor:
+    """A trained model folder (``forcealign train --out``), loaded in the worker."""
+
+    model_dir: str
+
+    def fingerprint(self) -> dict[str, Any]:
+        # The card records the weights' sha256, so its bytes pin the whole model; the path may move.
+        card = (Path(self.model_dir) / CARD_FILE).read_bytes()
+        return {"kind": "model", "card_sha256": hashlib.sha256(card).hexdigest()}
+
+    def __call__(self) -> Predictor:
+        return learned_predictor(self.model_dir)
+
+
+def failed_result(trial: FasteningTrial, exc: BaseException, compute_time: float) -> TrialResult:
+    """A trial whose run raised (a solver crash, a broken predictor): recorded, never fatal."""
+    estimate = trial.estimate.as_tuple()
+    return TrialResult(
+        trial_id=trial.trial_id,
+        status="failed",
+        error=f"{type(exc).__name__}: {exc}".splitlines()[0][:500],
+        success=False,
+        attempts=0,
+        peak_force=float("nan"),
+        failure_cause="simulation_failure",
+        ood_attempts=0,
+        true_pose=trial.true_pose.as_tuple(),
+        initial_estimate=estimate,
+        final_estimate=estimate,
+        compute_time=compute_time,
+    )
+
+
+def run_trial(simulator: FasteningSimulator, trial: FasteningTrial) -> TrialResult:
+    start = time.perf_counter()
+    try:
+        return simulator.run(trial)
+    except Exception as exc:  # noqa: BLE001 - one broken trial must not stop the evaluation
+        return failed_result(trial, exc, time.perf_counter() - start)
+
+
+_simulator: FasteningSimulator | None = None
+
+
+def _init_worker(scenario: ScenarioConfig, config: FasteningConfig, factory: PredictorFactory) -> None:
+    global _simulator
+    _simulator = FasteningSimulator(scenario, config, factory())
+
+
+def _run(trial: FasteningTrial) -> dict:
+    assert _simulator is not None, "worker initializer did not run"
+    return run_trial(_simulator, trial).to_dict()
+
+
+def run_pool(
+    trials: Iterable[FasteningTrial],
+    workers: int,
+    scenario: ScenarioConfig,
+    config: FasteningConfig,
+    factory: PredictorFactory,
+) -> Iterator[dict]:
+    """Yield each trial's ``TrialResult.to_dict()``, in completion order."""
+    # spawn: forking a parent that has imported Drake copies its threads' locks mid-state.
+    context = multiprocessing.get_context("spawn")
+    pending = iter(trials)
+    with ProcessPoolExecutor(
+        max_workers=workers, mp_context=context, initializer=_init_worker, initargs=(scenario, config, factory)
+    ) as pool:
+        in_flight: set[Future] = set()
+        try:
+            while True:
+                for trial in pending:
+                    in_flight.add(pool.submit(_run, trial))
+                    if len(in_flight) >= workers * QUEUE_PER_WORKER:
+                        break
+                if not in_flight:
+                    return
+                done, in_flight = wait(in_flight, return_when=FIRST_COMPLETED)
+                for future in done:
+                    yield future.result()
+        except BrokenProcessPool as exc:
+            raise EvaluationError(
+                "a worker process died (a crash inside the simulator or predictor, or out of memory); the "
+                "finished trials are saved: rerun the same command to resume"
+            ) from exc
+        finally:
+            for future in in_flight:
+                future.cancel()

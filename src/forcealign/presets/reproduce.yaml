@@ -1,0 +1,46 @@
+# Scales of `forcealign reproduce` (forcealign.reports.reproduce): how much of the paper to redo.
+#
+# datasets: the factor each Table I preset is shrunk by (DatasetSpec.scaled: every varied
+# axis' count times the factor, rounded, at least 1); a preset not listed runs in full.
+# epochs: per training preset; a preset not listed keeps its own (200 fixed, 1000 unfixed).
+# trials: fastening trials per task (Table III; the paper ran 200). ensemble: networks per model.
+# overrides (optional): scenario overrides for every dataset, and so for the fastening too.
+#
+# Costs were measured on a 2-core x86_64 machine shared with other work (load ~4), at
+# about 0.18 core-s per probe with the default protocol: demo 8.4 min of wall time
+# (collection 5.5 min, training 0.6 min, evaluation 2.1 min, figures and recordings 5 s).
+
+scales:
+  demo:
+    description: >-
+      A few hundred probes per task and 20 trials each, to see every stage work in a few minutes
+      (2 cores). The models are coarse: misalignment grids of 5-8 points per axis instead of 15-41, and
+      2 x 2 screw positions where the paper has 9 x 9, so only the fixed pose can be expected to fasten.
+    datasets:
+      fixed-xyt-l: 0.2         # 8^3 = 512 probes
+      fixed-xyt-s: 0.45        # 5^3 = 125
+      unfixed-xy-xyt-l: 0.25   # 2 x 2 screw positions x 5^3 = 500
+      unfixed-xy-xyt-s: 0.5    # 2 x 2 x 3^3 = 108
+      unfixed-xyt-xyt-l: 0.3   # 2 screw poses x 5^3 = 250
+      unfixed-xyt-xyt-s: 0.5   # 2^3 x 2^3 = 64
+    ensemble: 3
+    trials: 20
+
+  small:
+    description: >-
+      About an hour on 2 cores: grids of 7-16 points per axis, the full small (unseen) sets,
+      the paper's epochs, 100 trials per task.
+    datasets:
+      fixed-xyt-l: 0.4         # 16^3 = 4,096
+      unfixed-xy-xyt-l: 0.35   # 3 x 3 x 7^3 = 3,087
+      unfixed-xyt-xyt-l: 0.5   # 3 x 2 x 2 x 8^3 = 6,144
+    ensemble: 3
+    trials: 100
+
+  paper:
+    description: >-
+      The full Table I presets (about 1.1 million probes), the paper's epochs and 200 trials per
+      task: days on one machine, meant for a cluster (--backend ray).
+    datasets: {}
+    ensemble: 3
+    trials: 200

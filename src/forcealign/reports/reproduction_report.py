@@ -1,0 +1,168 @@
+"""What a reproduction's report says: Tables I-III beside the paper's, Figures 2-4, the
+recordings, and how it was made (commands, versions, compute time per stage)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from forcealign.data import CollectReport, list_presets, preset
+from forcealign.evaluate import EvaluationSummary, table_iii
+from forcealign.evaluate.summary import INTERVAL_NOTE
+from forcealign.fasten.records import TrialResult
+from forcealign.fasten.tasks import load_task
+from forcealign.learn import TrainingReport
+from forcealign.learn.report import PAPER_TABLE_II
+from forcealign.reports.report import Block, Code, Heading, Image, Link, Paragraph, Table
+from forcealign.reports.scales import ReproduceScale
+
+# Table II's rows by task.
+_TABLE_II_ROW = {"fixed": "fixed screw pose", "xy": "unfixed (x-y) screw pose", "xyt": "unfixed (x-y-theta) screw pose"}
+
+
+@dataclass(frozen=True)
+class Recording:
+    role: str  # "success" or "failure"
+    task: str
+    path: Path
+    evaluated: TrialResult  # as the evaluation recorded it
+    replayed: TrialResult  # the recording's run of the same trial
+
+
+@dataclass(frozen=True)
+class Reproduction:
+    scale: ReproduceScale
+    out_dir: Path
+    command: str
+    versions: dict[str, str]
+    stages: dict[str, dict[str, Any]]  # reproduce.json's stages
+    collected: dict[str, CollectReport]
+    trained: dict[str, TrainingReport]
+    summaries: dict[str, EvaluationSummary]
+    recordings: list[Recording]
+
+
+def _seconds(value: float) -> str:
+    return f"{value:.0f} s" if value >= 10 else f"{value:.1f} s"
+
+
+def _counts(counts: tuple[int, int, int]) -> str:
+    return " x ".join(str(n) for n in counts)
+
+
+def _loss(value: float | None) -> str:
+    return "-" if value is None or not math.isfinite(value) else f"{value:.3g}"
+
+
+def table_i(r: Reproduction) -> Table:
+    paper_hours = {p.name: p.paper_hours for p in list_presets()}
+    rows = []
+    for task, summary in r.summaries.items():
+        datasets = load_task(task).datasets
+        for role, name in (("train", datasets.train), ("unseen", datasets.unseen)):
+            ours, full = preset(name, r.scale.dataset_scale(name)), preset(name)
+            report = r.collected[name]
+            rows.append([
+                name, task, role,
+                f"{_counts(ours.screw_poses.counts)} ({_counts(full.screw_poses.counts)})",
+                f"{_counts(ours.misalignments.counts)} ({_counts(full.misalignments.counts)})",
+                f"{ours.sample_count:,} ({full.sample_count:,})",
+                str(report.failed),
+                _seconds(r.stages[f"collect {name}"]["seconds"]),
+                f"{paper_hours.get(name) or '-'} h",
+            ])
+    return Table(
+        ["Dataset", "Task", "Role", "Screw poses x, y, theta: ours (paper)", "Misalignments dx, dy, dtheta: ours (paper)",
+         "Samples: ours (paper)", "Failed", "Collection, ours (wall)", "Paper (32 parallel)"],
+        rows,
+    )
+
+
+def table_ii(r: Reproduction) -> Table:
+    rows = []
+    for task, report in r.trained.items():
+        paper = PAPER_TABLE_II[_TABLE_II_ROW[task]]
+        unseen = report.unseen.loss if report.unseen is not None else None
+        rows.append([
+            _TABLE_II_ROW[task], f"{report.ensemble} x {report.epochs}",
+            _loss(report.train.loss), _loss(paper[0]), _loss(report.validation.loss), _loss(paper[1]),
+            _loss(unseen), _loss(paper[2]),
+        ])
+    return Table(
+        ["Task", "Networks x epochs", "Train (ours)", "Train (paper)", "Validation (ours)", "Validation (paper)",
+         "Unseen (ours)", "Unseen (paper)"],
+        rows,
+    )
+
+
+def failure_table(summaries: dict[str, EvaluationSummary]) -> Table:
+    causes = list(next(iter(summaries.values())).failure_causes)
+    rows = [
+        [task, *(str(s.failure_causes[c]) for c in causes), "-" if s.max_peak_force is None else f"{s.max_peak_force:.1f} N",
+         f"{s.ood_trials} / {s.trials}"]
+        for task, s in summaries.items()
+    ]
+    return Table(["Task", *(c.replace("_", " ") for c in causes), "Largest |F|", "Trials with an OOD attempt"], rows)
+
+
+def _markdown_table(markdown: str) -> Table:
+    lines = [line.strip().strip("|").split("|") for line in markdown.strip().splitlines()]
+    return Table([c.strip() for c in lines[0]], [[c.strip() for c in row] for row in lines[2:]])
+
+
+def _recording_blocks(r: Reproduction) -> list[Block]:
+    blocks: list[Block] = []
+    for rec in r.recordings:
+        outcome = "succeeded" if rec.replayed.success else f"failed ({rec.replayed.failure_cause.replace('_', ' ')})"
+        same = rec.replayed.success == rec.evaluated.success and rec.replayed.attempts == rec.evaluated.attempts
+        note = "as in the evaluation" if same else "the evaluation recorded a different outcome for this trial"
+        blocks.append(Link(
+            rec.path.relative_to(r.out_dir).as_posix(),
+            f"{rec.role}: task {rec.task}, trial {rec.evaluated.trial_id}, {outcome} after {rec.replayed.attempts} "
+            f"attempt(s), {note}",
+        ))
+    if not any(rec.role == "failure" for rec in r.recordings):
+        blocks.append(Paragraph("No trial failed, so there is no failure to record."))
+    return blocks
+
+
+def build_report(r: Reproduction) -> list[Block]:
+    total = sum(stage["seconds"] for stage in r.stages.values())
+    stage_rows = [
+        [name, _seconds(stage["seconds"]), "reused from an earlier run" if stage.get("reused") else "ran now",
+         stage.get("command") or "-"]
+        for name, stage in r.stages.items()
+    ]
+    commands = [r.command, ""] + [s["command"] for s in r.stages.values() if s.get("command")]
+    return [
+        Heading(f"forcealign: reproduction of the paper at scale '{r.scale.name}'", 1),
+        Paragraph(r.scale.description),
+        Paragraph(
+            "Learning Robotic Tool-Screw Misalignment from Force Feedback: datasets (Table I), the misalignment "
+            "networks (Table II, Figure 4) and closed-loop fastening (Table III), with the paper's numbers beside ours. "
+            "Our datasets are the paper's presets shrunk by the scale's factors (paper counts in brackets)."
+        ),
+        Heading("Table I: datasets"),
+        table_i(r),
+        Heading("Table II: Eq. 3 losses (m^2 + r rad^2; the paper labels them m)"),
+        table_ii(r),
+        Heading("Table III: fastening"),
+        _markdown_table(table_iii(list(r.summaries.values()))),
+        Paragraph(INTERVAL_NOTE + " Paper: 200 trials per task."),
+        failure_table(r.summaries),
+        Heading("Figures"),
+        Image("figures/figure2.png", "Figure 2: contact wrench over one probe, dx = 3 mm"),
+        Image("figures/figure3.png", "Figure 3: settled contact wrench against the x offset"),
+        Image("figures/figure4.png", "Figure 4: training and validation loss of each task's networks"),
+        Heading("Meshcat recordings"),
+        *_recording_blocks(r),
+        Heading("How this was made"),
+        Paragraph("The whole reproduction, then each stage as its own command (every one resumes):"),
+        Code("\n".join(commands)),
+        Table(["Package", "Version"], [[k, v] for k, v in r.versions.items()]),
+        Heading("Compute time per stage"),
+        Paragraph(f"Total {_seconds(total)} of wall time on this machine, counting each stage once."),
+        Table(["Stage", "Wall time", "This run", "Command"], stage_rows),
+    ]

@@ -1,0 +1,97 @@
+"""The reproduction: report rendering, the stage log, and (slow) a micro-scale run end to end."""
+
+from __future__ import annotations
+
+import base64
+import json
+
+import pytest
+
+from forcealign.reports.report import Code, Heading, Image, Link, Paragraph, Table, render_html, render_markdown
+from forcealign.reports.scales import ReproduceScale, load_scale, scale_names
+from forcealign.reports.stages import STATE_FILE, StageLog
+
+PNG = base64.b64decode(
+    "iVBORw0KGgoAAAANSUhEUgAAAAEAAAABCAYAAAAfFcSJAAAADUlEQVR42mP8z8BQDwAEhQGAhKmMIQAAAABJRU5ErkJggg=="
+)
+
+
+def test_markdown_links_files_and_html_embeds_them(tmp_path):
+    (tmp_path / "figures").mkdir()
+    (tmp_path / "figures" / "f.png").write_bytes(PNG)
+    blocks = [
+        Heading("Title <1>", 1), Paragraph("a & b"), Code("forcealign reproduce"),
+        Table(["x", "y"], [["1", "<2>"]]), Image("figures/f.png", "Figure 1"), Link("recordings/r.html", "recording"),
+    ]
+    markdown = render_markdown(blocks)
+    assert "# Title <1>" in markdown and "| 1 | <2> |" in markdown and "![Figure 1](figures/f.png)" in markdown
+    page = render_html(blocks, tmp_path, "t")
+    assert f"data:image/png;base64,{base64.b64encode(PNG).decode()}" in page
+    assert 'src="figures' not in page  # self-contained: no image is fetched from a file
+    assert "Title &lt;1&gt;" in page and "a &amp; b" in page and "<td>&lt;2&gt;</td>" in page
+    assert '<a href="recordings/r.html">' in page
+
+
+def test_stage_log_keeps_the_time_of_the_run_that_did_the_work(tmp_path):
+    scale = {"name": "demo", "trials": 20}
+    log = StageLog(tmp_path, scale)
+    assert log.run("collect a", "cmd", lambda: ("first", True), inputs=(1, 2)) == "first"
+    seconds = log.stages["collect a"]["seconds"]
+    again = StageLog(tmp_path, scale)
+    assert again.unchanged("collect a", [1, 2]) and not again.unchanged("collect a", [1, 3])
+    again.run("collect a", "cmd", lambda: ("second", False))
+    stored = json.loads((tmp_path / STATE_FILE).read_text())["stages"]["collect a"]
+    assert stored["seconds"] == seconds and stored["reused"] is True
+    with pytest.raises(ValueError, match="scale 'demo', not 'small'"):
+        StageLog(tmp_path, {"name": "small"})
+
+
+def test_the_scales_grow_from_demo_to_paper():
+    from forcealign.data import preset
+
+    assert scale_names() == ["demo", "small", "paper"]
+    samples = {
+        name: sum(preset(p, load_scale(name).dataset_scale(p)).sample_count for p in (
+            "fixed-xyt-l", "fixed-xyt-s", "unfixed-xy-xyt-l", "unfixed-xy-xyt-s", "unfixed-xyt-xyt-l", "unfixed-xyt-xyt-s"))
+        for name in scale_names()
+    }
+    assert samples["demo"] < 2000 < samples["small"] < 30_000 < samples["paper"]
+    assert load_scale("paper").trials == 200 and load_scale("paper").datasets == {}
+    with pytest.raises(ValueError, match="unknown reproduce scale"):
+        load_scale("huge")
+
+
+MICRO = ReproduceScale(
+    name="micro",
+    description="Test scale: a few probes per dataset, 5 epochs, 2 trials per task.",
+    datasets={"fixed-xyt-l": 0.08, "fixed-xyt-s": 0.2, "unfixed-xy-xyt-l": 0.1, "unfixed-xy-xyt-s": 0.3,
+              "unfixed-xyt-xyt-l": 0.15, "unfixed-xyt-xyt-s": 0.3},
+    epochs={"fixed": 5, "unfixed": 5},
+    ensemble=2,
+    trials=2,
+    overrides=("simulation.time_step=0.005", "probe.descent_duration=1.0", "probe.settle_duration=0.5"),
+)
+
+
+@pytest.mark.slow
+def test_micro_reproduction_writes_the_report_and_resumes(tmp_path):
+    from forcealign.reports.reproduce import reproduce
+
+    out = tmp_path / "report"
+    first = reproduce(MICRO, out, workers=2, progress=False, log=None)
+    for name in ("report.md", "report.html", "figures/figure2.png", "figures/figure3.png", "figures/figure4.png"):
+        assert (out / name).is_file(), name
+    markdown = (out / "report.md").read_text()
+    for text in ("Table I", "Table II", "Table III", "97.5 %", "1.02", "2.64e-06", "drake", "torch",
+                 "forcealign evaluate --model"):
+        assert text in markdown, text
+    page = (out / "report.html").read_text()
+    assert page.count("data:image/png;base64,") == 3
+    assert first.recordings and all(r.path.is_file() and "<html" in r.path.read_text()[:2000].lower()
+                                    for r in first.recordings)
+    assert all(r.replayed.success == r.evaluated.success for r in first.recordings)
+
+    second = reproduce(MICRO, out, workers=2, progress=False, log=None)
+    stages = json.loads((out / STATE_FILE).read_text())["stages"]
+    assert all(stages[name]["reused"] for name in stages if name.split()[0] in ("collect", "train", "evaluate"))
+    assert second.summaries == first.summaries
