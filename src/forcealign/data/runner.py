@@ -13,7 +13,7 @@ from collections.abc import Callable
 
 from forcealign.data.plan import SampleRequest
 from forcealign.scenario import PlanarPose, ScenarioConfig
-from forcealign.sim.episode import ProbeRequest, ProbeResult, ProbeSimulator
+from forcealign.sim.episode import ProbeRequest, ProbeResult, ProbeSimulator, describe_failure
 
 Runner = Callable[[SampleRequest], dict]
 RunnerFactory = Callable[[ScenarioConfig], Runner]
@@ -43,7 +43,7 @@ def run_sample(runner: Runner, request: SampleRequest) -> dict:
         estimate = tuple(p + m for p, m in zip(request.screw_pose, request.misalignment))
         failed = ProbeResult(
             status="failed",
-            error=f"{type(exc).__name__}: {exc}".splitlines()[0][:500],
+            error=describe_failure(exc),
             screw_pose=request.screw_pose,
             estimated_pose=estimate,  # type: ignore[arg-type]
             misalignment=request.misalignment,

@@ -35,7 +35,7 @@ class StrictModel(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
 
-def _check_range(name: str, value: Range, limit: float, unit: str) -> Range:
+def check_range(name: str, value: Range, limit: float, unit: str) -> Range:
     low, high = value
     if not (math.isfinite(low) and math.isfinite(high)):
         raise ValueError(f"{name} = {value} must be finite")
@@ -69,12 +69,12 @@ class PoseSetSpec(StrictModel):
     @field_validator("x_range", "y_range")
     @classmethod
     def _in_envelope(cls, value: Range, info) -> Range:
-        return _check_range(f"screw_poses.{info.field_name}", value, ENVELOPE_HALF_WIDTH, "m")
+        return check_range(f"screw_poses.{info.field_name}", value, ENVELOPE_HALF_WIDTH, "m")
 
     @field_validator("theta_range")
     @classmethod
     def _angle(cls, value: Range) -> Range:
-        return _check_range("screw_poses.theta_range", value, ANGLE_LIMIT, "rad")
+        return check_range("screw_poses.theta_range", value, ANGLE_LIMIT, "rad")
 
     @model_validator(mode="after")
     def _counts_match_kind(self) -> "PoseSetSpec":
@@ -112,12 +112,12 @@ class MisalignmentSetSpec(StrictModel):
     @field_validator("dx_range", "dy_range")
     @classmethod
     def _offset(cls, value: Range, info) -> Range:
-        return _check_range(f"misalignments.{info.field_name}", value, MISALIGNMENT_LIMIT, "m")
+        return check_range(f"misalignments.{info.field_name}", value, MISALIGNMENT_LIMIT, "m")
 
     @field_validator("dtheta_range")
     @classmethod
     def _angle(cls, value: Range) -> Range:
-        return _check_range("misalignments.dtheta_range", value, ANGLE_LIMIT, "rad")
+        return check_range("misalignments.dtheta_range", value, ANGLE_LIMIT, "rad")
 
     @property
     def ranges(self) -> tuple[Range, Range, Range]:

@@ -8,10 +8,8 @@ its predictions depend on (``fingerprint``) so a resume can refuse a different o
 from __future__ import annotations
 
 import hashlib
-import multiprocessing
 import time
 from collections.abc import Iterable, Iterator, Mapping
-from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 from pathlib import Path
@@ -26,10 +24,9 @@ from forcealign.fasten.predictors import learned_predictor
 from forcealign.fasten.records import FasteningTrial, TrialResult
 from forcealign.learn import Estimate
 from forcealign.learn.card import CARD_FILE
+from forcealign.parallel import imap_unordered
 from forcealign.scenario import ScenarioConfig
-
-# Trials queued per worker: enough to hide the hand-over, few enough that a kill loses little.
-QUEUE_PER_WORKER = 2
+from forcealign.sim.episode import describe_failure
 
 
 class Predictor(Protocol):
@@ -65,7 +62,7 @@ def failed_result(trial: FasteningTrial, exc: BaseException, compute_time: float
     return TrialResult(
         trial_id=trial.trial_id,
         status="failed",
-        error=f"{type(exc).__name__}: {exc}".splitlines()[0][:500],
+        error=describe_failure(exc),
         success=False,
         attempts=0,
         peak_force=float("nan"),
@@ -107,29 +104,10 @@ def run_pool(
     factory: PredictorFactory,
 ) -> Iterator[dict]:
     """Yield each trial's ``TrialResult.to_dict()``, in completion order."""
-    # spawn: forking a parent that has imported Drake copies its threads' locks mid-state.
-    context = multiprocessing.get_context("spawn")
-    pending = iter(trials)
-    with ProcessPoolExecutor(
-        max_workers=workers, mp_context=context, initializer=_init_worker, initargs=(scenario, config, factory)
-    ) as pool:
-        in_flight: set[Future] = set()
-        try:
-            while True:
-                for trial in pending:
-                    in_flight.add(pool.submit(_run, trial))
-                    if len(in_flight) >= workers * QUEUE_PER_WORKER:
-                        break
-                if not in_flight:
-                    return
-                done, in_flight = wait(in_flight, return_when=FIRST_COMPLETED)
-                for future in done:
-                    yield future.result()
-        except BrokenProcessPool as exc:
-            raise EvaluationError(
-                "a worker process died (a crash inside the simulator or predictor, or out of memory); the "
-                "finished trials are saved: rerun the same command to resume"
-            ) from exc
-        finally:
-            for future in in_flight:
-                future.cancel()
+    try:
+        yield from imap_unordered(_run, trials, workers, _init_worker, (scenario, config, factory))
+    except BrokenProcessPool as exc:
+        raise EvaluationError(
+            "a worker process died (a crash inside the simulator or predictor, or out of memory); the "
+            "finished trials are saved: rerun the same command to resume"
+        ) from exc

@@ -29,7 +29,7 @@ from forcealign.data.spec import (
     MISALIGNMENT_LIMIT,
     MisalignmentSetSpec,
     PoseSetSpec,
-    _check_range,
+    check_range,
 )
 from forcealign.fasten.records import FasteningTrial
 from forcealign.overrides import merge, read_mapping
@@ -59,12 +59,12 @@ class ScrewPoseDistribution(_Strict):
     @field_validator("x_range", "y_range")
     @classmethod
     def _in_envelope(cls, value: Range, info) -> Range:
-        return _check_range(f"screw_poses.{info.field_name}", value, ENVELOPE_HALF_WIDTH, "m")
+        return check_range(f"screw_poses.{info.field_name}", value, ENVELOPE_HALF_WIDTH, "m")
 
     @field_validator("theta_range")
     @classmethod
     def _angle(cls, value: Range) -> Range:
-        return _check_range("screw_poses.theta_range", value, ANGLE_LIMIT, "rad")
+        return check_range("screw_poses.theta_range", value, ANGLE_LIMIT, "rad")
 
     @property
     def varied(self) -> tuple[bool, bool, bool]:
@@ -85,12 +85,12 @@ class NoiseDistribution(_Strict):
     @field_validator("dx_range", "dy_range")
     @classmethod
     def _offset(cls, value: Range, info) -> Range:
-        return _check_range(f"noise.{info.field_name}", value, MISALIGNMENT_LIMIT, "m")
+        return check_range(f"noise.{info.field_name}", value, MISALIGNMENT_LIMIT, "m")
 
     @field_validator("dtheta_range")
     @classmethod
     def _angle(cls, value: Range) -> Range:
-        return _check_range("noise.dtheta_range", value, ANGLE_LIMIT, "rad")
+        return check_range("noise.dtheta_range", value, ANGLE_LIMIT, "rad")
 
     @field_validator("std")
     @classmethod
