@@ -15,7 +15,7 @@ import warnings
 import numpy as np
 from _common import core_seconds, machine
 
-from forcealign.scenario import PlanarPose, ScenarioConfig, apply_overrides
+from forcealign.scenario import PlanarPose, apply_overrides, load_scenario
 
 
 def main() -> None:
@@ -26,12 +26,14 @@ def main() -> None:
     args = parser.parse_args()
     print(f"machine: {machine()}; dx = {args.offset * 1e3:.1f} mm, time step {args.time_step * 1e3:.0f} ms")
     print(f"{'solver':<8} {'fx':>7} {'fy':>7} {'fz':>7}  {'creep (mm)':>10} {'peak |F|':>8} {'engaged':>7} {'core-s':>7}")
+    reference = load_scenario("reference")
     for solver in ("sap", "tamsi", "lagged", "similar"):
-        base = [f"simulation.solver={solver}", f"simulation.time_step={args.time_step}"]
+        # The reference protocol, with a fixed-length hold: an early settle would hide the creep.
+        base = [f"simulation.solver={solver}", f"simulation.time_step={args.time_step}", "probe.stop_when_settled=false"]
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            _, (at_descent_end,) = core_seconds(apply_overrides(ScenarioConfig(), [*base, "probe.settle_duration=0"]), [PlanarPose(x=args.offset)])
-            scenario = apply_overrides(ScenarioConfig(), [*base, f"probe.settle_duration={args.hold}"])
+            _, (at_descent_end,) = core_seconds(apply_overrides(reference, [*base, "probe.settle_duration=0"]), [PlanarPose(x=args.offset)])
+            scenario = apply_overrides(reference, [*base, f"probe.settle_duration={args.hold}"])
             cost, (result,) = core_seconds(scenario, [PlanarPose(x=args.offset)])
         if not (result.ok and at_descent_end.ok):
             print(f"{solver:<8} failed: {result.error or at_descent_end.error}")

@@ -80,7 +80,7 @@ def test_same_config_gives_identical_result_on_a_fresh_and_a_reused_simulator(si
 def test_sensor_reads_the_sum_of_contact_forces_on_the_bit(simulator):
     result = simulator.run(ProbeRequest(PlanarPose(y=0.004)))
     scene = simulator.scene
-    context = scene.plant.GetMyContextFromRoot(simulator._simulator.get_context())
+    context = scene.plant.GetMyContextFromRoot(simulator.context)
     contacts = scene.plant.get_contact_results_output_port().Eval(context)
     inspector = scene.scene_graph.model_inspector()
     bit_frame = scene.plant.GetBodyFrameIdOrThrow(scene.arm.tool.index())

@@ -7,6 +7,7 @@ whose nodes need forcealign installed in the same version (info.json records it)
 
 from __future__ import annotations
 
+import os
 from collections.abc import Iterable, Iterator
 
 from forcealign.data.errors import CollectionError
@@ -40,6 +41,8 @@ def run_ray(
 
     started_here = not ray.is_initialized()
     if started_here:
+        # Ray reports usage statistics over the network unless told not to.
+        os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
         if address is None:
             ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False, logging_level="warning")
         else:

@@ -161,6 +161,11 @@ class ProbeSimulator:
         return self._simulator.get_context().get_time()
 
     @property
+    def context(self):
+        """The diagram's root context, as the last episode left it."""
+        return self._simulator.get_context()
+
+    @property
     def accommodation_context(self):
         return self.scene.accommodation.GetMyMutableContextFromRoot(self._simulator.get_mutable_context())
 
