@@ -24,6 +24,10 @@ FAST = ["--set", "simulation.time_step=0.01"]
         (["--set", "fastener.head_acros_flats=0.01"], "fastener.head_acros_flats: unknown field; valid fields here: head_across_flats"),
         (["--set", "simulation.time_step=0.5"], "valid range: > 0.0 and <= 0.02 s"),
         (["--set", "timestep"], "must look like section.field=value"),
+        (
+            ["--set", "probe.approach_fraction=0.3", "--set", "probe.approach_height=0.002"],
+            "probe.approach_height = 0.002 m must exceed probe.standoff",
+        ),
         (["--config", "/nonexistent/scenario.yaml"], "no such file or preset; presets: default, paper, reference"),
     ],
 )

@@ -158,7 +158,7 @@ class ProbeConfig(_Config):
     """The probe protocol: approach, descend under accommodation, settle (paper II-B)."""
 
     approach_height: float = Field(
-        0.03, gt=0.0, le=0.3, description="m, socket tip above the head top at the start"
+        0.03, gt=0.0, le=0.3, description="m, socket tip above the head top where an approach starts"
     )
     standoff: float = Field(
         0.003,
@@ -203,6 +203,15 @@ class ProbeConfig(_Config):
         description="engaged once the tip is this fraction of socket_depth below the head top",
     )
     series_rate: float = Field(100.0, gt=0.0, le=10000.0, description="Hz of the recorded wrench series")
+
+    @model_validator(mode="after")
+    def _approach_starts_above_the_standoff(self) -> "ProbeConfig":
+        if self.approach_fraction > 0.0 and self.approach_height <= self.standoff:
+            raise ValueError(
+                f"probe.approach_height = {self.approach_height} m must exceed probe.standoff = "
+                f"{self.standoff} m when probe.approach_fraction > 0"
+            )
+        return self
 
 
 class PlanarPose(_Config):
