@@ -145,7 +145,7 @@ def collect(
 @app.command()
 @_reports_usage_errors
 def datasets(
-    measure: Annotated[bool, typer.Option(help="Measure the per-sample cost on this machine first (a few probes).")] = False,
+    measure: Annotated[bool, typer.Option(help="Measure the per-sample cost on this machine (three probes).")] = True,
     cost: Annotated[Optional[float], typer.Option(help="Per-sample cost in core-seconds, instead of measuring.")] = None,
     workers: Annotated[int, typer.Option(help="Workers for the wall-time estimate.")] = 2,
 ) -> None:
@@ -154,7 +154,7 @@ def datasets(
     from forcealign.data import preset as dataset_preset
 
     try:
-        if measure:
+        if measure and cost is None:
             cost = measure_sample_cost(dataset_preset("fixed-xyt-s"), samples=3)
         summaries = list_presets(sample_cost_s=cost, workers=workers)
     except DatasetError as exc:

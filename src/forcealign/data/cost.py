@@ -17,5 +17,7 @@ def measure_sample_cost(spec: DatasetSpec, samples: int = 3) -> float:
     scenario = spec.scenario_config()
     plan = plan_samples(spec, scenario)
     runner = probe_runner(scenario)
+    # The first episode in a process pays one-off costs (lazy geometry and solver set-up).
+    run_sample(runner, plan.request(0))
     rows = [run_sample(runner, plan.request(i)) for i in range(min(samples, len(plan)))]
     return statistics.median(row["compute_time"] for row in rows)
