@@ -97,3 +97,31 @@ def test_sweep_rejects_bad_arguments(args, expected):
     result = runner.invoke(app, ["sweep", *args])
     assert result.exit_code == 2
     assert expected in result.stderr
+
+
+def test_datasets_lists_the_table_i_presets_with_their_counts():
+    result = runner.invoke(app, ["datasets", "--cost", "0.2"])
+    assert result.exit_code == 0, result.output
+    rows = {line.split()[0]: line.split()[1] for line in result.output.splitlines()[2:] if line.strip()}
+    assert rows["fixed-xyt-l"] == "68,921" and rows["fixed-xyt-s"] == "1,331"
+    assert {"unfixed-xy-xyt-l", "unfixed-xy-xyt-s", "unfixed-xyt-xyt-l", "unfixed-xyt-xyt-s"} <= rows.keys()
+
+
+@pytest.mark.parametrize(
+    "args, expected",
+    [
+        (["collect", "--preset", "nope", "--out", "{tmp}/d"], "unknown dataset preset 'nope'"),
+        (["collect", "--out", "{tmp}/d"], "give exactly one of --preset NAME or --spec FILE.yaml"),
+        (["collect", "--preset", "smoke", "--out", "{tmp}/d", "--address", "auto"], "--address needs --backend ray"),
+        (["train", "--data", "{tmp}/nowhere", "--out", "{tmp}/m"], "is not a forcealign dataset folder"),
+        (["evaluate", "--model", "{tmp}/nowhere", "--task", "fixed", "--out", "{tmp}/e"], "not a forcealign model directory"),
+        (["evaluate", "--model", "{tmp}/nowhere", "--task", "nope", "--out", "{tmp}/e"], "the presets are fixed, xy, xyt"),
+        (["fasten", "--reference", "psychic"], "--reference 'psychic': must be oracle or zero"),
+    ],
+)
+def test_pipeline_commands_reject_bad_input_with_one_line(tmp_path, args, expected):
+    result = runner.invoke(app, [a.format(tmp=tmp_path) for a in args])
+    assert result.exit_code == 2, result.output
+    lines = [line for line in result.stderr.splitlines() if line.strip()]
+    assert len(lines) == 1 and lines[0].startswith("error: ") and expected in lines[0], result.stderr
+    assert not (tmp_path / "m").exists() and not (tmp_path / "e").exists()
