@@ -14,9 +14,11 @@ before it is cleared, and a row found in both is taken from the shard.
 
 from __future__ import annotations
 
+import fcntl
 import json
 import os
 from pathlib import Path
+from typing import IO
 
 import numpy as np
 import pyarrow as pa
@@ -150,3 +152,24 @@ def read_journal(path: Path) -> list[dict]:
                 break
             raise DatasetFormatError(f"{path}:{number}: corrupted journal line ({exc})") from exc
     return rows
+
+
+LOCK_FILE = ".lock"
+
+
+def lock_folder(folder: Path, error: type[Exception], what: str, busy: str, subfolders: tuple[str, ...] = ()) -> IO:
+    """Create ``folder`` (and ``subfolders`` in it) and hold its exclusive lock for this
+    run, so two runs never write one folder; the lock goes with the returned file.
+    Failures raise ``error``: '<folder>: cannot create the <what> folder', or '<folder>: <busy>'."""
+    try:
+        for sub in subfolders or ("",):
+            (folder / sub).mkdir(parents=True, exist_ok=True)
+        lock = open(folder / LOCK_FILE, "a")
+    except OSError as exc:
+        raise error(f"{folder}: cannot create the {what} folder ({exc.strerror or exc})") from exc
+    try:
+        fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        lock.close()
+        raise error(f"{folder}: {busy}") from None
+    return lock

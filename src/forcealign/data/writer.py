@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import fcntl
 import time
 from pathlib import Path
 from typing import IO
@@ -17,8 +16,10 @@ from forcealign.data.schema import rows_to_table
 from forcealign.data.spec import DatasetSpec
 from forcealign.data.storage import (
     JOURNAL_FILE,
+    LOCK_FILE,
     SHARD_DIR,
     Journal,
+    lock_folder,
     read_journal,
     read_shards,
     remove_temp_files,
@@ -28,8 +29,6 @@ from forcealign.data.storage import (
     write_text_atomic,
 )
 from forcealign.scenario import ScenarioConfig
-
-LOCK_FILE = ".lock"
 
 
 def _differences(old: object, new: object, prefix: str = "") -> list[str]:
@@ -76,16 +75,9 @@ class DatasetWriter:
         shard_size: int = 256,
         flush_interval_s: float = 60.0,
     ) -> "DatasetWriter":
-        try:
-            (folder / SHARD_DIR).mkdir(parents=True, exist_ok=True)
-            lock = open(folder / LOCK_FILE, "a")
-        except OSError as exc:
-            raise DatasetWriteError(f"{folder}: cannot create the dataset folder ({exc.strerror or exc})") from exc
-        try:
-            fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            lock.close()
-            raise DatasetWriteError(f"{folder}: another collect run is writing to this folder") from None
+        lock = lock_folder(
+            folder, DatasetWriteError, "dataset", "another collect run is writing to this folder", (SHARD_DIR,)
+        )
         try:
             info = cls._open_info(folder, spec, scenario)
             remove_temp_files(folder)

@@ -12,7 +12,6 @@ mid-write) is cut off on the next open, and the rerun simulates those trials aga
 
 from __future__ import annotations
 
-import fcntl
 import hashlib
 import json
 import os
@@ -22,13 +21,13 @@ from typing import IO, Any
 import forcealign
 from forcealign.data.errors import DatasetError
 from forcealign.data.info import current_versions
-from forcealign.data.storage import Journal, read_journal, write_text_atomic
+from forcealign.data.storage import LOCK_FILE, Journal, lock_folder, read_journal, write_text_atomic
 from forcealign.evaluate.codec import trial_from_dict
 from forcealign.evaluate.errors import EvaluationError, EvaluationMismatchError
 from forcealign.fasten.records import TrialResult
 
 FORMAT, FORMAT_VERSION = "forcealign-evaluation", 1
-MANIFEST_FILE, JOURNAL_FILE, LOCK_FILE = "evaluation.json", "trials.jsonl", ".lock"
+MANIFEST_FILE, JOURNAL_FILE = "evaluation.json", "trials.jsonl"
 
 # Beyond the probe's own sources (data.info): the loop, the tasks and the inference code decide a trial too.
 _TRIAL_SOURCES = ("fasten", "learn")
@@ -75,16 +74,7 @@ class EvaluationFolder:
 
     @classmethod
     def open(cls, folder: Path, manifest: dict[str, Any]) -> "EvaluationFolder":
-        try:
-            folder.mkdir(parents=True, exist_ok=True)
-            lock = open(folder / LOCK_FILE, "a")
-        except OSError as exc:
-            raise EvaluationError(f"{folder}: cannot create the evaluation folder ({exc.strerror or exc})") from exc
-        try:
-            fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            lock.close()
-            raise EvaluationError(f"{folder}: another evaluation is writing to this folder") from None
+        lock = lock_folder(folder, EvaluationError, "evaluation", "another evaluation is writing to this folder")
         try:
             _check_manifest(folder, manifest)
             done = _recover(folder / JOURNAL_FILE)
