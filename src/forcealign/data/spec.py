@@ -11,10 +11,10 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import Literal
+from typing import ClassVar, Literal
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, ValidationInfo, field_validator, model_validator
 
 from forcealign.data.errors import SpecError
 from forcealign.scenario import ScenarioConfig, load_scenario
@@ -46,14 +46,35 @@ def check_range(name: str, value: Range, limit: float, unit: str) -> Range:
     return value
 
 
+class RangedModel(StrictModel):
+    """A model whose (low, high) fields are bounded: ``_range_limits`` maps each such
+    field to its (limit, unit), and errors name it as ``<_section>.<field>``."""
+
+    _section: ClassVar[str] = ""
+    _range_limits: ClassVar[dict[str, tuple[float, str]]] = {}
+
+    @field_validator("*")
+    @classmethod
+    def _bounded_ranges(cls, value, info: ValidationInfo):
+        bound = cls._range_limits.get(info.field_name)
+        return value if bound is None else check_range(f"{cls._section}.{info.field_name}", value, *bound)
+
+
 def _check_counts(value: Counts) -> Counts:
     if any(n < 1 or n > MAX_COUNT for n in value):
         raise ValueError(f"counts = {value}: each count must be an integer in [1, {MAX_COUNT}]")
     return value
 
 
-class PoseSetSpec(StrictModel):
+class PoseSetSpec(RangedModel):
     """True screw poses. ``kind`` says which axes vary: none, x-y, or x-y-theta."""
+
+    _section = "screw_poses"
+    _range_limits = {
+        "x_range": (ENVELOPE_HALF_WIDTH, "m"),
+        "y_range": (ENVELOPE_HALF_WIDTH, "m"),
+        "theta_range": (ANGLE_LIMIT, "rad"),
+    }
 
     kind: Literal["fixed", "xy", "xyt"] = "fixed"
     counts: Counts = Field((1, 1, 1), description="x, y, theta: grid points per axis, or their product for random")
@@ -65,16 +86,6 @@ class PoseSetSpec(StrictModel):
     @classmethod
     def _counts_in_range(cls, value: Counts) -> Counts:
         return _check_counts(value)
-
-    @field_validator("x_range", "y_range")
-    @classmethod
-    def _in_envelope(cls, value: Range, info) -> Range:
-        return check_range(f"screw_poses.{info.field_name}", value, ENVELOPE_HALF_WIDTH, "m")
-
-    @field_validator("theta_range")
-    @classmethod
-    def _angle(cls, value: Range) -> Range:
-        return check_range("screw_poses.theta_range", value, ANGLE_LIMIT, "rad")
 
     @model_validator(mode="after")
     def _counts_match_kind(self) -> "PoseSetSpec":
@@ -96,8 +107,15 @@ class PoseSetSpec(StrictModel):
         return (self.x_range, self.y_range, self.theta_range)
 
 
-class MisalignmentSetSpec(StrictModel):
+class MisalignmentSetSpec(RangedModel):
     """Errors of the pose estimate, in W: estimate = true + (dx, dy, dtheta)."""
+
+    _section = "misalignments"
+    _range_limits = {
+        "dx_range": (MISALIGNMENT_LIMIT, "m"),
+        "dy_range": (MISALIGNMENT_LIMIT, "m"),
+        "dtheta_range": (ANGLE_LIMIT, "rad"),
+    }
 
     counts: Counts = Field((1, 1, 1), description="dx, dy, dtheta: grid points per axis, or their product for random")
     dx_range: Range = Field((-0.015, 0.015), description="m")
@@ -108,16 +126,6 @@ class MisalignmentSetSpec(StrictModel):
     @classmethod
     def _counts_in_range(cls, value: Counts) -> Counts:
         return _check_counts(value)
-
-    @field_validator("dx_range", "dy_range")
-    @classmethod
-    def _offset(cls, value: Range, info) -> Range:
-        return check_range(f"misalignments.{info.field_name}", value, MISALIGNMENT_LIMIT, "m")
-
-    @field_validator("dtheta_range")
-    @classmethod
-    def _angle(cls, value: Range) -> Range:
-        return check_range("misalignments.dtheta_range", value, ANGLE_LIMIT, "rad")
 
     @property
     def ranges(self) -> tuple[Range, Range, Range]:

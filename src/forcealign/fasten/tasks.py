@@ -20,17 +20,10 @@ from typing import Any, Literal
 
 import numpy as np
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, field_validator
+from pydantic import Field, field_validator
 
 from forcealign.data.presets import preset
-from forcealign.data.spec import (
-    ANGLE_LIMIT,
-    ENVELOPE_HALF_WIDTH,
-    MISALIGNMENT_LIMIT,
-    MisalignmentSetSpec,
-    PoseSetSpec,
-    check_range,
-)
+from forcealign.data.spec import MisalignmentSetSpec, PoseSetSpec, RangedModel, StrictModel
 from forcealign.fasten.records import FasteningTrial
 from forcealign.overrides import merge, read_mapping
 from forcealign.scenario import PlanarPose, ScenarioConfig
@@ -44,35 +37,27 @@ TaskKind = Literal["fixed", "xy", "xyt"]
 _POSES, _MISALIGNMENTS = PoseSetSpec(), MisalignmentSetSpec()
 
 
-class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
-
-
-class ScrewPoseDistribution(_Strict):
+class ScrewPoseDistribution(RangedModel):
     """True screw poses: offsets from ``scene.screw_pose`` in W (m, m, rad), uniform per varied axis."""
+
+    _section = PoseSetSpec._section
+    _range_limits = PoseSetSpec._range_limits
 
     kind: TaskKind = "fixed"
     x_range: Range = _POSES.x_range
     y_range: Range = _POSES.y_range
     theta_range: Range = _POSES.theta_range
 
-    @field_validator("x_range", "y_range")
-    @classmethod
-    def _in_envelope(cls, value: Range, info) -> Range:
-        return check_range(f"screw_poses.{info.field_name}", value, ENVELOPE_HALF_WIDTH, "m")
-
-    @field_validator("theta_range")
-    @classmethod
-    def _angle(cls, value: Range) -> Range:
-        return check_range("screw_poses.theta_range", value, ANGLE_LIMIT, "rad")
-
     @property
     def varied(self) -> tuple[bool, bool, bool]:
         return {"fixed": (False,) * 3, "xy": (True, True, False), "xyt": (True,) * 3}[self.kind]
 
 
-class NoiseDistribution(_Strict):
+class NoiseDistribution(RangedModel):
     """The pose estimate's error in W: ``uniform`` over the ranges, or zero-mean ``normal`` with ``std``."""
+
+    _section = "noise"
+    _range_limits = MisalignmentSetSpec._range_limits
 
     distribution: Literal["uniform", "normal"] = "uniform"
     dx_range: Range = _MISALIGNMENTS.dx_range
@@ -82,16 +67,6 @@ class NoiseDistribution(_Strict):
         (0.005, 0.005, math.radians(10.0)), description="m, m, rad; the normal distribution only"
     )
 
-    @field_validator("dx_range", "dy_range")
-    @classmethod
-    def _offset(cls, value: Range, info) -> Range:
-        return check_range(f"noise.{info.field_name}", value, MISALIGNMENT_LIMIT, "m")
-
-    @field_validator("dtheta_range")
-    @classmethod
-    def _angle(cls, value: Range) -> Range:
-        return check_range("noise.dtheta_range", value, ANGLE_LIMIT, "rad")
-
     @field_validator("std")
     @classmethod
     def _std(cls, value: tuple[float, float, float]) -> tuple[float, float, float]:
@@ -100,14 +75,14 @@ class NoiseDistribution(_Strict):
         return value
 
 
-class TaskDatasets(_Strict):
+class TaskDatasets(StrictModel):
     """Dataset presets a reproduction trains on and reports the unseen loss of (Table II)."""
 
     train: str
     unseen: str
 
 
-class PaperResult(_Strict):
+class PaperResult(StrictModel):
     """The paper's Table III row."""
 
     row: str = Field(min_length=1, description="Table III's 'Screw Pose' label")
@@ -116,7 +91,7 @@ class PaperResult(_Strict):
     trials: int = Field(ge=1)
 
 
-class TaskSpec(_Strict):
+class TaskSpec(StrictModel):
     name: str = Field(min_length=1, max_length=100)
     description: str = ""
     screw_poses: ScrewPoseDistribution = ScrewPoseDistribution()
