@@ -75,7 +75,8 @@ def test_simulate_writes_json_plot_and_a_static_meshcat_recording(tmp_path):
     record = json.loads(paths["json"].read_text())["result"]
     assert record["status"] == "ok" and record["misalignment"] == [0.003, 0.0, 0.0]
     assert len(record["series_wrench"]) == len(record["series_time"])
-    assert abs(len(record["series_time"]) - 100.0 * record["sim_time"]) <= 2  # 100 Hz series
+    simulated = record["sim_time"] - record["series_time"][0]  # the free fall before pickup is not simulated
+    assert abs(len(record["series_time"]) - 100.0 * simulated) <= 2  # 100 Hz series
     assert paths["png"].read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     html = paths["html"].read_text()
     commands = b"".join(base64.b64decode(chunk) for chunk in re.findall(r"base64,([A-Za-z0-9+/=]+)", html))

@@ -5,11 +5,12 @@ import math
 import numpy as np
 import pytest
 from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
 from forcealign.control.accommodation import AccommodationController
-from forcealign.control.ik import IkFailure, solve_tip_pose
+from forcealign.control.ik import IkFailure, joint_velocity_for_tip, solve_tip_pose
 from forcealign.control.trajectory import PoseTrajectory, minimum_jerk, rotation_error
 from forcealign.scenario import ScenarioConfig
 from forcealign.sim.episode import tip_pose_over
@@ -105,3 +106,36 @@ def test_displacements_add_up_to_the_pose_change():
     # Rotation vectors add exactly only about a fixed axis: check each segment's own.
     dw_first, _ = trajectory.displacement(0.0, 1.0)
     assert np.allclose(dw_first, [0.0, 0.0, 0.3], atol=1e-12)
+
+
+def test_reference_velocity_is_the_derivative_of_the_pose():
+    trajectory = _descent().then_move_to(RigidTransform(RotationMatrix.MakeZRotation(0.4), [0.5, 0.1, 0.05]), 0.5)
+    h = 1e-6
+    for t in (0.1, 0.5, 0.93, 1.2, 1.45):
+        dw, dp = trajectory.displacement(t - h, t + h)
+        assert np.allclose(trajectory.velocity(t), np.concatenate([dw, dp]) / (2 * h), atol=1e-6)
+    assert np.all(trajectory.velocity(trajectory.end_time + 0.1) == 0.0)
+
+
+def test_time_at_height_finds_the_crossing_and_rejects_heights_never_reached():
+    trajectory = _descent()
+    z_start, z_end = trajectory.pose(0.0).translation()[2], trajectory.pose(trajectory.end_time).translation()[2]
+    z = 0.3 * z_start + 0.7 * z_end
+    t = trajectory.time_at_height(z)
+    assert trajectory.pose(t).translation()[2] == pytest.approx(z, abs=1e-6)
+    with pytest.raises(ValueError, match="never descends through"):
+        trajectory.time_at_height(z_start + 0.01)
+
+
+def test_joint_velocity_for_tip_moves_the_tip_at_the_requested_velocity():
+    scenario = ScenarioConfig()
+    plant, arm = build_control_plant(scenario)
+    q = solve_tip_pose(plant, arm.tip_frame, tip_pose_over(PlanarPose(x=0.55), 0.01), np.array(scenario.scene.arm_home))
+    V = np.array([0.0, 0.0, 0.2, 0.003, -0.002, -0.01])
+    v = joint_velocity_for_tip(plant, arm.tip_frame, q, V)
+    context = plant.CreateDefaultContext()
+    plant.SetPositions(context, q)
+    J = plant.CalcJacobianSpatialVelocity(
+        context, JacobianWrtVariable.kV, arm.tip_frame, np.zeros(3), plant.world_frame(), plant.world_frame()
+    )
+    assert np.allclose(J @ v, V, atol=1e-12)

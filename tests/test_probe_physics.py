@@ -100,3 +100,21 @@ def test_a_socket_that_misses_the_head_lands_on_the_surface_below_40_newtons(sim
     assert result.ok and not result.engaged
     assert result.tip_position[2] == pytest.approx(ScenarioConfig().scene.surface_height, abs=0.3e-3)
     assert result.peak_force < 40.0
+
+
+def test_picking_the_descent_up_near_contact_changes_no_feature(results):
+    """The pickup skips only free motion the arm tracks exactly: the features match a
+    run that simulates the whole descent from rest far inside the fidelity tolerance."""
+    whole = ProbeSimulator(ScenarioConfig(probe={"pickup_clearance": None}))
+    for key in (("x", 0.005), ("y", -0.010)):
+        picked, full = results[key], whole.run(ProbeRequest(PlanarPose(**{key[0]: key[1]})))
+        assert picked.series_time[0] > 0.5 and full.series_time[0] == 0.0
+        assert picked.first_contact_time == full.first_contact_time
+        assert np.allclose(picked.wrench[:3], full.wrench[:3], atol=0.02)
+        assert np.allclose(picked.q, full.q, atol=1e-3)
+        assert np.allclose(picked.tip_position, full.tip_position, atol=2e-5)
+
+
+def test_a_pickup_above_the_standoff_is_refused_with_both_values():
+    with pytest.raises(ValueError, match=r"probe.pickup_clearance = 0.005 m must be below probe.standoff = 0.003 m"):
+        ScenarioConfig(probe={"pickup_clearance": 0.005})

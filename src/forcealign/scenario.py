@@ -175,6 +175,15 @@ class ProbeConfig(_Config):
             "0 starts the bit at rest at the standoff, so the whole descent is the contact phase"
         ),
     )
+    pickup_clearance: float | None = Field(
+        0.002,
+        ge=0.0,
+        description=(
+            "m above the head top where the simulation picks the descent up, the arm already moving "
+            "with the reference: nothing can touch higher, so the free fall to there is skipped. "
+            "null simulates the descent from its start at rest"
+        ),
+    )
     overtravel: float = Field(
         0.003,
         ge=0.0,
@@ -203,6 +212,15 @@ class ProbeConfig(_Config):
         description="engaged once the tip is this fraction of socket_depth below the head top",
     )
     series_rate: float = Field(100.0, gt=0.0, le=10000.0, description="Hz of the recorded wrench series")
+
+    @model_validator(mode="after")
+    def _pickup_below_the_standoff(self) -> "ProbeConfig":
+        if self.pickup_clearance is not None and self.pickup_clearance >= self.standoff:
+            raise ValueError(
+                f"probe.pickup_clearance = {self.pickup_clearance} m must be below probe.standoff = "
+                f"{self.standoff} m (or null to simulate the whole descent)"
+            )
+        return self
 
     @model_validator(mode="after")
     def _approach_starts_above_the_standoff(self) -> "ProbeConfig":

@@ -55,11 +55,13 @@ class AccommodationController(LeafSystem):
         return self._wrench
 
     def reset(self, context: Context, trajectory: PoseTrajectory, force_limit: float = math.inf) -> None:
-        """Start an episode at the trajectory's initial pose, at rest."""
+        """Start an episode on the trajectory at the context's time, moving with it."""
         context.get_mutable_abstract_parameter(self._force_limit_index).set_value(force_limit)
         context.get_mutable_abstract_parameter(self._trajectory_index).set_value(trajectory)
-        X0 = trajectory.pose(context.get_time())
-        context.SetDiscreteState(self._state, np.concatenate([X0.translation(), X0.rotation().ToQuaternion().wxyz(), np.zeros(6), [1.0, 0.0]]))
+        t = context.get_time()
+        X0 = trajectory.pose(t)
+        x0 = np.concatenate([X0.translation(), X0.rotation().ToQuaternion().wxyz(), trajectory.velocity(t), [1.0, 0.0]])
+        context.SetDiscreteState(self._state, x0)
 
     def set_trajectory(self, context: Context, trajectory: PoseTrajectory) -> None:
         """Follow a new reference from the current command on (its displacements, not
@@ -80,18 +82,22 @@ class AccommodationController(LeafSystem):
         trajectory: PoseTrajectory = context.get_abstract_parameter(self._trajectory_index).get_value()
         t = context.get_time()
         x = context.get_discrete_state(self._state).get_value()
-        force = np.linalg.norm(self._wrench.Eval(context)[:3])
+        fx, fy, fz = self._wrench.Eval(context)[:3]
+        force = math.sqrt(fx * fx + fy * fy + fz * fz)
         aborted = x[14] or force > context.get_abstract_parameter(self._force_limit_index).get_value()
         scale = 0.0 if aborted else math.exp(-self._gain * force)
         dw, dp = trajectory.displacement(t, t + self._period)
-        p = x[:3] + scale * dp
-        quaternion = x[3:7]
-        angle = np.linalg.norm(dw)
+        updated = x.copy()
+        updated[:3] += scale * dp
+        angle = math.sqrt(dw @ dw)
         if angle > 0.0:
-            R = RotationMatrix(AngleAxis(scale * angle, dw / angle)).multiply(RotationMatrix(Quaternion(quaternion)))
-            quaternion = R.ToQuaternion().wxyz()
-        V = np.concatenate([dw, dp]) * (scale / self._period)
-        discrete_state.set_value(self._state, np.concatenate([p, quaternion, V, [scale, float(aborted)]]))
+            R = RotationMatrix(AngleAxis(scale * angle, dw / angle)).multiply(RotationMatrix(Quaternion(x[3:7])))
+            updated[3:7] = R.ToQuaternion().wxyz()
+        updated[7:10] = dw
+        updated[10:13] = dp
+        updated[7:13] *= scale / self._period
+        updated[13], updated[14] = scale, float(aborted)
+        discrete_state.set_value(self._state, updated)
 
     def _calc_pose(self, context: Context, output) -> None:
         output.set_value(self.commanded_pose(context))

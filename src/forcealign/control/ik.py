@@ -53,3 +53,16 @@ def solve_tip_pose(
         f"within {tolerance} after {max_iterations} iterations (residual {np.linalg.norm(error):.2e}); "
         "the target may be outside the arm's workspace"
     )
+
+
+def joint_velocity_for_tip(plant: MultibodyPlant, frame: Frame, q: np.ndarray, V_WT: np.ndarray) -> np.ndarray:
+    """Joint velocities that move the tip at V_WT (angular first, in W) with no motion in
+    the dynamically consistent null space: v = M^-1 J^T Lambda V_WT, the state an arm
+    under the impedance controller's null-space damping settles into while tracking."""
+    context = plant.CreateDefaultContext()
+    plant.SetPositions(context, q)
+    J = plant.CalcJacobianSpatialVelocity(
+        context, JacobianWrtVariable.kV, frame, np.zeros(3), plant.world_frame(), plant.world_frame()
+    )
+    M_inv_JT = np.linalg.solve(plant.CalcMassMatrix(context), J.T)
+    return M_inv_JT @ np.linalg.solve(J @ M_inv_JT, V_WT)

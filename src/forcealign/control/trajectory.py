@@ -21,6 +21,13 @@ def minimum_jerk(s: float) -> float:
     return s * s * s * (10.0 - 15.0 * s + 6.0 * s * s)
 
 
+def minimum_jerk_rate(s: float) -> float:
+    """d minimum_jerk / ds; zero outside [0, 1]."""
+    if not 0.0 < s < 1.0:
+        return 0.0
+    return 30.0 * s * s * (1.0 - s) * (1.0 - s)
+
+
 @dataclass(frozen=True)
 class Segment:
     start_time: float
@@ -32,6 +39,10 @@ class Segment:
 
     def progress(self, t: float) -> float:
         return minimum_jerk((t - self.start_time) / self.duration)
+
+    def rate(self, t: float) -> float:
+        """d progress / dt in 1/s."""
+        return minimum_jerk_rate((t - self.start_time) / self.duration) / self.duration
 
     def pose(self, s: float) -> RigidTransform:
         p = self.X_start.translation() + s * self.translation
@@ -47,6 +58,7 @@ class PoseTrajectory:
     def __init__(self, X_start: RigidTransform, start_time: float = 0.0):
         self._segments: list[Segment] = []
         self._X_end = X_start
+        self._start_time = start_time
         self._end_time = start_time
 
     def then_move_to(self, X_end: RigidTransform, duration: float) -> "PoseTrajectory":
@@ -65,6 +77,10 @@ class PoseTrajectory:
         return self.then_move_to(self._X_end, duration)
 
     @property
+    def start_time(self) -> float:
+        return self._start_time
+
+    @property
     def end_time(self) -> float:
         return self._end_time
 
@@ -73,6 +89,25 @@ class PoseTrajectory:
             if t < seg.start_time + seg.duration:
                 return seg.pose(seg.progress(t))
         return self._X_end
+
+    def velocity(self, t: float) -> np.ndarray:
+        """V_WT(t): the reference's spatial velocity in W, angular first."""
+        for seg in self._segments:
+            if t < seg.start_time + seg.duration:
+                rate = seg.rate(t)
+                return np.concatenate([(rate * seg.angle) * seg.axis_W, rate * seg.translation])
+        return np.zeros(6)
+
+    def time_at_height(self, z: float, tolerance: float = 1e-6) -> float:
+        """The first time the reference's z falls to ``z`` (bisection; the reference must
+        descend monotonically from above ``z`` to below it)."""
+        lo, hi = self._start_time, self._end_time
+        if not self.pose(lo).translation()[2] >= z >= self._X_end.translation()[2]:
+            raise ValueError(f"the reference never descends through z = {z} m")
+        while hi - lo > tolerance:
+            mid = 0.5 * (lo + hi)
+            lo, hi = (mid, hi) if self.pose(mid).translation()[2] > z else (lo, mid)
+        return hi
 
     def displacement(self, t0: float, t1: float) -> tuple[np.ndarray, np.ndarray]:
         """(rotation vector in W, translation in W) the reference moves from t0 to t1."""

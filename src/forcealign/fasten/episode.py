@@ -72,10 +72,10 @@ class FasteningSimulator:
         """Attempts until engaged or out of attempts; returns the last estimate."""
         probe, config = self.probe, self.config
         probe.reset(true_pose, probe.plan(estimate), config.force_limit)
-        descent = self.scenario.probe.descent_duration  # the first attempt is exactly a probe
+        descent_end = self.scenario.probe.descent_duration  # the first attempt is exactly a probe
         for attempt in range(1, config.max_attempts + 1):
             result.attempts = attempt
-            record, reading = self._attempt(estimate, descent)
+            record, reading = self._attempt(estimate, descent_end)
             result.attempt_log.append(record)
             if record.engaged:
                 result.success = True
@@ -86,14 +86,14 @@ class FasteningSimulator:
             result.final_estimate = estimate.as_tuple()
             if attempt < config.max_attempts:
                 self._reposition(estimate)
-                descent = probe.contact_duration
+                descent_end = probe.time + probe.contact_duration
         return estimate
 
-    def _attempt(self, estimate: PlanarPose, descent: float) -> tuple[AttemptRecord, ProbeResult]:
-        """A descent already planned to last ``descent``, then the settle; measured like a probe."""
+    def _attempt(self, estimate: PlanarPose, descent_end: float) -> tuple[AttemptRecord, ProbeResult]:
+        """A descent already planned to end at ``descent_end``, then the settle; measured like a probe."""
         probe = self.probe
         started = probe.time
-        completed = probe.advance_to(started + descent, poll_period=self.config.poll_period)
+        completed = probe.advance_to(descent_end, poll_period=self.config.poll_period)
         if completed:
             probe.settle(probe.time + self.scenario.probe.settle_duration)
             # The limit latches on any step, the settle's included.

@@ -23,7 +23,7 @@ from pydrake.geometry import Meshcat
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.analysis import Simulator
 
-from forcealign.control.ik import IkFailure, solve_tip_pose
+from forcealign.control.ik import IkFailure, joint_velocity_for_tip, solve_tip_pose
 from forcealign.control.trajectory import PoseTrajectory
 from forcealign.scenario import PlanarPose, ScenarioConfig
 from forcealign.sim.scene import ProbeScene, build_probe_scene
@@ -207,26 +207,40 @@ class ProbeSimulator:
         check_every = max(probe.settled_window / 4.0, step)
         window_samples = int(round(probe.settled_window / step)) + 1
         log = self.scene.wrench_log.FindLog(self._simulator.get_context())
-        while self.time < deadline - 1e-9:
-            self._simulator.AdvanceTo(min(self.time + check_every, deadline))
+
+        def converged() -> bool:
             recent = log.data()[:3, -window_samples:]
-            if recent.shape[1] == window_samples and np.all(np.ptp(recent, axis=1) < probe.settled_band):
-                return
+            return recent.shape[1] == window_samples and bool(np.all(np.ptp(recent, axis=1) < probe.settled_band))
+
+        while self.time < deadline - 1e-9 and not converged():
+            self._simulator.AdvanceTo(min(self.time + check_every, deadline))
+
+    def pickup_time(self, trajectory: PoseTrajectory) -> float:
+        """Where an episode picks the reference up: its start, or with
+        ``probe.pickup_clearance`` the last step before the reference tip falls to that
+        height over the head. No part of the bit can touch anything above the head top,
+        so until then the arm only tracks the reference in free space, a state
+        :meth:`reset` sets directly instead of simulating."""
+        clearance = self.scenario.probe.pickup_clearance
+        if clearance is None:
+            return trajectory.start_time
+        step = self.scenario.simulation.time_step
+        return step * math.floor(trajectory.time_at_height(self.head_top + clearance) / step + 1e-9)
 
     def reset(self, true_pose: PlanarPose, trajectory: PoseTrajectory, force_limit: float = math.inf) -> None:
-        """Time 0, screw at ``true_pose``, arm at rest at the trajectory's first pose."""
+        """Screw at ``true_pose``; the arm on the reference at :meth:`pickup_time`, moving
+        with it (at rest where the reference is)."""
         scene = self.scene
-        q0 = solve_tip_pose(
-            scene.control_plant,
-            scene.control_arm.tip_frame,
-            trajectory.pose(0.0),
-            np.array(self.scenario.scene.arm_home),
-        )
+        t0 = self.pickup_time(trajectory)
+        tip_frame = scene.control_arm.tip_frame
+        q0 = solve_tip_pose(scene.control_plant, tip_frame, trajectory.pose(t0), np.array(self.scenario.scene.arm_home))
+        v0 = joint_velocity_for_tip(scene.control_plant, tip_frame, q0, trajectory.velocity(t0))
         context = self._simulator.get_mutable_context()
         scene.diagram.SetDefaultContext(context)
-        context.SetTime(0.0)
+        context.SetTime(t0)
         plant_context = scene.plant.GetMyMutableContextFromRoot(context)
         scene.plant.SetPositions(plant_context, scene.arm.arm, q0)
+        scene.plant.SetVelocities(plant_context, scene.arm.arm, v0)
         scene.plant.SetPositions(plant_context, scene.screw, np.array(true_pose.as_tuple()))
         scene.screw_joint.Lock(plant_context)
         scene.accommodation.reset(self.accommodation_context, trajectory, force_limit)

@@ -6,5 +6,6 @@ simulation:
 probe:
   descent_duration: 2.8
   approach_fraction: 0.0
+  pickup_clearance: 0.002
   settle_duration: 2.0
   stop_when_settled: true

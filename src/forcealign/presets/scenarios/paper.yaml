@@ -6,5 +6,6 @@ simulation:
 probe:
   descent_duration: 4.0
   approach_fraction: 0.3
+  pickup_clearance: null
   settle_duration: 2.0
   stop_when_settled: false
