@@ -118,6 +118,13 @@ def test_datasets_lists_the_table_i_presets_with_their_counts():
         (["evaluate", "--model", "{tmp}/nowhere", "--task", "fixed", "--out", "{tmp}/e"], "not a forcealign model directory"),
         (["evaluate", "--model", "{tmp}/nowhere", "--task", "nope", "--out", "{tmp}/e"], "the presets are fixed, xy, xyt"),
         (["fasten", "--reference", "psychic"], "--reference 'psychic': must be oracle or zero"),
+        (["evaluate", "--model", "{tmp}/m", "--task", "xyt", "--out", "{tmp}/e", "--strategy", "guess"],
+         "--strategy 'guess': choose one of paper, scan-turn"),
+        (["evaluate", "--model", "{tmp}/m", "--task", "xyt", "--out", "{tmp}/e", "--fine-model", "{tmp}/f"],
+         "--fine-model is for --strategy scan-turn only"),
+        (["evaluate", "--model", "{tmp}/nowhere", "--task", "xyt", "--out", "{tmp}/e", "--strategy", "scan-turn"],
+         "not a forcealign model directory"),
+        (["compare", "{tmp}/nowhere=ours"], "no readable evaluation summary"),
     ],
 )
 def test_pipeline_commands_reject_bad_input_with_one_line(tmp_path, args, expected):

@@ -39,6 +39,7 @@ def fake_runner(scenario):
             "screw_pose": request.screw_pose,
             "estimated_pose": tuple(p + m for p, m in zip(request.screw_pose, request.misalignment)),
             "misalignment": request.misalignment,
+            "misalignment_E": request.misalignment,
             "wrench": (dx, dy, 10.0, dtheta, 0.0, float(request.sample_id)),
             "q": tuple(float(request.sample_id + k) for k in range(7)),
             "tip_position": (request.screw_pose[0] + dx, request.screw_pose[1] + dy, 0.002),
@@ -51,6 +52,7 @@ def fake_runner(scenario):
             "compute_time": 0.01,
             "series_time": [0.0, 0.01],
             "series_wrench": [[0.0] * 6, [dx, dy, 10.0, 0.0, 0.0, 0.0]],
+            "scan": (0.006, *[dx, dy, 5.0] * 6),
         }
 
     return run
@@ -79,8 +81,31 @@ def write_fake_dataset(folder, spec: DatasetSpec, shard_size: int = 4, ids=None)
     writer.close()
 
 
-def deterministic(table: pa.Table) -> pa.Table:
-    return table.select(list(DETERMINISTIC_COLUMNS))
+class _NanEqualTable:
+    """A table whose ``equals`` counts NaN equal to NaN (an unscanned probe's scan is NaN)."""
+
+    def __init__(self, table: pa.Table):
+        self.table = table
+
+    def filter(self, mask) -> "_NanEqualTable":
+        return _NanEqualTable(self.table.filter(mask))
+
+    def equals(self, other: "_NanEqualTable") -> bool:
+        return self.table.schema.equals(other.table.schema) and _same(self.table.to_pylist(), other.table.to_pylist())
+
+
+def _same(a, b) -> bool:
+    if isinstance(a, float) and isinstance(b, float):
+        return a == b or (math.isnan(a) and math.isnan(b))
+    if isinstance(a, dict) and isinstance(b, dict):
+        return a.keys() == b.keys() and all(_same(a[k], b[k]) for k in a)
+    if isinstance(a, list) and isinstance(b, list):
+        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b))
+    return a == b
+
+
+def deterministic(table: pa.Table) -> _NanEqualTable:
+    return _NanEqualTable(table.select(list(DETERMINISTIC_COLUMNS)))
 
 
 CRASHING_ID = 6

@@ -38,7 +38,7 @@ def test_overrides_are_validated():
         load_training_config(overrides=["network.widht=64"])
     with pytest.raises(ValidationError, match="unknown input feature"):
         load_training_config(overrides=["features.inputs=[wrench, torque]"])
-    with pytest.raises(ValidationError, match="target and cannot be an input"):
+    with pytest.raises(ValidationError, match="a target and cannot be an input"):
         load_training_config(overrides=["features.inputs=[wrench, misalignment]"])
     with pytest.raises(ValueError, match="must look like section.field=value"):
         load_training_config(overrides=["epochs"])

@@ -114,3 +114,26 @@ def test_trains_from_a_collected_dataset_folder(tmp_path):
     model = load_model(tmp_path / "model", expect=load_dataset(tmp_path / "data"))
     assert model.card.dataset.source == str(tmp_path / "data")
     assert model.card.dataset.source_info["spec"]["name"] == "learn-test"
+
+
+def test_trains_on_several_datasets_of_one_scenario_and_refuses_mixed_scenarios(tmp_path):
+    """Two collected folders train as one (their rows concatenated); folders collected in
+    different scenarios are refused, since the model is only valid for one contact."""
+    def spec(name, seed, overrides):
+        return DatasetSpec(
+            name=name,
+            sampling="random",
+            seed=seed,
+            misalignments=MisalignmentSetSpec(counts=(2, 2, 1), dx_range=(-0.004, 0.004), dy_range=(-0.004, 0.004)),
+            overrides=tuple(overrides),
+        )
+
+    for name, seed, overrides in (("a", 1, FAST_PROBE), ("b", 2, FAST_PROBE), ("c", 3, [*FAST_PROBE, "probe.settled_band=0.05"])):
+        collect(spec(name, seed, overrides), tmp_path / name, workers=1, progress=False)
+    config = load_training_config("fixed", overrides=["epochs=3"])
+    report = train([tmp_path / "a", tmp_path / "b"], tmp_path / "ab", config, ensemble=1, progress=False, log=None)
+    assert report.train.n + report.validation.n == 8
+    card = load_model(tmp_path / "ab").card
+    assert card.dataset.source == f"{tmp_path / 'a'} + {tmp_path / 'b'}"
+    with pytest.raises(ValueError, match="collected in different scenarios"):
+        train([tmp_path / "a", tmp_path / "c"], tmp_path / "ac", config, ensemble=1, progress=False, log=None)

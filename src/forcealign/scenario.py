@@ -154,6 +154,33 @@ class ControllerConfig(_Config):
         return value
 
 
+class AxialForceConfig(_Config):
+    """A regulated axial force for motions made while pressing on the head."""
+
+    force: float = Field(5.0, gt=0.0, le=30.0, description="N pressed along the bit")
+    gain: float = Field(0.002, gt=0.0, le=0.1, description="m/s of command per N of force error")
+    max_speed: float = Field(0.004, gt=0.0, le=0.05, description="m/s the command moves along the bit at most")
+
+
+class ScanConfig(_Config):
+    """A tilt scan after the settle: the bit tilts about six horizontal axes in turn
+    (at 0, 60, ... 300 degrees from the estimate's x axis) under a regulated axial
+    force. Tilted, it rests on the edge of its contact with the head, so where the
+    contact sits in each tilt outlines the part of the head under the rim, which one
+    settled wrench, statically indeterminate on three patches, does not."""
+
+    tilt: float = Field(math.radians(1.5), gt=0.0, le=math.radians(10.0), description="rad")
+    move_duration: float = Field(0.15, gt=0.0, le=5.0, description="s to tilt, and again to level")
+    hold_duration: float = Field(0.15, gt=0.0, le=5.0, description="s held tilted before the reading")
+    axial: AxialForceConfig = AxialForceConfig()
+    min_contact_force: float = Field(0.5, gt=0.0, description="N of F_z below which a contact is not located")
+
+
+SCAN_DIRECTIONS = 6  # the hexagon's symmetry; fixed, because it sets the recorded width
+SCAN_COLUMNS = ("tip_z", *(f"{name}{k}" for k in range(SCAN_DIRECTIONS) for name in ("cop_x", "cop_y", "fz")))
+SCAN_WIDTH = len(SCAN_COLUMNS)
+
+
 class ProbeConfig(_Config):
     """The probe protocol: approach, descend under accommodation, settle (paper II-B)."""
 
@@ -212,6 +239,7 @@ class ProbeConfig(_Config):
         description="engaged once the tip is this fraction of socket_depth below the head top",
     )
     series_rate: float = Field(100.0, gt=0.0, le=10000.0, description="Hz of the recorded wrench series")
+    scan: ScanConfig | None = Field(None, description="a tilt scan after the settle; null records none")
 
     @model_validator(mode="after")
     def _pickup_below_the_standoff(self) -> "ProbeConfig":

@@ -171,7 +171,7 @@ def datasets(
 @app.command()
 @_reports_usage_errors
 def train(
-    data: Annotated[Path, typer.Option(help="Dataset folder (from `forcealign collect`).")],
+    data: Annotated[list[Path], typer.Option(help="Dataset folder (from `forcealign collect`); repeat to train on several.")],
     out: Annotated[Path, typer.Option(help="Model folder to write.")],
     ensemble: Annotated[Optional[int], typer.Option(help="Number of networks (different seeds).")] = None,
     unseen: Annotated[Optional[Path], typer.Option(help="Held-out dataset for the 'unseen data' loss.")] = None,
@@ -187,7 +187,8 @@ def train(
 
     try:
         training = load_training_config(preset, config, set_ or [])
-        train_model(data, out, training, ensemble=ensemble, unseen=unseen, task=preset, progress=progress, log=typer.echo)
+        sources = data[0] if len(data) == 1 else data
+        train_model(sources, out, training, ensemble=ensemble, unseen=unseen, task=preset, progress=progress, log=typer.echo)
     except ValidationError as exc:
         raise UsageError(describe_validation_error(exc, TrainingConfig)) from None
     except (ValueError, LearnError, DatasetError) as exc:
@@ -238,30 +239,66 @@ def fasten(
 @app.command()
 @_reports_usage_errors
 def evaluate(
-    model: Annotated[Path, typer.Option(help="Trained model folder (`forcealign train --out`).")],
+    model: Annotated[Path, typer.Option(help="Trained model folder (`forcealign train --out`); the coarse scan model for scan-turn.")],
     task: Annotated[str, typer.Option(help="fixed, xy or xyt (presets/tasks.yaml), or a task YAML.")],
     out: Annotated[Path, typer.Option(help="Evaluation folder; rerun to resume or extend.")],
     trials: Annotated[int, typer.Option(help="Number of fastening trials.")] = 200,
     workers: Annotated[int, typer.Option(help="Parallel simulations.")] = 2,
     seed: Annotated[int, typer.Option(help="Seed of the trials (true poses and estimate noise).")] = 0,
+    strategy: Annotated[str, typer.Option(help="paper (probe, predict, re-align) or scan-turn (README 'Unknown rotation').")] = "paper",
+    fine_model: Annotated[Optional[Path], typer.Option(help="scan-turn only: the fine scan model, trained near the head.")] = None,
     set_: SetOption = None,
     progress: Annotated[bool, typer.Option(help="Show a progress bar.")] = True,
 ) -> None:
     """Run fastening trials with a trained model and print the Table III row beside the paper's."""
-    from forcealign.evaluate import EvaluationError, evaluate as run_evaluation, training_scenario
+    from forcealign.evaluate import EvaluationError, ScanModels, evaluate as run_evaluation, training_scenario
+    from forcealign.fasten.config import FasteningConfig, ScanTurnConfig
     from forcealign.learn import LearnError
     from forcealign.scenario import apply_overrides
 
+    strategies = ("paper", "scan-turn")
+    if strategy not in strategies:
+        raise UsageError(f"--strategy {strategy!r}: choose one of {', '.join(strategies)}")
+    if fine_model is not None and strategy != "scan-turn":
+        raise UsageError("--fine-model is for --strategy scan-turn only")
     try:
         scenario = apply_overrides(training_scenario(model), set_) if set_ else None
+        predictor, fastening = model, None
+        if strategy == "scan-turn":
+            scan_turn = ScanTurnConfig()
+            scenario = scenario or training_scenario(model)
+            fine = None if fine_model is None else str(fine_model.resolve())
+            predictor = ScanModels(str(model.resolve()), fine, scan_turn.fine_range)
+            fastening = FasteningConfig(scan_turn=scan_turn)
         summary = run_evaluation(
-            model, task, out, trials=trials, workers=workers, seed=seed, scenario=scenario, progress=progress, log=typer.echo
+            predictor, task, out, trials=trials, workers=workers, seed=seed, scenario=scenario, fastening=fastening,
+            progress=progress, log=typer.echo,
         )
     except ValidationError as exc:
         raise UsageError(describe_validation_error(exc, ScenarioConfig)) from None
-    except (EvaluationError, LearnError, ValueError) as exc:
+    except (EvaluationError, LearnError, ValueError, FileNotFoundError) as exc:
         raise UsageError(str(exc)) from None
     typer.echo(summary.to_markdown())
+
+
+@app.command()
+@_reports_usage_errors
+def compare(
+    evaluations: Annotated[list[str], typer.Argument(help="Evaluation folders, each as FOLDER or FOLDER=LABEL.")],
+) -> None:
+    """Table III with one row per finished evaluation, methods side by side."""
+    from forcealign.evaluate import EvaluationError, read_summary, table_iii
+
+    folders, labels = [], []
+    for entry in evaluations:
+        folder, _, label = entry.partition("=")
+        folders.append(Path(folder))
+        labels.append(label or Path(folder).name)
+    try:
+        summaries = [read_summary(folder) for folder in folders]
+    except (EvaluationError, FileNotFoundError, ValueError) as exc:
+        raise UsageError(str(exc)) from None
+    typer.echo(table_iii(summaries, labels))
 
 
 @app.command()

@@ -82,11 +82,12 @@ class AccommodationController(LeafSystem):
         trajectory: PoseTrajectory = context.get_abstract_parameter(self._trajectory_index).get_value()
         t = context.get_time()
         x = context.get_discrete_state(self._state).get_value()
-        fx, fy, fz = self._wrench.Eval(context)[:3]
+        wrench = self._wrench.Eval(context)
+        fx, fy, fz = wrench[:3]
         force = math.sqrt(fx * fx + fy * fy + fz * fz)
         aborted = x[14] or force > context.get_abstract_parameter(self._force_limit_index).get_value()
-        scale = 0.0 if aborted else math.exp(-self._gain * force)
-        dw, dp = trajectory.displacement(t, t + self._period)
+        scale = 0.0 if aborted else (math.exp(-self._gain * force) if trajectory.accommodated else 1.0)
+        dw, dp = trajectory.displacement(t, t + self._period, wrench)
         updated = x.copy()
         updated[:3] += scale * dp
         angle = math.sqrt(dw @ dw)

@@ -55,6 +55,8 @@ class Segment:
 class PoseTrajectory:
     """Piecewise pose reference X_WT(t); holds its last pose after the end."""
 
+    accommodated = True  # the accommodation controller scales its steps by Eq. 1
+
     def __init__(self, X_start: RigidTransform, start_time: float = 0.0):
         self._segments: list[Segment] = []
         self._X_end = X_start
@@ -109,8 +111,9 @@ class PoseTrajectory:
             lo, hi = (mid, hi) if self.pose(mid).translation()[2] > z else (lo, mid)
         return hi
 
-    def displacement(self, t0: float, t1: float) -> tuple[np.ndarray, np.ndarray]:
-        """(rotation vector in W, translation in W) the reference moves from t0 to t1."""
+    def displacement(self, t0: float, t1: float, wrench: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """(rotation vector in W, translation in W) the reference moves from t0 to t1;
+        a planned motion ignores the wrench."""
         dp, dw = np.zeros(3), np.zeros(3)
         for seg in self._segments:
             if seg.start_time + seg.duration <= t0 or seg.start_time >= t1:

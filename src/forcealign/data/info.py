@@ -21,7 +21,7 @@ from forcealign.scenario import ScenarioConfig
 
 FORMAT = "forcealign-dataset"
 # Bump when a reader of the old layout would misread the new one (columns, files, meaning).
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2  # 2: misalignment_E and scan columns
 INFO_FILE = "info.json"
 
 

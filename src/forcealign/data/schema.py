@@ -11,6 +11,8 @@ from dataclasses import dataclass
 
 import pyarrow as pa
 
+from forcealign.scenario import SCAN_WIDTH
+
 
 @dataclass(frozen=True)
 class Feature:
@@ -28,6 +30,7 @@ FEATURES: dict[str, Feature] = {
     "screw_pose": Feature("float64", (3,), "m, m, rad", "W", "true screw pose x, y, theta"),
     "estimated_pose": Feature("float64", (3,), "m, m, rad", "W", "pose estimate the probe aimed at: true + misalignment"),
     "misalignment": Feature("float64", (3,), "m, m, rad", "W", "estimate minus true pose: dx, dy, dtheta"),
+    "misalignment_E": Feature("float64", (3,), "m, m, rad", "E", "the misalignment in the estimate's frame (x along its flats)"),
     "wrench": Feature("float64", (6,), "N, N, N, N m, N m, N m", "W about So",
                       "settled contact wrench on the bit (fx, fy, fz, tx, ty, tz)"),
     "q": Feature("float64", (7,), "rad", "joint", "arm joint angles at the end of the settle"),
@@ -41,6 +44,8 @@ FEATURES: dict[str, Feature] = {
     "compute_time": Feature("float64", (), "s", "", "wall time of the episode; the only column that varies between runs"),
     "series_time": Feature("float64", (-1,), "s", "", "times of the downsampled wrench series"),
     "series_wrench": Feature("float64", (-1, 6), "N, N m", "W about So", "downsampled contact wrench series"),
+    "scan": Feature("float64", (SCAN_WIDTH,), "m, then (m, m, N) per tilt", "W z, then E",
+                    "tilt scan: tip z, then per tilt the contact's offset from the bit axis and F_z; NaN if not scanned"),
 }
 
 # Columns a rerun of the same spec reproduces bit for bit.

@@ -9,7 +9,7 @@ from forcealign.evaluate.folder import read_results
 from forcealign.evaluate.run import SUMMARY_JSON, SUMMARY_MD, evaluate, read_summary, training_scenario
 from forcealign.evaluate.stats import bootstrap_mean_interval, wilson_interval
 from forcealign.evaluate.summary import EvaluationSummary, table_iii
-from forcealign.evaluate.workers import ModelPredictor, PredictorFactory, run_trial
+from forcealign.evaluate.workers import ModelPredictor, PredictorFactory, ScanModels, run_trial
 
 __all__ = [
     "SUMMARY_JSON",
@@ -19,6 +19,7 @@ __all__ = [
     "EvaluationSummary",
     "ModelPredictor",
     "PredictorFactory",
+    "ScanModels",
     "bootstrap_mean_interval",
     "evaluate",
     "read_results",

@@ -115,14 +115,19 @@ def _percent(value: float) -> str:
     return f"{100.0 * value:.1f} %"
 
 
-def table_iii(summaries: Sequence[EvaluationSummary]) -> str:
-    """Table III, ours beside the paper's, one row per summary."""
+def table_iii(summaries: Sequence[EvaluationSummary], methods: Sequence[str] | None = None) -> str:
+    """Table III, ours beside the paper's, one row per summary. With ``methods`` (one
+    label per summary) the rows name the method and give the largest contact force."""
+    if methods is not None and len(methods) != len(summaries):
+        raise ValueError(f"{len(methods)} method labels for {len(summaries)} summaries")
+    method_head, method_rule = ("| Method ", "|---") if methods is not None else ("", "")
+    force_head, force_rule = (" Max force (N) |", "---|") if methods is not None else ("", "")
     lines = [
-        "| Screw pose | Trials | Success (ours) | 95 % CI | Success (paper) | Mean attempts (ours) | 95 % CI "
-        "| Mean re-alignments (ours) | Mean attempts (paper) |",
-        "|---|---|---|---|---|---|---|---|---|",
+        f"| Screw pose {method_head}| Trials | Success (ours) | 95 % CI | Success (paper) | Mean attempts (ours) | 95 % CI "
+        f"| Mean re-alignments (ours) | Mean attempts (paper) |{force_head}",
+        f"|---{method_rule}|---|---|---|---|---|---|---|---|{force_rule}",
     ]
-    for s in summaries:
+    for k, s in enumerate(summaries):
         low, high = s.success_rate_interval
         attempts = "N/A" if s.mean_attempts is None else f"{s.mean_attempts:.2f}"
         realignments = "N/A" if s.mean_realignments is None else f"{s.mean_realignments:.2f}"
@@ -131,8 +136,10 @@ def table_iii(summaries: Sequence[EvaluationSummary]) -> str:
         row = paper.row if paper else s.task
         paper_rate = _percent(paper.success_rate) if paper else "-"
         paper_attempts = ("N/A" if paper.mean_attempts is None else f"{paper.mean_attempts:.2f}") if paper else "-"
+        method = f"| {methods[k]} " if methods is not None else ""
+        force = "" if methods is None else (" - |" if s.max_peak_force is None else f" {s.max_peak_force:.1f} |")
         lines.append(
-            f"| {row} | {s.trials} | {_percent(s.success_rate)} | {_percent(low)}-{_percent(high)} | {paper_rate} "
-            f"| {attempts} | {interval} | {realignments} | {paper_attempts} |"
+            f"| {row} {method}| {s.trials} | {_percent(s.success_rate)} | {_percent(low)}-{_percent(high)} | {paper_rate} "
+            f"| {attempts} | {interval} | {realignments} | {paper_attempts} |{force}"
         )
     return "\n".join(lines)

@@ -20,7 +20,7 @@ import numpy as np
 from forcealign.evaluate.errors import EvaluationError
 from forcealign.fasten.config import FasteningConfig
 from forcealign.fasten.episode import FasteningSimulator
-from forcealign.fasten.predictors import learned_predictor
+from forcealign.fasten.predictors import CoarseToFine, learned_predictor
 from forcealign.fasten.records import FasteningTrial, TrialResult
 from forcealign.learn import Estimate
 from forcealign.learn.card import CARD_FILE
@@ -54,6 +54,29 @@ class ModelPredictor:
 
     def __call__(self) -> Predictor:
         return learned_predictor(self.model_dir)
+
+
+@dataclass(frozen=True)
+class ScanModels:
+    """The scan-and-turn strategy's models: coarse (whole noise range) and optionally
+    fine (near the head), loaded in the worker."""
+
+    coarse_dir: str
+    fine_dir: str | None = None
+    fine_range: float = 0.003
+
+    def fingerprint(self) -> dict[str, Any]:
+        digest = lambda folder: hashlib.sha256((Path(folder) / CARD_FILE).read_bytes()).hexdigest()  # noqa: E731
+        return {
+            "kind": "scan_models",
+            "coarse_card_sha256": digest(self.coarse_dir),
+            "fine_card_sha256": None if self.fine_dir is None else digest(self.fine_dir),
+            "fine_range": self.fine_range,
+        }
+
+    def __call__(self) -> Predictor:
+        fine = None if self.fine_dir is None else learned_predictor(self.fine_dir)
+        return CoarseToFine(learned_predictor(self.coarse_dir), fine, self.fine_range)
 
 
 def failed_result(trial: FasteningTrial, exc: BaseException, compute_time: float) -> TrialResult:

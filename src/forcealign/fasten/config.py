@@ -6,6 +6,48 @@ import math
 
 from pydantic import BaseModel, ConfigDict, Field
 
+from forcealign.scenario import AxialForceConfig
+
+
+class ScanTurnConfig(BaseModel):
+    """The scan-and-turn strategy for an unknown rotation (README "Unknown rotation").
+
+    After a descent that rests on the head, a tilt scan (the scenario's
+    ``probe.scan``) tells the model where the head is. If it says the bit is
+    centred, the bit turns in place under a light axial force through a full
+    60 degree period of the hexagon, so the head drops in whatever its rotation;
+    otherwise the bit re-aligns in x-y (never in yaw: the turn takes care of that)
+    and descends again. A descent that lands on the surface beside the head felt
+    nothing of it; the next ones try ``miss_offsets`` from the first estimate.
+    """
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    turn_within: float = Field(
+        0.0015,
+        gt=0.0,
+        le=0.005,
+        description="m: turn when the predicted x-y offset is this small (a turn that fails costs time, not a descent)",
+    )
+    turn_angle: float = Field(math.radians(62.0), gt=0.0, le=math.radians(180.0), description="rad; 60 deg passes every rotation")
+    turn_duration: float = Field(3.0, gt=0.0, le=30.0, description="s for the turn (minimum jerk)")
+    drop_duration: float = Field(
+        1.0, ge=0.0, le=10.0, description="s held after the turn, for a head that came into line at its end to drop in"
+    )
+    # Firmer than the scan's 5 N: corners that wedge in the 13-17 degree band are pushed past.
+    axial: AxialForceConfig = AxialForceConfig(force=8.0, max_speed=0.008)
+    fine_range: float = Field(
+        0.003, gt=0.0, le=0.015, description="m; the fine model is trusted for predicted offsets within this"
+    )
+    miss_offsets: tuple[tuple[float, float], ...] = Field(
+        ((0.0125, 0.0125), (-0.0125, 0.0125), (-0.0125, -0.0125), (0.0125, -0.0125)),
+        description=(
+            "m, W: where to look after landing beside the head, as offsets of the head from the first "
+            "estimate. A miss means the estimate is off by more than the socket's reach (~18 mm), which "
+            "within the +-15 mm noise square leaves its corners"
+        ),
+    )
+
 
 class FasteningConfig(BaseModel):
     """Moves between attempts are minimum-jerk with bounded speed and acceleration:
@@ -26,6 +68,9 @@ class FasteningConfig(BaseModel):
     poll_period: float = Field(0.05, gt=0.0, le=1.0, description="s between checks for a force-limit abort")
     max_correction: tuple[float, float] = Field(
         (0.03, math.radians(60.0)), description="(m, rad): a larger predicted correction is clipped to this"
+    )
+    scan_turn: ScanTurnConfig | None = Field(
+        None, description="null: the paper's loop (probe, predict, re-align); set: the scan-and-turn strategy"
     )
 
 

@@ -20,21 +20,39 @@ import time
 
 import numpy as np
 from pydrake.geometry import Meshcat
-from pydrake.math import RigidTransform
+from pydrake.math import RigidTransform, RotationMatrix
 
 from forcealign.control.ik import IkFailure
+from forcealign.control.search import ForceRegulated
 from forcealign.control.trajectory import PoseTrajectory, rotation_error
-from forcealign.fasten.config import FasteningConfig, move_duration
+from forcealign.fasten.config import FasteningConfig, ScanTurnConfig, move_duration
 from forcealign.fasten.records import AttemptRecord, FasteningTrial, TrialResult
 from forcealign.geometry.hexagon import head_fits_socket
 from forcealign.scenario import FastenerConfig, PlanarPose, ScenarioConfig
-from forcealign.sim.episode import ProbeResult, ProbeSimulator, describe_failure, tip_pose_over
+from forcealign.sim.episode import ProbeResult, ProbeSimulator, describe_failure, in_frame_of, tip_pose_over
+
+HEX_PERIOD = math.pi / 3.0
+
+
+def _fill_lost_tilts(scan: np.ndarray) -> np.ndarray:
+    """A tilt that lifted off the head's edge located nothing (NaN); the contact is
+    then best placed where the other tilts found it."""
+    tilts = scan[1:].reshape(-1, 3).copy()
+    lost = ~np.isfinite(tilts[:, :2]).all(axis=1)
+    if lost.any() and not lost.all():
+        tilts[lost, :2] = tilts[~lost, :2].mean(axis=0)
+    return np.concatenate([scan[:1], tilts.ravel()])
 
 
 class FasteningSimulator:
     """Built once (diagram and predictor); :meth:`run` resets it per trial."""
 
     def __init__(self, scenario: ScenarioConfig, config: FasteningConfig, predictor, meshcat: Meshcat | None = None):
+        if config.scan_turn is not None and scenario.probe.scan is None:
+            raise ValueError(
+                "fastening.scan_turn needs a scan: the scenario's probe.scan is null (use the scenario "
+                "the scan models were trained in, whose probe.scan is set)"
+            )
         self.scenario = scenario
         self.config = config
         self.predictor = predictor
@@ -63,13 +81,15 @@ class FasteningSimulator:
                 result.failure_cause = "force_limit" if aborted_only else diagnose(trial, estimate, self.scenario.fastener)
         except (RuntimeError, IkFailure) as exc:
             result.status, result.error, result.failure_cause = "failed", describe_failure(exc), "simulation_failure"
-        result.peak_force = max((a.peak_force for a in result.attempt_log if math.isfinite(a.peak_force)), default=0.0)
+        result.peak_force = self.probe.peak_force()
         result.sim_time = self.probe.time
         result.compute_time = time.perf_counter() - start
         return result
 
     def _fasten(self, true_pose: PlanarPose, estimate: PlanarPose, result: TrialResult) -> PlanarPose:
         """Attempts until engaged or out of attempts; returns the last estimate."""
+        if self.config.scan_turn is not None:
+            return self._scan_and_turn(true_pose, estimate, result, self.config.scan_turn)
         probe, config = self.probe, self.config
         probe.reset(true_pose, probe.plan(estimate), config.force_limit)
         descent_end = self.scenario.probe.descent_duration  # the first attempt is exactly a probe
@@ -88,6 +108,105 @@ class FasteningSimulator:
                 self._reposition(estimate)
                 descent_end = probe.time + probe.contact_duration
         return estimate
+
+    def _scan_and_turn(
+        self, true_pose: PlanarPose, estimate: PlanarPose, result: TrialResult, strategy: ScanTurnConfig
+    ) -> PlanarPose:
+        probe, config = self.probe, self.config
+        first, misses = estimate, iter(strategy.miss_offsets)
+        # How far off the estimate can be before this scan: the noise on the first
+        # descent, the fine range once a prediction has re-aligned it.
+        prior = wide = math.inf
+        probe.reset(true_pose, probe.plan(estimate), config.force_limit)
+        descent_end = self.scenario.probe.descent_duration
+        for attempt in range(1, config.max_attempts + 1):
+            result.attempts = attempt
+            record, reading = self._attempt(estimate, descent_end)
+            result.attempt_log.append(record)
+            tip_z = reading.tip_position[2]
+            record.landed = "seated" if probe.is_engaged(tip_z) else ("surface" if probe.landed_beside(tip_z) else "head")
+            if record.engaged:
+                result.success = True
+                break
+            if not record.aborted:
+                if record.landed == "surface":
+                    offset = next(misses, None)
+                    if offset is None:
+                        break
+                    estimate = PlanarPose(x=first.x + offset[0], y=first.y + offset[1], theta=first.theta)
+                    prior = wide
+                else:
+                    offset_W = self._locate(estimate, record, result, prior)
+                    if math.hypot(*offset_W) <= strategy.turn_within:
+                        record.turned = True
+                        if self._turn(strategy, -math.copysign(1.0, record.correction[2])):
+                            record.engaged = result.success = True
+                            break
+                        # Turned a whole period without dropping: the offset was larger than said.
+                        estimate = PlanarPose(x=estimate.x, y=estimate.y, theta=self._commanded_yaw(first.theta))
+                        offset_W = self._locate(estimate, record, result, strategy.fine_range)
+                    estimate = PlanarPose(x=estimate.x - offset_W[0], y=estimate.y - offset_W[1], theta=estimate.theta)
+                    prior = strategy.fine_range
+            result.final_estimate = estimate.as_tuple()
+            if attempt < config.max_attempts:
+                self._reposition(estimate)
+                descent_end = probe.time + probe.contact_duration
+        return estimate
+
+    def _locate(self, estimate: PlanarPose, record: AttemptRecord, result: TrialResult, prior_radius: float) -> np.ndarray:
+        """Scan from rest and ask the model where the head is: the x-y offset of the
+        estimate from it, in W, clipped to ``max_correction``. ``prior_radius`` is how
+        far off the estimate can be as far as the controller knows."""
+        features = _fill_lost_tilts(self.probe.scan(estimate.theta, self.scenario.probe.scan))
+        said = self.predictor.estimate(
+            {"scan": features, "estimated_pose": np.array(estimate.as_tuple()), "prior_radius": np.float64(prior_radius)}
+        )
+        offset_E = np.array(said.mean[:2], dtype=float)
+        if not np.all(np.isfinite(offset_E)):  # no tilt touched anything: nothing to go on
+            offset_E[:] = 0.0
+        limit = self.config.max_correction[0]
+        if math.hypot(*offset_E) > limit:
+            offset_E *= limit / math.hypot(*offset_E)
+        offset_W = in_frame_of(PlanarPose(theta=-estimate.theta), offset_E)
+        record.correction = (float(offset_W[0]), float(offset_W[1]), float(said.mean[2]))
+        record.spread, record.ood = float(said.spread), bool(said.ood)
+        result.ood_attempts += int(record.ood)
+        return offset_W
+
+    def _turn(self, strategy: ScanTurnConfig, direction: float) -> bool:
+        """Turn the bit in place about its axis under a regulated axial force until the
+        head drops into the socket (True) or the turn ends (False); then settle."""
+        probe = self.probe
+        accommodation, context = probe.scene.accommodation, probe.accommodation_context
+        X_start = accommodation.commanded_pose(context)
+        R_end = RotationMatrix.MakeZRotation(direction * strategy.turn_angle).multiply(X_start.rotation())
+        turn = (
+            PoseTrajectory(X_start, start_time=probe.time)
+            .then_move_to(RigidTransform(R_end, X_start.translation()), strategy.turn_duration)
+            .then_hold(strategy.drop_duration)
+        )
+        accommodation.set_trajectory(context, ForceRegulated(turn, strategy.axial))
+        engaged = False
+        while not engaged and probe.time < turn.end_time - 1e-9:
+            if not probe.advance_to(min(probe.time + self.config.poll_period, turn.end_time), self.config.poll_period):
+                return False
+            engaged = probe.is_engaged(probe.tip_pose().translation()[2])
+        if engaged:
+            hold = PoseTrajectory(accommodation.commanded_pose(context), start_time=probe.time).then_hold(
+                self.scenario.probe.settle_duration
+            )
+            accommodation.set_trajectory(context, ForceRegulated(hold, strategy.axial))
+            probe.settle(probe.time + self.scenario.probe.settle_duration)
+            engaged = probe.is_engaged(probe.tip_pose().translation()[2]) and not accommodation.aborted(context)
+        return engaged
+
+    def _commanded_yaw(self, reference: float) -> float:
+        """The command's yaw, wrapped by whole hexagon periods to within 30 degrees of
+        ``reference``, so turns never wind the wrist up."""
+        R = self.probe.scene.accommodation.commanded_pose(self.probe.accommodation_context).rotation().matrix()
+        # The bit points down (R = Rz(yaw) Rx(pi)): its x axis gives the yaw.
+        yaw = math.atan2(R[1, 0], R[0, 0])
+        return yaw - HEX_PERIOD * round((yaw - reference) / HEX_PERIOD)
 
     def _attempt(self, estimate: PlanarPose, descent_end: float) -> tuple[AttemptRecord, ProbeResult]:
         """A descent already planned to end at ``descent_end``, then the settle; measured like a probe."""

@@ -22,14 +22,21 @@ def _certain(mean: np.ndarray) -> Estimate:
 
 
 class OraclePredictor:
-    """Returns the true misalignment. A test device: it is built from the true pose,
-    which the controller itself never receives."""
+    """Returns the true misalignment, in W or (``target="misalignment_E"``) in the
+    estimate's frame. A test device: it is built from the true pose, which the
+    controller itself never receives."""
 
-    def __init__(self, true_pose: PlanarPose):
+    def __init__(self, true_pose: PlanarPose, target: str = "misalignment"):
         self._true = np.array(true_pose.as_tuple())
+        self.target = target
 
     def estimate(self, features: Mapping[str, np.ndarray]) -> Estimate:
-        return _certain(np.asarray(features["estimated_pose"], dtype=float) - self._true)
+        estimate = np.asarray(features["estimated_pose"], dtype=float)
+        error = estimate - self._true
+        if self.target == "misalignment_E":
+            c, s = np.cos(estimate[2]), np.sin(estimate[2])
+            error = np.array([c * error[0] + s * error[1], -s * error[0] + c * error[1], error[2]])
+        return _certain(error)
 
 
 class ZeroPredictor:
@@ -37,6 +44,46 @@ class ZeroPredictor:
 
     def estimate(self, features: Mapping[str, np.ndarray]) -> Estimate:
         return _certain(np.zeros(3))
+
+
+class CoarseToFine:
+    """Two scan models (target misalignment_E): the coarse one, trained over the whole
+    noise range, and the fine one, trained within ``fine_range`` of the head.
+
+    Neither model can tell from a scan alone which regime it is in: near the head the
+    coarse model is poor (few of its samples are there), and far from it the fine one
+    extrapolates without its out-of-distribution flag noticing. What decides is what
+    the controller knows before it scans, ``features["prior_radius"]``: how far off it
+    can be (the noise range on the first descent; after a re-alignment by a
+    prediction, the fine range). The fine model then answers unless it flags its input
+    or places the head outside its range."""
+
+    target = "misalignment_E"
+
+    def __init__(self, coarse, fine, fine_range: float):
+        for name, model in (("coarse", coarse), ("fine", fine)):
+            target = None if model is None else model.card.target.name
+            if target not in (None, self.target):
+                raise ValueError(f"the {name} scan model predicts {target!r}; the scan-and-turn strategy needs {self.target!r}")
+        self.coarse, self.fine, self.fine_range = coarse, fine, fine_range
+
+    def estimate(self, features: Mapping[str, np.ndarray]) -> Estimate:
+        near = float(features.get("prior_radius", np.inf)) <= self.fine_range
+        coarse = None
+        if not near:
+            # With nothing known, the coarse model decides the regime; its error near the
+            # head stays below twice the fine range on the held-out scans.
+            coarse = self.coarse.estimate(features)
+            near = self._radius(coarse) <= 2.0 * self.fine_range
+        if self.fine is not None and near:
+            fine = self.fine.estimate(features)
+            if self._radius(fine) <= self.fine_range and not bool(fine.ood):
+                return fine
+        return coarse if coarse is not None else self.coarse.estimate(features)
+
+    @staticmethod
+    def _radius(said: Estimate) -> float:
+        return float(np.hypot(*np.asarray(said.mean)[:2]))
 
 
 def learned_predictor(model_dir: str) -> object:

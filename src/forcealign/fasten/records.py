@@ -35,6 +35,8 @@ class AttemptRecord:
     correction: tuple[float, float, float] = NAN3  # predicted misalignment (dx, dy, dtheta)
     spread: float = math.nan
     ood: bool = False
+    landed: str = ""  # where the descent came to rest: "seated", "head" or "surface"
+    turned: bool = False  # the bit turned in place after this descent (scan-and-turn)
 
 
 @dataclass

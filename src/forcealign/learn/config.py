@@ -20,7 +20,7 @@ from typing import Any, Literal
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
-from forcealign.learn.features import FEATURES, TARGET
+from forcealign.learn.features import FEATURES, TARGETS
 from forcealign.overrides import apply_dotted, merge, read_mapping
 
 PRESET_FILE = Path(__file__).parents[1] / "presets" / "training.yaml"
@@ -58,6 +58,10 @@ class FeatureConfig(_Config):
         ("wrench", "q", "tip_position", "tip_quaternion"),
         description="paper II-C: settled contact wrench, joint angles, end-effector pose",
     )
+    target: Literal[TARGETS] = Field(
+        "misalignment",
+        description="misalignment (in W, the paper's) or misalignment_E (in the estimate's frame, a scan's frame)",
+    )
     orientation_encoding: OrientationEncoding = Field(
         "quaternion",
         description=(
@@ -74,8 +78,9 @@ class FeatureConfig(_Config):
         unknown = [name for name in value if name not in FEATURES]
         if unknown:
             raise ValueError(f"unknown input feature(s) {unknown}; known: {sorted(FEATURES)}")
-        if TARGET in value:
-            raise ValueError(f"{TARGET!r} is the target and cannot be an input")
+        targets = [name for name in value if name in TARGETS]
+        if targets:
+            raise ValueError(f"{targets}: a target and cannot be an input")
         if len(set(value)) != len(value) or not value:
             raise ValueError(f"inputs must be a non-empty list without repeats, got {list(value)}")
         return value

@@ -15,6 +15,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict
 
 from forcealign.learn.errors import SchemaMismatchError
+from forcealign.scenario import SCAN_COLUMNS, SCAN_DIRECTIONS
 
 
 class FeatureSpec(BaseModel):
@@ -43,9 +44,13 @@ FEATURES: dict[str, FeatureSpec] = {
         _spec("screw_pose", ["x", "y", "theta"], ["m", "m", "rad"]),
         _spec("estimated_pose", ["x", "y", "theta"], ["m", "m", "rad"]),
         _spec("misalignment", ["dx", "dy", "dtheta"], ["m", "m", "rad"]),
+        _spec("misalignment_E", ["dx_E", "dy_E", "dtheta"], ["m", "m", "rad"]),
+        _spec("scan", SCAN_COLUMNS, ["m"] + ["m", "m", "N"] * SCAN_DIRECTIONS),
     )
 }
-TARGET = "misalignment"
+# What a model can be trained to predict: the misalignment in W (the paper's) or in
+# the estimate's frame E, the frame a scan reads the head in.
+TARGETS = ("misalignment", "misalignment_E")
 
 
 @runtime_checkable
@@ -82,7 +87,12 @@ def gather(source: FeatureSource, names: Sequence[str]) -> tuple[dict[str, np.nd
         differences.append("row counts differ: " + ", ".join(f"{n} {a.shape[0]}" for n, a in arrays.items()))
     if differences:
         raise SchemaMismatchError(differences, context="dataset arrays")
-    finite = np.logical_and.reduce([np.isfinite(a).all(axis=1) for a in arrays.values()])
+    finite_by_name = {name: np.isfinite(a).all(axis=1) for name, a in arrays.items()}
+    finite = np.logical_and.reduce(list(finite_by_name.values()))
+    if len(finite) and not finite.any():
+        empty = [name for name, ok in finite_by_name.items() if not ok.any()]
+        hint = " (a scan is recorded only when the probe protocol sets probe.scan)" if "scan" in empty else ""
+        raise SchemaMismatchError([f"{name}: no finite row in {len(finite)}{hint}" for name in empty], context="dataset arrays")
     return {name: a[finite] for name, a in arrays.items()}, int((~finite).sum())
 
 

@@ -8,7 +8,7 @@ curves (``loss_curves.{png,csv,json}``, paper Fig. 4), the Table II row
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -16,7 +16,7 @@ import numpy as np
 from forcealign.learn.card import DatasetRecord, ModelCard, OodRecord, describe_source, fingerprint, library_versions
 from forcealign.learn.config import TrainingConfig
 from forcealign.learn.ensemble import MisalignmentModel, tensor_name
-from forcealign.learn.features import FEATURES, TARGET, FeatureSource, InputEncoder, gather
+from forcealign.learn.features import FEATURES, FeatureSource, InputEncoder, gather
 from forcealign.learn.fit import History, Split, deterministic_torch, fit_network
 from forcealign.learn.io import save_model, weights_record
 from forcealign.learn.loss import misalignment_loss_np
@@ -30,7 +30,7 @@ TABLE_FILE, REPORT_FILE = "table2.md", "report.json"
 
 
 def train(
-    data: FeatureSource | str | Path,
+    data: FeatureSource | str | Path | Sequence[FeatureSource | str | Path],
     out_dir: str | Path,
     config: TrainingConfig | None = None,
     ensemble: int | None = None,
@@ -51,19 +51,20 @@ def train(
     if ensemble is not None:
         config = TrainingConfig.model_validate({**config.model_dump(), "ensemble": ensemble})
     out_dir = Path(out_dir)  # created by save_model, once the data has been read and trained on
-    source = _open(data)
-    names = [*config.features.inputs, TARGET]
-    arrays, dropped = gather(source, names)
-    train_idx, val_idx = _split(len(arrays[TARGET]), config)
+    target = config.features.target
+    names = [*config.features.inputs, target]
+    sources = [_open(d) for d in _as_list(data)]
+    arrays, dropped = _gather_all(sources, names)
+    train_idx, val_idx = _split(len(arrays[target]), config)
     pick = lambda idx: {name: a[idx] for name, a in arrays.items()}  # noqa: E731
     train_arrays, val_arrays = pick(train_idx), pick(val_idx)
 
     encoder = InputEncoder.fit(config.features.inputs, config.features.orientation_encoding, train_arrays)
     x_train, x_val = encoder.encode(train_arrays), encoder.encode(val_arrays)
     inputs = Normaliser.fit(x_train)
-    targets = Normaliser.fit(train_arrays[TARGET]) if config.network.normalise_targets else Normaliser.identity(3)
+    targets = Normaliser.fit(train_arrays[target]) if config.network.normalise_targets else Normaliser.identity(3)
     split = Split(
-        inputs.apply(x_train), train_arrays[TARGET], inputs.apply(x_val), val_arrays[TARGET], targets.mean, targets.std
+        inputs.apply(x_train), train_arrays[target], inputs.apply(x_val), val_arrays[target], targets.mean, targets.std
     )
 
     start = time.perf_counter()
@@ -80,22 +81,22 @@ def train(
 
     tensors = _tensors(networks)
     tensors[WHITENER] = fit_whitener(split.x_train, config.ood.ridge)
-    label, info = describe_source(source)
+    label, info = _describe_all(sources)
     card = ModelCard(
         versions=library_versions(),
         config=config,
         inputs=tuple(encoder.specs),
         encoded_columns=tuple(encoder.columns),
-        target=FEATURES[TARGET],
+        target=FEATURES[target],
         encoder=encoder.to_dict(),
         input_normaliser=inputs.to_dict(),
         target_normaliser=targets.to_dict(),
         ood=OodRecord(detectors=config.ood.detectors),
         dataset=DatasetRecord(
             fingerprint=fingerprint(arrays),
-            source=str(data) if isinstance(data, (str, Path)) else label,
+            source=" + ".join(str(d) for d in _as_list(data)) if all(isinstance(d, (str, Path)) for d in _as_list(data)) else label,
             source_info=info,
-            n_samples=len(arrays[TARGET]),
+            n_samples=len(arrays[target]),
             n_train=len(train_idx),
             n_val=len(val_idx),
             n_dropped=dropped,
@@ -105,12 +106,14 @@ def train(
     card = card.model_copy(update={"ood": _calibrate(MisalignmentModel(card, tensors), val_arrays, config)})
     model = MisalignmentModel(card, tensors)
 
-    unseen_arrays, unseen_dropped = gather(_open(unseen), names) if unseen is not None else (None, None)
+    unseen_arrays, unseen_dropped = (
+        _gather_all([_open(d) for d in _as_list(unseen)], names) if unseen is not None else (None, None)
+    )
     radius = config.loss.radius
-    measure = lambda a: _measure(model, a, train_arrays[TARGET].mean(axis=0), radius)  # noqa: E731
+    measure = lambda a: _measure(model, a, target, train_arrays[target].mean(axis=0), radius)  # noqa: E731
     train_metrics, val_metrics = measure(train_arrays), measure(val_arrays)
     unseen_metrics = measure(unseen_arrays) if unseen_arrays is not None else None
-    members = _member_metrics(model, seeds, train_arrays, val_arrays, radius)
+    members = _member_metrics(model, seeds, train_arrays, val_arrays, target, radius)
     metrics = {
         "table_ii": {
             "train": train_metrics.loss,
@@ -148,6 +151,28 @@ def train(
     if log is not None:
         log(report.table_markdown())
     return report
+
+
+def _as_list(data) -> list:
+    return list(data) if isinstance(data, (list, tuple)) else [data]
+
+
+def _gather_all(sources: list[FeatureSource], names: list[str]) -> tuple[dict[str, np.ndarray], int]:
+    """Several datasets as one: their rows concatenated in the order given."""
+    parts = [gather(source, names) for source in sources]
+    arrays = {name: np.concatenate([p[0][name] for p in parts]) for name in names}
+    return arrays, sum(p[1] for p in parts)
+
+
+def _describe_all(sources: list[FeatureSource]) -> tuple[str, object]:
+    """The card's label and dataset info. Datasets trained on together must have been
+    collected in one scenario: the model is only valid for the contact it learned."""
+    described = [describe_source(source) for source in sources]
+    scenarios = [info.get("scenario") if isinstance(info, dict) else None for _, info in described]
+    if any(s != scenarios[0] for s in scenarios[1:]):
+        labels = ", ".join(label for label, _ in described)
+        raise ValueError(f"the datasets {labels} were collected in different scenarios; train on one scenario at a time")
+    return " + ".join(label for label, _ in described), described[0][1]
 
 
 def _open(data: FeatureSource | str | Path) -> FeatureSource:
@@ -191,10 +216,10 @@ def _calibrate(model: MisalignmentModel, val_arrays: Mapping[str, np.ndarray], c
 
 
 def _measure(
-    model: MisalignmentModel, arrays: Mapping[str, np.ndarray], train_mean: np.ndarray, radius: float
+    model: MisalignmentModel, arrays: Mapping[str, np.ndarray], target: str, train_mean: np.ndarray, radius: float
 ) -> SplitMetrics:
     estimate = model.estimate(arrays)
-    return SplitMetrics.measure(estimate.mean, arrays[TARGET], train_mean, radius, estimate.ood)
+    return SplitMetrics.measure(estimate.mean, arrays[target], train_mean, radius, estimate.ood)
 
 
 def _member_metrics(
@@ -202,14 +227,15 @@ def _member_metrics(
     seeds: list[int],
     train_arrays: Mapping[str, np.ndarray],
     val_arrays: Mapping[str, np.ndarray],
+    target: str,
     radius: float,
 ) -> tuple[MemberMetrics, ...]:
     train_pred, val_pred = model.members_predict(train_arrays), model.members_predict(val_arrays)
     return tuple(
         MemberMetrics(
             seed=seed,
-            train_loss=misalignment_loss_np(train_pred[k], train_arrays[TARGET], radius),
-            val_loss=misalignment_loss_np(val_pred[k], val_arrays[TARGET], radius),
+            train_loss=misalignment_loss_np(train_pred[k], train_arrays[target], radius),
+            val_loss=misalignment_loss_np(val_pred[k], val_arrays[target], radius),
         )
         for k, seed in enumerate(seeds)
     )

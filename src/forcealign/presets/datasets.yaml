@@ -94,3 +94,52 @@ presets:
         - simulation.time_step=0.005
         - probe.descent_duration=1.0
         - probe.settle_duration=0.5
+
+  # Not in the paper: tilt-scan datasets for the scan-and-turn fastening strategy (README
+  # "Unknown rotation"). Screw poses over the whole x-y-theta envelope, so one pair of
+  # models serves every task; the scan and the target are in the estimate's frame E.
+  scan-coarse:
+    spec:
+      description: Tilt scans over the full misalignment range (coarse model, first descent).
+      sampling: random
+      seed: 11
+      screw_poses: {kind: xyt, counts: [25, 1, 1]}
+      misalignments: {counts: [100, 1, 1]}
+      overrides: ["probe.scan={}"]
+
+  scan-fine:
+    spec:
+      description: Tilt scans within 3 mm of the head (fine model, after a re-alignment).
+      sampling: random
+      seed: 12
+      screw_poses: {kind: xyt, counts: [15, 1, 1]}
+      misalignments: {counts: [100, 1, 1], dx_range: [-0.003, 0.003], dy_range: [-0.003, 0.003]}
+      overrides: ["probe.scan={}"]
+
+  scan-coarse-s:
+    spec:
+      description: Held-out tilt scans over the full range (unseen data of the coarse model).
+      sampling: random
+      seed: 13
+      screw_poses: {kind: xyt, counts: [10, 1, 1]}
+      misalignments: {counts: [40, 1, 1]}
+      overrides: ["probe.scan={}"]
+
+  scan-fine-s:
+    spec:
+      description: Held-out tilt scans within 3 mm (unseen data of the fine model).
+      sampling: random
+      seed: 14
+      screw_poses: {kind: xyt, counts: [10, 1, 1]}
+      misalignments: {counts: [30, 1, 1], dx_range: [-0.003, 0.003], dy_range: [-0.003, 0.003]}
+      overrides: ["probe.scan={}"]
+
+  # The paper's method on x-y-theta under the same data budget (4,000 samples, random
+  # over the same envelope as scan-coarse): the baseline beside scan-and-turn.
+  paper-xyt-4k:
+    spec:
+      description: The paper's probe (no scan), 40 random x-y-theta screw poses x 100 random misalignments.
+      sampling: random
+      seed: 15
+      screw_poses: {kind: xyt, counts: [40, 1, 1]}
+      misalignments: {counts: [100, 1, 1]}

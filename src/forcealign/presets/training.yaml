@@ -5,3 +5,17 @@ fixed:
   epochs: 200
 unfixed:
   epochs: 1000
+# Not in the paper: the tilt-scan models of the scan-and-turn strategy. They read only
+# the scan and predict the misalignment in the estimate's frame (README "Unknown rotation").
+# The turn finds the rotation, so Eq. 3's angle term is all but switched off (a scan of a
+# hexagon cannot tell +theta from -theta, and fitting it cost x-y accuracy); a patience of
+# 200 epochs keeps the plateau schedule from stalling the noisy validation loss early.
+scan:
+  epochs: 1000
+  features:
+    inputs: [scan]
+    target: misalignment_E
+  loss:
+    radius: 1.0e-6
+  optimiser:
+    plateau_patience: 200

@@ -19,13 +19,15 @@ from contextlib import contextmanager
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
+from pydrake.common.eigen_geometry import AngleAxis
 from pydrake.geometry import Meshcat
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.analysis import Simulator
 
 from forcealign.control.ik import IkFailure, joint_velocity_for_tip, solve_tip_pose
+from forcealign.control.search import ForceRegulated, contact_offset
 from forcealign.control.trajectory import PoseTrajectory
-from forcealign.scenario import PlanarPose, ScenarioConfig
+from forcealign.scenario import SCAN_DIRECTIONS, SCAN_WIDTH, PlanarPose, ScanConfig, ScenarioConfig
 from forcealign.sim.scene import ProbeScene, build_probe_scene
 
 NAN6 = (math.nan,) * 6
@@ -47,6 +49,9 @@ class ProbeResult:
     screw_pose: tuple[float, float, float]
     estimated_pose: tuple[float, float, float]
     misalignment: tuple[float, float, float]
+    # The misalignment in the estimate's frame E (x along the estimate's flats): the
+    # frame the bit, and so a scan, sees the head in.
+    misalignment_E: tuple[float, float, float] = (math.nan,) * 3
     wrench: tuple[float, ...] = NAN6
     q: tuple[float, ...] = (math.nan,) * 7
     tip_position: tuple[float, float, float] = (math.nan,) * 3
@@ -59,6 +64,8 @@ class ProbeResult:
     compute_time: float = 0.0
     series_time: list[float] = field(default_factory=list)
     series_wrench: list[list[float]] = field(default_factory=list)
+    # tip z, then per tilt (cop_x, cop_y, fz) in E; NaN where not scanned (probe.scan null)
+    scan: tuple[float, ...] = (math.nan,) * SCAN_WIDTH
 
     @property
     def ok(self) -> bool:
@@ -71,6 +78,12 @@ class ProbeResult:
 def describe_failure(exc: BaseException) -> str:
     """The first line of a simulation failure, short enough for a record."""
     return f"{type(exc).__name__}: {exc}".splitlines()[0][:500]
+
+
+def in_frame_of(pose: PlanarPose, vector_W: np.ndarray) -> np.ndarray:
+    """A planar vector of W re-expressed in the frame of ``pose`` (rotated by -theta)."""
+    c, s = math.cos(pose.theta), math.sin(pose.theta)
+    return np.array([c * vector_W[0] + s * vector_W[1], -s * vector_W[0] + c * vector_W[1]])
 
 
 def tip_pose_over(pose: PlanarPose, z: float) -> RigidTransform:
@@ -141,13 +154,19 @@ class ProbeSimulator:
             screw_pose=true_pose.as_tuple(),
             estimated_pose=estimate.as_tuple(),
             misalignment=request.misalignment.as_tuple(),
+            misalignment_E=(
+                *(float(v) for v in in_frame_of(estimate, np.array(request.misalignment.as_tuple()[:2]))),
+                request.misalignment.theta,
+            ),
         )
         try:
             self.reset(true_pose, self.plan(estimate))
             with self.recording():
                 self.advance_to(self.scenario.probe.descent_duration)
                 self.settle(self.duration)
-            self.measure(result)
+                self.measure(result)
+                if self.scenario.probe.scan is not None:
+                    result.scan = tuple(float(v) for v in self.scan(estimate.theta, self.scenario.probe.scan))
         except (RuntimeError, IkFailure) as exc:
             result.status, result.error = "failed", describe_failure(exc)
         result.sim_time = self.time
@@ -195,6 +214,57 @@ class ProbeSimulator:
             if accommodation.aborted(context):
                 return False
         return True
+
+    def wrench(self) -> np.ndarray:
+        """F_So_W now: what the wrist sensor reads."""
+        sensor = self.scene.sensor
+        return sensor.get_output_port().Eval(sensor.GetMyContextFromRoot(self._simulator.get_context())).copy()
+
+    def tip_pose(self) -> RigidTransform:
+        """X_WT now, from the arm's joint angles."""
+        plant = self.scene.plant
+        return self.scene.arm.tip_frame.CalcPoseInWorld(plant.GetMyContextFromRoot(self._simulator.get_context()))
+
+    def is_engaged(self, tip_z: float) -> bool:
+        return bool(self._engaged_above <= tip_z <= self._engaged_below)
+
+    def landed_beside(self, tip_z: float) -> bool:
+        """The bit is deeper than the head allows: it missed the head and rests on the surface."""
+        return bool(tip_z < self._engaged_above)
+
+    def peak_force(self) -> float:
+        """Largest |force| on the bit since the last reset."""
+        data = self.scene.wrench_log.FindLog(self._simulator.get_context()).data()
+        return float(np.linalg.norm(data[:3], axis=0).max()) if data.shape[1] else 0.0
+
+    def scan(self, yaw: float, config: ScanConfig) -> np.ndarray:
+        """A tilt scan from rest: tilt about the horizontal axis at yaw + k 60 degrees,
+        hold, read where the contact sits, level again, for each k. Returns
+        :data:`forcealign.scenario.SCAN_COLUMNS`: the tip height before the scan, then per tilt the contact
+        offset from the bit axis in the frame at ``yaw`` and the axial force."""
+        accommodation, context = self.scene.accommodation, self.accommodation_context
+        X_level = accommodation.commanded_pose(context)
+        trajectory = PoseTrajectory(X_level, start_time=self.time)
+        read_times = []
+        for k in range(SCAN_DIRECTIONS):
+            angle = yaw + k * math.pi / 3.0
+            axis = np.array([math.cos(angle), math.sin(angle), 0.0])
+            X_tilted = RigidTransform(
+                RotationMatrix(AngleAxis(config.tilt, axis)).multiply(X_level.rotation()), X_level.translation()
+            )
+            trajectory.then_move_to(X_tilted, config.move_duration).then_hold(config.hold_duration)
+            read_times.append(trajectory.end_time)
+            trajectory.then_move_to(X_level, config.move_duration)
+        features = [self.tip_pose().translation()[2]]
+        accommodation.set_trajectory(context, ForceRegulated(trajectory, config.axial))
+        bit_length = self.scenario.fastener.bit_length
+        frame = PlanarPose(theta=yaw)
+        for t in read_times:
+            self._simulator.AdvanceTo(t)
+            wrench = self.wrench()
+            features += [*in_frame_of(frame, contact_offset(wrench, bit_length, config.min_contact_force)), wrench[2]]
+        self._simulator.AdvanceTo(trajectory.end_time)
+        return np.array(features)
 
     def settle(self, deadline: float) -> None:
         """Hold until ``deadline``, or only until the wrench has converged if the
@@ -265,7 +335,7 @@ class ProbeSimulator:
         result.q = tuple(float(v) for v in scene.plant.GetPositions(plant_context, scene.arm.arm))
         result.tip_position = tuple(float(v) for v in X_WT.translation())
         result.tip_quaternion = tuple(float(v) for v in (quaternion if quaternion[0] >= 0 else -quaternion))
-        result.engaged = bool(self._engaged_above <= tip_z <= self._engaged_below)
+        result.engaged = self.is_engaged(tip_z)
         result.peak_force = float(force.max()) if len(force) else 0.0
 
         in_contact = np.flatnonzero(force > probe.contact_threshold)

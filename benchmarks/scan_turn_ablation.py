@@ -1,0 +1,62 @@
+"""What each ingredient of the scan-and-turn strategy buys, on the same xyt trials.
+
+    .venv/bin/python benchmarks/scan_turn_ablation.py --coarse models/scan-coarse \
+        --fine models/scan-fine --trials 100 --out eval/ablation
+
+Variants (every one on trials 0 .. N-1 of seed 0, so the rows compare like for like):
+  full         coarse + fine scan models, turn in place when the model says centred
+  coarse-only  no fine model: the coarse model answers near the head too
+  no-turn      never turn: the rotation is left to chance (the hexagon fits within +-13 deg)
+  paper method with --paper-model: the paper's loop and settled-wrench model, no scan, no turn
+Prints the Table III rows with the mean simulated seconds per trial.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from forcealign.evaluate import ScanModels, evaluate, read_results, table_iii, training_scenario
+from forcealign.fasten.config import FasteningConfig, ScanTurnConfig
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--coarse", type=Path, required=True)
+    parser.add_argument("--fine", type=Path, required=True)
+    parser.add_argument("--paper-model", type=Path, help="a paper-method xyt model for the no-scan row")
+    parser.add_argument("--task", default="xyt")
+    parser.add_argument("--trials", type=int, default=100)
+    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--out", type=Path, default=Path("eval/ablation"))
+    args = parser.parse_args()
+
+    scenario = training_scenario(args.coarse)
+    strategy = ScanTurnConfig()
+    coarse, fine = str(args.coarse.resolve()), str(args.fine.resolve())
+    variants = {
+        "full": (ScanModels(coarse, fine, strategy.fine_range), strategy, scenario),
+        "coarse-only": (ScanModels(coarse, None, strategy.fine_range), strategy, scenario),
+        "no-turn": (ScanModels(coarse, fine, strategy.fine_range), strategy.model_copy(update={"turn_within": 1e-9}), scenario),
+    }
+    rows, labels = [], []
+    for name, (predictor, scan_turn, variant_scenario) in variants.items():
+        folder = args.out / name
+        rows.append(evaluate(predictor, args.task, folder, trials=args.trials, workers=args.workers,
+                             scenario=variant_scenario, fastening=FasteningConfig(scan_turn=scan_turn), progress=False))
+        labels.append(f"{name} ({_seconds_per_trial(folder):.1f} s sim/trial)")
+    if args.paper_model is not None:
+        folder = args.out / "paper-method"
+        rows.append(evaluate(args.paper_model, args.task, folder, trials=args.trials, workers=args.workers, progress=False))
+        labels.append(f"paper method ({_seconds_per_trial(folder):.1f} s sim/trial)")
+    print(f"{args.task}, {args.trials} trials, seed 0")
+    print(table_iii(rows, labels))
+
+
+def _seconds_per_trial(folder: Path) -> float:
+    results = list(read_results(folder).values())
+    return sum(r.sim_time for r in results) / len(results)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,126 @@
+"""The scan-and-turn strategy (README "Unknown rotation") on hand-picked hard cases, with
+an oracle in the model's place so the test checks the motions themselves; and proof that
+the controller never reads the true pose."""
+
+import math
+
+import numpy as np
+import pytest
+
+from forcealign.fasten import episode as fasten_episode
+from forcealign.fasten.config import FasteningConfig, ScanTurnConfig
+from forcealign.fasten.episode import FasteningSimulator
+from forcealign.fasten.predictors import CoarseToFine, OraclePredictor
+from forcealign.fasten.records import FasteningTrial
+from forcealign.learn import Estimate
+from forcealign.scenario import PlanarPose, ScenarioConfig, apply_overrides
+from forcealign.sim import episode as probe_episode
+
+SCENARIO = apply_overrides(ScenarioConfig(), ["probe.scan={}"])
+SCREW = SCENARIO.scene.screw_pose + PlanarPose(x=0.02, y=-0.03, theta=math.radians(20.0))
+
+
+class _Oracle:
+    """The true misalignment in the estimate's frame, from its own copy of the truth."""
+
+    def __init__(self):
+        self.true_pose = SCREW
+
+    def estimate(self, features):
+        return OraclePredictor(self.true_pose, "misalignment_E").estimate(features)
+
+
+@pytest.fixture(scope="module")
+def fastening():
+    oracle = _Oracle()
+    return FasteningSimulator(SCENARIO, FasteningConfig(scan_turn=ScanTurnConfig()), oracle), oracle
+
+
+def _run(fastening, misalignment_mm_deg, true_pose=SCREW, trial_id=0):
+    simulator, oracle = fastening
+    dx, dy, dtheta = misalignment_mm_deg
+    oracle.true_pose = PlanarPose(**true_pose.model_dump())
+    trial = FasteningTrial(trial_id, true_pose, true_pose + PlanarPose(x=dx * 1e-3, y=dy * 1e-3, theta=math.radians(dtheta)))
+    return simulator.run(trial)
+
+
+# (misalignment in mm, mm, deg), most descents allowed, whether the bit must have turned
+HARD_CASES = {
+    "theta +29 deg, centred": ((0.0, 0.0, 29.0), 1, True),
+    "theta -29.5 deg, centred": ((0.0, 0.0, -29.5), 1, True),
+    "theta in the wedge band (15 deg)": ((0.3, -0.2, 15.0), 1, True),
+    "offset at the range's edge, theta 25 deg": ((15.0, 0.0, 25.0), 2, True),
+    "corner of the range: lands beside the head": ((14.5, -14.5, 10.0), 5, False),
+}
+
+
+@pytest.mark.parametrize("case", HARD_CASES, ids=list(HARD_CASES))
+def test_hard_cases_fasten_within_the_force_limit(fastening, case):
+    misalignment, most_descents, must_turn = HARD_CASES[case]
+    result = _run(fastening, misalignment)
+    assert result.status == "ok", result.error
+    assert result.success, result.to_dict()
+    assert result.attempts <= most_descents
+    assert result.peak_force < 40.0
+    assert any(a.turned for a in result.attempt_log) == must_turn
+    if misalignment[0] == 14.5:
+        assert result.attempt_log[0].landed == "surface"
+
+
+def test_the_controller_never_reads_the_true_pose(fastening, monkeypatch):
+    """Once the screw is placed in the plant, touching the trial's true pose raises."""
+    armed = [False]
+
+    class GuardedPose(PlanarPose):
+        def __getattribute__(self, name):
+            if armed[0] and name in ("x", "y", "theta", "as_tuple", "model_dump"):
+                raise AssertionError(f"the controller read the true pose ({name})")
+            return super().__getattribute__(name)
+
+    place_screw = probe_episode.ProbeSimulator.reset
+
+    def reset_then_arm(self, *args, **kwargs):
+        place_screw(self, *args, **kwargs)
+        armed[0] = True
+
+    fasten = fasten_episode.FasteningSimulator._fasten
+
+    def fasten_then_disarm(self, *args, **kwargs):
+        try:
+            return fasten(self, *args, **kwargs)
+        finally:
+            armed[0] = False
+
+    monkeypatch.setattr(probe_episode.ProbeSimulator, "reset", reset_then_arm)
+    monkeypatch.setattr(fasten_episode.FasteningSimulator, "_fasten", fasten_then_disarm)
+    guarded = GuardedPose(**SCREW.model_dump())
+    result = _run(fastening, (3.0, -2.0, 29.0), true_pose=guarded, trial_id=7)
+    assert result.success and result.attempts == 2  # scanned, re-aligned, turned: every step ran armed
+
+
+def test_the_strategy_needs_a_scenario_that_scans():
+    with pytest.raises(ValueError, match="probe.scan is null"):
+        FasteningSimulator(ScenarioConfig(), FasteningConfig(scan_turn=ScanTurnConfig()), _Oracle())
+
+
+class _Fixed:
+    """A stand-in model: a fixed answer and OOD flag, and the card's target name."""
+
+    def __init__(self, mean, ood=False, target="misalignment_E"):
+        self.mean, self.ood = np.array(mean), ood
+        self.card = type("Card", (), {"target": type("Target", (), {"name": target})()})()
+
+    def estimate(self, features):
+        return Estimate(mean=self.mean, std=np.zeros(3), spread=np.float64(0), mahalanobis=np.float64(0), ood=np.bool_(self.ood))
+
+
+def test_coarse_to_fine_asks_the_fine_model_only_when_the_head_must_be_near():
+    coarse, fine = _Fixed([0.010, 0.0, 0.0]), _Fixed([0.001, 0.001, 0.0])
+    near, far = {"prior_radius": 0.003}, {"prior_radius": 0.021}
+    assert CoarseToFine(coarse, fine, 0.003).estimate(near).mean[0] == 0.001
+    assert CoarseToFine(coarse, fine, 0.003).estimate(far).mean[0] == 0.010
+    assert CoarseToFine(coarse, _Fixed([0.004, 0.0, 0.0]), 0.003).estimate(near).mean[0] == 0.010
+    assert CoarseToFine(coarse, _Fixed([0.001, 0.0, 0.0], ood=True), 0.003).estimate(near).mean[0] == 0.010
+    assert CoarseToFine(coarse, None, 0.003).estimate(near).mean[0] == 0.010
+    with pytest.raises(ValueError, match="needs 'misalignment_E'"):
+        CoarseToFine(_Fixed([0, 0, 0], target="misalignment"), None, 0.003)
