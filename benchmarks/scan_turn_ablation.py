@@ -37,7 +37,7 @@ def main() -> None:
     variants = {
         "full": (ScanModels(coarse, fine, strategy.fine_range), strategy, scenario),
         "coarse-only": (ScanModels(coarse, None, strategy.fine_range), strategy, scenario),
-        "no-turn": (ScanModels(coarse, fine, strategy.fine_range), strategy.model_copy(update={"turn_within": 1e-9}), scenario),
+        "no-turn": (ScanModels(coarse, fine, strategy.fine_range), strategy.model_copy(update={"turn": False}), scenario),
     }
     rows, labels = [], []
     for name, (predictor, scan_turn, variant_scenario) in variants.items():

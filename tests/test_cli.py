@@ -133,3 +133,11 @@ def test_pipeline_commands_reject_bad_input_with_one_line(tmp_path, args, expect
     lines = [line for line in result.stderr.splitlines() if line.strip()]
     assert len(lines) == 1 and lines[0].startswith("error: ") and expected in lines[0], result.stderr
     assert not (tmp_path / "m").exists() and not (tmp_path / "e").exists()
+
+
+def test_fasten_with_scan_and_turn_turns_a_rotated_bit_into_the_head():
+    result = runner.invoke(
+        app, ["fasten", "--reference", "oracle", "--strategy", "scan-turn", "--dx", "0.004", "--dy", "-0.003", "--dtheta", "0.45"]
+    )
+    assert result.exit_code == 0, result.output
+    assert "turned in place, engaged" in result.output and "success after 2 attempt(s)" in result.output

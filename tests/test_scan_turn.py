@@ -116,11 +116,14 @@ class _Fixed:
 
 def test_coarse_to_fine_asks_the_fine_model_only_when_the_head_must_be_near():
     coarse, fine = _Fixed([0.010, 0.0, 0.0]), _Fixed([0.001, 0.001, 0.0])
-    near, far = {"prior_radius": 0.003}, {"prior_radius": 0.021}
+    near, unknown = {"prior_radius": 0.003}, {"prior_radius": 0.021}
     assert CoarseToFine(coarse, fine, 0.003).estimate(near).mean[0] == 0.001
-    assert CoarseToFine(coarse, fine, 0.003).estimate(far).mean[0] == 0.010
-    assert CoarseToFine(coarse, _Fixed([0.004, 0.0, 0.0]), 0.003).estimate(near).mean[0] == 0.010
-    assert CoarseToFine(coarse, _Fixed([0.001, 0.0, 0.0], ood=True), 0.003).estimate(near).mean[0] == 0.010
+    assert CoarseToFine(coarse, fine, 0.003).estimate(unknown).mean[0] == 0.010  # coarse says far
+    assert CoarseToFine(_Fixed([0.004, 0.0, 0.0]), fine, 0.003).estimate(unknown).mean[0] == 0.001
+    assert CoarseToFine(coarse, _Fixed([0.004, 0.0, 0.0]), 0.003).estimate(near).mean[0] == 0.004
+    assert CoarseToFine(_Fixed([0.004, 0.0, 0.0]), _Fixed([0.005, 0.0, 0.0]), 0.003).estimate(unknown).mean[0] == 0.004
+    assert CoarseToFine(coarse, _Fixed([0.001, 0.0, 0.0], ood=True), 0.003).estimate(near).mean[0] == 0.001
+    assert CoarseToFine(_Fixed([0.004, 0.0, 0.0]), _Fixed([0.001, 0.0, 0.0], ood=True), 0.003).estimate(unknown).mean[0] == 0.004
     assert CoarseToFine(coarse, None, 0.003).estimate(near).mean[0] == 0.010
     with pytest.raises(ValueError, match="needs 'misalignment_E'"):
         CoarseToFine(_Fixed([0, 0, 0], target="misalignment"), None, 0.003)

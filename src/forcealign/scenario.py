@@ -325,6 +325,26 @@ def resolve_scenario(name_or_path: str | Path) -> Path:
     )
 
 
+# Fields added after scenarios were first recorded, with the value that reproduces the
+# behaviour from before they existed. A recorded scenario (a dataset's info.json, a
+# model card) that lacks one gets this value, not today's default: a model is only
+# valid for the protocol it was trained on.
+_BEFORE_FIELD_EXISTED: dict[tuple[str, ...], Any] = {
+    ("probe", "pickup_clearance"): None,
+}
+
+
+def recorded_scenario(data: dict[str, Any]) -> ScenarioConfig:
+    """A scenario as recorded by an earlier (or this) version of forcealign."""
+    filled = {**data}
+    for path, value in _BEFORE_FIELD_EXISTED.items():
+        section = filled
+        for key in path[:-1]:
+            section[key] = section = {**section.get(key, {})}
+        section.setdefault(path[-1], value)
+    return ScenarioConfig.model_validate(filled)
+
+
 def load_scenario(path: str | Path | None = None, overrides: list[str] | None = None) -> ScenarioConfig:
     """Load a scenario from YAML or a preset name (or the defaults), then apply
     ``key.path=value`` overrides (values parsed as YAML)."""

@@ -12,7 +12,7 @@ import typer
 from pydantic import ValidationError
 
 from forcealign.cli.errors import UsageError, describe_validation_error
-from forcealign.scenario import PlanarPose, ScenarioConfig, load_scenario
+from forcealign.scenario import PlanarPose, ScenarioConfig, apply_overrides, load_scenario
 
 app = typer.Typer(add_completion=False, no_args_is_help=True, help="Find a screw by feel.")
 
@@ -209,13 +209,18 @@ def fasten(
     screw_y: Annotated[float, typer.Option(help="True screw y offset from the nominal pose (m).")] = 0.0,
     screw_theta: Annotated[float, typer.Option(help="True screw rotation offset (rad).")] = 0.0,
     max_attempts: Annotated[int, typer.Option(help="Give up after this many descents.")] = 10,
+    strategy: Annotated[str, typer.Option(help="paper (probe, predict, re-align) or scan-turn (README 'Unknown rotation').")] = "paper",
+    fine_model: Annotated[Optional[Path], typer.Option(help="scan-turn only: the fine scan model, trained near the head.")] = None,
     config: ConfigOption = None,
     set_: SetOption = None,
     json_path: Annotated[Optional[Path], typer.Option("--json", help="Write the trial record as JSON.")] = None,
     record: Annotated[Optional[Path], typer.Option(help="Meshcat recording as static HTML.")] = None,
 ) -> None:
-    """One fastening trial: probe, predict, raise, re-align and retry until engaged."""
-    from forcealign.fasten.config import FasteningConfig
+    """One fastening trial: probe, predict, raise, re-align and retry until engaged.
+
+    With --strategy scan-turn the scenario is the scan model's training scenario (or,
+    for a reference, the defaults with a tilt scan) unless --config says otherwise."""
+    from forcealign.fasten.config import FasteningConfig, ScanTurnConfig
     from forcealign.learn import LearnError
     from forcealign.reports.fastening import run_fasten
 
@@ -223,16 +228,29 @@ def fasten(
         raise UsageError("give exactly one of --model DIR or --reference oracle|zero")
     if reference not in (None, "oracle", "zero"):
         raise UsageError(f"--reference {reference!r}: must be oracle or zero")
-    scenario = _scenario(config, set_)
+    if strategy not in ("paper", "scan-turn"):
+        raise UsageError(f"--strategy {strategy!r}: choose one of paper, scan-turn")
+    if fine_model is not None and (strategy != "scan-turn" or model is None):
+        raise UsageError("--fine-model is for --strategy scan-turn with --model only")
     error = _misalignment(dx, dy, dtheta)
     try:
+        if strategy == "scan-turn" and config is None:
+            from forcealign.evaluate import training_scenario
+
+            base = training_scenario(model) if model is not None else apply_overrides(ScenarioConfig(), ["probe.scan={}"])
+            scenario = apply_overrides(base, set_ or [])
+        else:
+            scenario = _scenario(config, set_)
         offset = PlanarPose(x=screw_x, y=screw_y, theta=screw_theta)
-        fastening = FasteningConfig(max_attempts=max_attempts)
+        fastening = FasteningConfig(max_attempts=max_attempts, scan_turn=ScanTurnConfig() if strategy == "scan-turn" else None)
     except ValidationError as exc:
         raise UsageError(describe_validation_error(exc, FasteningConfig)) from None
     try:
-        typer.echo(run_fasten(scenario, fastening, offset, error, model=model, reference=reference, json_path=json_path, record=record))
-    except LearnError as exc:
+        typer.echo(
+            run_fasten(scenario, fastening, offset, error, model=model, reference=reference, fine_model=fine_model,
+                       json_path=json_path, record=record)
+        )
+    except (LearnError, ValueError) as exc:
         raise UsageError(str(exc)) from None
 
 
@@ -254,7 +272,6 @@ def evaluate(
     from forcealign.evaluate import EvaluationError, ScanModels, evaluate as run_evaluation, training_scenario
     from forcealign.fasten.config import FasteningConfig, ScanTurnConfig
     from forcealign.learn import LearnError
-    from forcealign.scenario import apply_overrides
 
     strategies = ("paper", "scan-turn")
     if strategy not in strategies:

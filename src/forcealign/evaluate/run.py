@@ -16,7 +16,7 @@ from forcealign.evaluate.workers import ModelPredictor, PredictorFactory, run_po
 from forcealign.fasten.config import FasteningConfig
 from forcealign.fasten.tasks import TaskSpec, load_task, make_trials
 from forcealign.learn import LearnError, load_model
-from forcealign.scenario import ScenarioConfig
+from forcealign.scenario import ScenarioConfig, recorded_scenario
 
 SUMMARY_JSON, SUMMARY_MD = "summary.json", "summary.md"
 
@@ -100,5 +100,5 @@ def training_scenario(model_dir: str | Path) -> ScenarioConfig:
         raise EvaluationError(str(exc)) from exc
     info = card.dataset.source_info
     if isinstance(info, dict) and isinstance(info.get("scenario"), dict):
-        return ScenarioConfig.model_validate(info["scenario"])
+        return recorded_scenario(info["scenario"])
     return ScenarioConfig()

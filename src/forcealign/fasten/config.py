@@ -14,17 +14,20 @@ class ScanTurnConfig(BaseModel):
 
     After a descent that rests on the head, a tilt scan (the scenario's
     ``probe.scan``) tells the model where the head is. If it says the bit is
-    centred, the bit turns in place under a light axial force through a full
-    60 degree period of the hexagon, so the head drops in whatever its rotation;
-    otherwise the bit re-aligns in x-y (never in yaw: the turn takes care of that)
-    and descends again. A descent that lands on the surface beside the head felt
-    nothing of it; the next ones try ``miss_offsets`` from the first estimate.
+    nearly centred, or the descent followed a re-alignment (the head is then near
+    whatever the scan says), the bit turns in place under an axial force through a full
+    60 degree period of the hexagon, so the head drops in whatever its rotation,
+    and turns back if it did not; otherwise the bit re-aligns in x-y (never in yaw:
+    the turn takes care of that) and descends again. A descent that lands on the
+    surface beside the head felt nothing of it; the next ones try ``miss_offsets``
+    from the first estimate.
     """
 
     model_config = ConfigDict(extra="forbid", frozen=True)
 
+    turn: bool = Field(True, description="turn in place; false re-aligns only (the ablation without the turn)")
     turn_within: float = Field(
-        0.0015,
+        0.0025,
         gt=0.0,
         le=0.005,
         description="m: turn when the predicted x-y offset is this small (a turn that fails costs time, not a descent)",

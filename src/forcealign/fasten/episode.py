@@ -29,9 +29,8 @@ from forcealign.fasten.config import FasteningConfig, ScanTurnConfig, move_durat
 from forcealign.fasten.records import AttemptRecord, FasteningTrial, TrialResult
 from forcealign.geometry.hexagon import head_fits_socket
 from forcealign.scenario import FastenerConfig, PlanarPose, ScenarioConfig
-from forcealign.sim.episode import ProbeResult, ProbeSimulator, describe_failure, in_frame_of, tip_pose_over
+from forcealign.sim.episode import ProbeResult, ProbeSimulator, describe_failure, in_frame_of
 
-HEX_PERIOD = math.pi / 3.0
 
 
 def _fill_lost_tilts(scan: np.ndarray) -> np.ndarray:
@@ -130,22 +129,27 @@ class FasteningSimulator:
                 break
             if not record.aborted:
                 if record.landed == "surface":
-                    offset = next(misses, None)
-                    if offset is None:
+                    corner = next(misses, None)
+                    if corner is None:
                         break
-                    estimate = PlanarPose(x=first.x + offset[0], y=first.y + offset[1], theta=first.theta)
+                    estimate = PlanarPose(x=first.x + corner[0], y=first.y + corner[1], theta=first.theta)
                     prior = wide
                 else:
-                    offset_W = self._locate(estimate, record, result, prior)
-                    if math.hypot(*offset_W) <= strategy.turn_within:
+                    head, offset = self._locate(estimate.theta, record, result, prior)
+                    # After a re-alignment the head is near whatever the scan says: a wedged
+                    # corner (13-17 deg) reads like nothing the models saw, and a turn that
+                    # fails costs seconds, a wrong re-alignment a descent.
+                    if strategy.turn and (offset <= strategy.turn_within or prior <= strategy.fine_range):
                         record.turned = True
-                        if self._turn(strategy, -math.copysign(1.0, record.correction[2])):
+                        direction = -math.copysign(1.0, record.correction[2])
+                        # A turn that ends without the head dropping in turns back, which passes
+                        # every rotation again (a wedged corner can give way the other way) and
+                        # leaves the bit level at its old yaw for the next scan.
+                        if self._turn(strategy, direction) or self._turn(strategy, -direction):
                             record.engaged = result.success = True
                             break
-                        # Turned a whole period without dropping: the offset was larger than said.
-                        estimate = PlanarPose(x=estimate.x, y=estimate.y, theta=self._commanded_yaw(first.theta))
-                        offset_W = self._locate(estimate, record, result, strategy.fine_range)
-                    estimate = PlanarPose(x=estimate.x - offset_W[0], y=estimate.y - offset_W[1], theta=estimate.theta)
+                        head, _ = self._locate(estimate.theta, record, result, strategy.fine_range)
+                    estimate = PlanarPose(x=head.x, y=head.y, theta=estimate.theta)
                     prior = strategy.fine_range
             result.final_estimate = estimate.as_tuple()
             if attempt < config.max_attempts:
@@ -153,13 +157,20 @@ class FasteningSimulator:
                 descent_end = probe.time + probe.contact_duration
         return estimate
 
-    def _locate(self, estimate: PlanarPose, record: AttemptRecord, result: TrialResult, prior_radius: float) -> np.ndarray:
-        """Scan from rest and ask the model where the head is: the x-y offset of the
-        estimate from it, in W, clipped to ``max_correction``. ``prior_radius`` is how
-        far off the estimate can be as far as the controller knows."""
-        features = _fill_lost_tilts(self.probe.scan(estimate.theta, self.scenario.probe.scan))
+    def _locate(
+        self, yaw: float, record: AttemptRecord, result: TrialResult, prior_radius: float
+    ) -> tuple[PlanarPose, float]:
+        """Scan from rest at ``yaw`` and ask the model where the head is. Returns the
+        head's estimated x-y (and ``yaw``) and its distance from the bit axis. The scan
+        reads the head from where the bit really is, so the offset is taken from the
+        measured tip (joint angles and kinematics), not from the command, which friction
+        can leave a millimetre away after a turn. ``prior_radius`` is how far off the
+        bit can be as far as the controller knows."""
+        p_WT = self.probe.tip_pose().translation()
+        bit = PlanarPose(x=float(p_WT[0]), y=float(p_WT[1]), theta=yaw)
+        features = _fill_lost_tilts(self.probe.scan(yaw, self.scenario.probe.scan))
         said = self.predictor.estimate(
-            {"scan": features, "estimated_pose": np.array(estimate.as_tuple()), "prior_radius": np.float64(prior_radius)}
+            {"scan": features, "estimated_pose": np.array(bit.as_tuple()), "prior_radius": np.float64(prior_radius)}
         )
         offset_E = np.array(said.mean[:2], dtype=float)
         if not np.all(np.isfinite(offset_E)):  # no tilt touched anything: nothing to go on
@@ -167,11 +178,12 @@ class FasteningSimulator:
         limit = self.config.max_correction[0]
         if math.hypot(*offset_E) > limit:
             offset_E *= limit / math.hypot(*offset_E)
-        offset_W = in_frame_of(PlanarPose(theta=-estimate.theta), offset_E)
+        offset_W = in_frame_of(PlanarPose(theta=-yaw), offset_E)
         record.correction = (float(offset_W[0]), float(offset_W[1]), float(said.mean[2]))
         record.spread, record.ood = float(said.spread), bool(said.ood)
         result.ood_attempts += int(record.ood)
-        return offset_W
+        head = PlanarPose(x=bit.x - float(offset_W[0]), y=bit.y - float(offset_W[1]), theta=yaw)
+        return head, float(math.hypot(*offset_W))
 
     def _turn(self, strategy: ScanTurnConfig, direction: float) -> bool:
         """Turn the bit in place about its axis under a regulated axial force until the
@@ -199,14 +211,6 @@ class FasteningSimulator:
             probe.settle(probe.time + self.scenario.probe.settle_duration)
             engaged = probe.is_engaged(probe.tip_pose().translation()[2]) and not accommodation.aborted(context)
         return engaged
-
-    def _commanded_yaw(self, reference: float) -> float:
-        """The command's yaw, wrapped by whole hexagon periods to within 30 degrees of
-        ``reference``, so turns never wind the wrist up."""
-        R = self.probe.scene.accommodation.commanded_pose(self.probe.accommodation_context).rotation().matrix()
-        # The bit points down (R = Rz(yaw) Rx(pi)): its x axis gives the yaw.
-        yaw = math.atan2(R[1, 0], R[0, 0])
-        return yaw - HEX_PERIOD * round((yaw - reference) / HEX_PERIOD)
 
     def _attempt(self, estimate: PlanarPose, descent_end: float) -> tuple[AttemptRecord, ProbeResult]:
         """A descent already planned to end at ``descent_end``, then the settle; measured like a probe."""

@@ -68,18 +68,20 @@ class CoarseToFine:
         self.coarse, self.fine, self.fine_range = coarse, fine, fine_range
 
     def estimate(self, features: Mapping[str, np.ndarray]) -> Estimate:
-        near = float(features.get("prior_radius", np.inf)) <= self.fine_range
-        coarse = None
-        if not near:
-            # With nothing known, the coarse model decides the regime; its error near the
-            # head stays below twice the fine range on the held-out scans.
-            coarse = self.coarse.estimate(features)
-            near = self._radius(coarse) <= 2.0 * self.fine_range
-        if self.fine is not None and near:
+        if self.fine is None:
+            return self.coarse.estimate(features)
+        if float(features.get("prior_radius", np.inf)) <= self.fine_range:
+            # The head must be near: the fine model answers, flagged or not. The coarse
+            # one is worse there than a flagged fine answer: it sent a centred bit 16 mm off.
+            return self.fine.estimate(features)
+        # Nothing known: the coarse model decides the regime; near the head its error
+        # stays below twice the fine range on the held-out scans.
+        coarse = self.coarse.estimate(features)
+        if self._radius(coarse) <= 2.0 * self.fine_range:
             fine = self.fine.estimate(features)
             if self._radius(fine) <= self.fine_range and not bool(fine.ood):
                 return fine
-        return coarse if coarse is not None else self.coarse.estimate(features)
+        return coarse
 
     @staticmethod
     def _radius(said: Estimate) -> float:
