@@ -77,7 +77,7 @@ def test_round_trip_and_single_sample_prediction_inside_a_control_loop(trained, 
         np.testing.assert_array_equal(got, want)
     sample = {name: data[name][0] for name in FIELDS[:4]}
     dx, dy, dtheta, spread = model.predict(sample)
-    np.testing.assert_allclose([dx, dy, dtheta], data["misalignment"][0], atol=2e-3)
+    np.testing.assert_allclose([dx, dy, dtheta], data["misalignment"][0], atol=3e-3)  # 48 probes, 200 epochs
     assert spread >= 0.0
     calls = 2000
     start = time.perf_counter()

@@ -6,10 +6,11 @@ import math
 import numpy as np
 import pytest
 
-from forcealign.scenario import SCAN_COLUMNS, SCAN_DIRECTIONS, PlanarPose, ScenarioConfig, apply_overrides
+from forcealign.data import preset
+from forcealign.scenario import SCAN_COLUMNS, SCAN_DIRECTIONS, PlanarPose, ScenarioConfig
 from forcealign.sim.episode import ProbeRequest, ProbeSimulator, in_frame_of
 
-SCENARIO = apply_overrides(ScenarioConfig(), ["probe.scan={}"])
+SCENARIO = preset("scan-coarse").scenario_config()  # the protocol the scan models learned
 
 
 @pytest.fixture(scope="module")

@@ -7,16 +7,17 @@ import math
 import numpy as np
 import pytest
 
+from forcealign.data import preset
 from forcealign.fasten import episode as fasten_episode
 from forcealign.fasten.config import FasteningConfig, ScanTurnConfig
 from forcealign.fasten.episode import FasteningSimulator
 from forcealign.fasten.predictors import CoarseToFine, OraclePredictor
 from forcealign.fasten.records import FasteningTrial
 from forcealign.learn import Estimate
-from forcealign.scenario import PlanarPose, ScenarioConfig, apply_overrides
+from forcealign.scenario import PlanarPose, ScenarioConfig
 from forcealign.sim import episode as probe_episode
 
-SCENARIO = apply_overrides(ScenarioConfig(), ["probe.scan={}"])
+SCENARIO = preset("scan-coarse").scenario_config()  # the protocol the scan models learned
 SCREW = SCENARIO.scene.screw_pose + PlanarPose(x=0.02, y=-0.03, theta=math.radians(20.0))
 
 

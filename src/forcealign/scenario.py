@@ -122,6 +122,13 @@ class SimulationConfig(_Config):
     # Table IV: hydroelastic. Strict by default: every pair has a compliant side, and
     # a silent fallback to point contact would change the physics unannounced.
     contact_model: Literal["hydroelastic", "hydroelastic_with_fallback", "point"] = "hydroelastic"
+    # SAP softens constraints it deems near-rigid (Drake's default threshold 1) for
+    # conditioning. Our contacts all qualify, and at 10 ms the softening, not the step,
+    # was what set the settled torque 10 N mm off the 1 ms reference; off (0), the
+    # 10 ms step matches it to 1.7 N mm and costs a fifth less (README "Probe cost").
+    sap_near_rigid_threshold: float = Field(
+        0.0, ge=0.0, le=10.0, description="SAP's near-rigid regularisation; 0 turns it off, Drake's default is 1"
+    )
 
 
 class ControllerConfig(_Config):
@@ -331,6 +338,7 @@ def resolve_scenario(name_or_path: str | Path) -> Path:
 # valid for the protocol it was trained on.
 _BEFORE_FIELD_EXISTED: dict[tuple[str, ...], Any] = {
     ("probe", "pickup_clearance"): None,
+    ("simulation", "sap_near_rigid_threshold"): 1.0,
 }
 
 

@@ -98,6 +98,10 @@ presets:
   # Not in the paper: tilt-scan datasets for the scan-and-turn fastening strategy (README
   # "Unknown rotation"). Screw poses over the whole x-y-theta envelope, so one pair of
   # models serves every task; the scan and the target are in the estimate's frame E.
+  # They keep SAP's near-rigid regularisation on (threshold 1), as when the models and
+  # results in the README were made: the default turned it off afterwards, and with it
+  # off the load under a tilted bit splits differently (tests/test_scan.py), so models
+  # for the new default need these scans collected again.
   scan-coarse:
     spec:
       description: Tilt scans over the full misalignment range (coarse model, first descent).
@@ -105,7 +109,7 @@ presets:
       seed: 11
       screw_poses: {kind: xyt, counts: [25, 1, 1]}
       misalignments: {counts: [100, 1, 1]}
-      overrides: ["probe.scan={}"]
+      overrides: ["probe.scan={}", "simulation.sap_near_rigid_threshold=1.0"]
 
   scan-fine:
     spec:
@@ -114,7 +118,7 @@ presets:
       seed: 12
       screw_poses: {kind: xyt, counts: [15, 1, 1]}
       misalignments: {counts: [100, 1, 1], dx_range: [-0.003, 0.003], dy_range: [-0.003, 0.003]}
-      overrides: ["probe.scan={}"]
+      overrides: ["probe.scan={}", "simulation.sap_near_rigid_threshold=1.0"]
 
   scan-coarse-s:
     spec:
@@ -123,7 +127,7 @@ presets:
       seed: 13
       screw_poses: {kind: xyt, counts: [10, 1, 1]}
       misalignments: {counts: [40, 1, 1]}
-      overrides: ["probe.scan={}"]
+      overrides: ["probe.scan={}", "simulation.sap_near_rigid_threshold=1.0"]
 
   scan-fine-s:
     spec:
@@ -132,7 +136,7 @@ presets:
       seed: 14
       screw_poses: {kind: xyt, counts: [10, 1, 1]}
       misalignments: {counts: [30, 1, 1], dx_range: [-0.003, 0.003], dy_range: [-0.003, 0.003]}
-      overrides: ["probe.scan={}"]
+      overrides: ["probe.scan={}", "simulation.sap_near_rigid_threshold=1.0"]
 
   # The paper's method on x-y-theta under the same data budget (4,000 samples, random
   # over the same envelope as scan-coarse): the baseline beside scan-and-turn.

@@ -49,6 +49,7 @@ def plant_config(scenario: ScenarioConfig) -> MultibodyPlantConfig:
         contact_model=sim.contact_model,
         penetration_allowance=contact.penetration_allowance,
         stiction_tolerance=contact.stiction_tolerance,
+        sap_near_rigid_threshold=sim.sap_near_rigid_threshold,
         # Sampled ports keep the previous episode's last reaction force in the
         # reset context; unsampled ones are computed from the current state, at no
         # extra cost because the step's contact solution is cached.

@@ -3,6 +3,7 @@
 simulation:
   solver: sap
   time_step: 0.01
+  sap_near_rigid_threshold: 0.0
 probe:
   descent_duration: 2.8
   approach_fraction: 0.0

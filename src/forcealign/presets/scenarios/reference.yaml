@@ -4,6 +4,7 @@
 simulation:
   solver: sap
   time_step: 0.001
+  sap_near_rigid_threshold: 0.0
 probe:
   descent_duration: 4.0
   approach_fraction: 0.3
