@@ -125,6 +125,8 @@ def test_datasets_lists_the_table_i_presets_with_their_counts():
         (["evaluate", "--model", "{tmp}/nowhere", "--task", "xyt", "--out", "{tmp}/e", "--strategy", "scan-turn"],
          "not a forcealign model directory"),
         (["compare", "{tmp}/nowhere=ours"], "no readable evaluation summary"),
+        (["fasten", "--model", "{tmp}/nowhere", "--strategy", "scan-turn"], "not a forcealign model directory"),
+        (["fasten", "--reference", "oracle", "--strategy", "scan-turn", "--set", "probe.nosuch=1"], "probe.nosuch"),
     ],
 )
 def test_pipeline_commands_reject_bad_input_with_one_line(tmp_path, args, expected):

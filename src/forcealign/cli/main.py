@@ -233,14 +233,19 @@ def fasten(
     if fine_model is not None and (strategy != "scan-turn" or model is None):
         raise UsageError("--fine-model is for --strategy scan-turn with --model only")
     error = _misalignment(dx, dy, dtheta)
-    try:
-        if strategy == "scan-turn" and config is None:
-            from forcealign.evaluate import training_scenario
+    if strategy == "scan-turn" and config is None:
+        from forcealign.evaluate import EvaluationError, training_scenario
 
+        try:
             base = training_scenario(model) if model is not None else apply_overrides(ScenarioConfig(), ["probe.scan={}"])
             scenario = apply_overrides(base, set_ or [])
-        else:
-            scenario = _scenario(config, set_)
+        except ValidationError as exc:
+            raise UsageError(describe_validation_error(exc, ScenarioConfig)) from None
+        except (EvaluationError, ValueError) as exc:
+            raise UsageError(str(exc)) from None
+    else:
+        scenario = _scenario(config, set_)
+    try:
         offset = PlanarPose(x=screw_x, y=screw_y, theta=screw_theta)
         fastening = FasteningConfig(max_attempts=max_attempts, scan_turn=ScanTurnConfig() if strategy == "scan-turn" else None)
     except ValidationError as exc:

@@ -77,6 +77,10 @@ class FasteningSimulator:
                 estimate = self._fasten(trial.true_pose, trial.estimate, result)
             if not result.success:
                 aborted_only = all(a.aborted for a in result.attempt_log)
+                if self.config.scan_turn is not None:
+                    # Scan and turn never estimates the yaw (the turn finds it): judge its last
+                    # estimate on x-y alone, after the trial, as diagnose always is.
+                    estimate = PlanarPose(x=estimate.x, y=estimate.y, theta=trial.true_pose.theta)
                 result.failure_cause = "force_limit" if aborted_only else diagnose(trial, estimate, self.scenario.fastener)
         except (RuntimeError, IkFailure) as exc:
             result.status, result.error, result.failure_cause = "failed", describe_failure(exc), "simulation_failure"
@@ -145,10 +149,13 @@ class FasteningSimulator:
                         # A turn that ends without the head dropping in turns back, which passes
                         # every rotation again (a wedged corner can give way the other way) and
                         # leaves the bit level at its old yaw for the next scan.
-                        if self._turn(strategy, direction) or self._turn(strategy, -direction):
+                        if self._turn(strategy, direction) or (not self._aborted() and self._turn(strategy, -direction)):
                             record.engaged = result.success = True
                             break
-                        head, _ = self._locate(estimate.theta, record, result, strategy.fine_range)
+                        record.aborted = self._aborted()
+                        if not record.aborted:
+                            head, _ = self._locate(estimate.theta, record, result, strategy.fine_range)
+                    result.ood_attempts += int(record.ood)
                     estimate = PlanarPose(x=head.x, y=head.y, theta=estimate.theta)
                     prior = strategy.fine_range
             result.final_estimate = estimate.as_tuple()
@@ -180,10 +187,12 @@ class FasteningSimulator:
             offset_E *= limit / math.hypot(*offset_E)
         offset_W = in_frame_of(PlanarPose(theta=-yaw), offset_E)
         record.correction = (float(offset_W[0]), float(offset_W[1]), float(said.mean[2]))
-        record.spread, record.ood = float(said.spread), bool(said.ood)
-        result.ood_attempts += int(record.ood)
+        record.spread, record.ood = float(said.spread), record.ood or bool(said.ood)
         head = PlanarPose(x=bit.x - float(offset_W[0]), y=bit.y - float(offset_W[1]), theta=yaw)
         return head, float(math.hypot(*offset_W))
+
+    def _aborted(self) -> bool:
+        return self.probe.scene.accommodation.aborted(self.probe.accommodation_context)
 
     def _turn(self, strategy: ScanTurnConfig, direction: float) -> bool:
         """Turn the bit in place about its axis under a regulated axial force until the

@@ -54,6 +54,7 @@ def train(
     target = config.features.target
     names = [*config.features.inputs, target]
     sources = [_open(d) for d in _as_list(data)]
+    label, info = _describe_all(sources)  # refuses mixed scenarios before any training
     arrays, dropped = _gather_all(sources, names)
     train_idx, val_idx = _split(len(arrays[target]), config)
     pick = lambda idx: {name: a[idx] for name, a in arrays.items()}  # noqa: E731
@@ -81,7 +82,6 @@ def train(
 
     tensors = _tensors(networks)
     tensors[WHITENER] = fit_whitener(split.x_train, config.ood.ridge)
-    label, info = _describe_all(sources)
     card = ModelCard(
         versions=library_versions(),
         config=config,

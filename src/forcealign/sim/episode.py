@@ -301,11 +301,13 @@ class ProbeSimulator:
         """Screw at ``true_pose``; the arm on the reference at :meth:`pickup_time`, moving
         with it (at rest where the reference is)."""
         scene = self.scene
+        context = self._simulator.get_mutable_context()
+        # First, so that an episode that fails to start reports no force from the last one.
+        scene.wrench_log.FindMutableLog(context).Clear()
         t0 = self.pickup_time(trajectory)
         tip_frame = scene.control_arm.tip_frame
         q0 = solve_tip_pose(scene.control_plant, tip_frame, trajectory.pose(t0), np.array(self.scenario.scene.arm_home))
         v0 = joint_velocity_for_tip(scene.control_plant, tip_frame, q0, trajectory.velocity(t0))
-        context = self._simulator.get_mutable_context()
         scene.diagram.SetDefaultContext(context)
         context.SetTime(t0)
         plant_context = scene.plant.GetMyMutableContextFromRoot(context)
@@ -314,7 +316,6 @@ class ProbeSimulator:
         scene.plant.SetPositions(plant_context, scene.screw, np.array(true_pose.as_tuple()))
         scene.screw_joint.Lock(plant_context)
         scene.accommodation.reset(self.accommodation_context, trajectory, force_limit)
-        scene.wrench_log.FindMutableLog(context).Clear()
         self._simulator.Initialize()
 
     def measure(self, result: ProbeResult, since: float = 0.0) -> None:
