@@ -23,6 +23,13 @@ SetOption = Annotated[
     Optional[list[str]],
     typer.Option("--set", help="Dotted override, e.g. --set simulation.time_step=0.005 (repeatable)."),
 ]
+STRATEGIES = ("paper", "scan-turn")
+StrategyOption = Annotated[
+    str, typer.Option(help="paper (probe, predict, re-align) or scan-turn (README 'Unknown rotation').")
+]
+FineModelOption = Annotated[
+    Optional[Path], typer.Option(help="scan-turn only: the fine scan model, trained near the head.")
+]
 
 
 def _reports_usage_errors(command: Callable) -> Callable:
@@ -46,6 +53,17 @@ def _scenario(config: Optional[str], overrides: Optional[list[str]]) -> Scenario
         raise UsageError(describe_validation_error(exc, ScenarioConfig)) from None
     except ValueError as exc:  # malformed override or YAML shape
         raise UsageError(str(exc)) from None
+
+
+def _scan_turn(strategy: str, fine_model: Path | None):
+    """The ScanTurnConfig --strategy asks for (None: the paper's loop)."""
+    from forcealign.fasten.config import ScanTurnConfig
+
+    if strategy not in STRATEGIES:
+        raise UsageError(f"--strategy {strategy!r}: choose one of {', '.join(STRATEGIES)}")
+    if fine_model is not None and strategy != "scan-turn":
+        raise UsageError("--fine-model is for --strategy scan-turn only")
+    return ScanTurnConfig() if strategy == "scan-turn" else None
 
 
 def _misalignment(dx: float, dy: float, dtheta: float) -> PlanarPose:
@@ -209,8 +227,8 @@ def fasten(
     screw_y: Annotated[float, typer.Option(help="True screw y offset from the nominal pose (m).")] = 0.0,
     screw_theta: Annotated[float, typer.Option(help="True screw rotation offset (rad).")] = 0.0,
     max_attempts: Annotated[int, typer.Option(help="Give up after this many descents.")] = 10,
-    strategy: Annotated[str, typer.Option(help="paper (probe, predict, re-align) or scan-turn (README 'Unknown rotation').")] = "paper",
-    fine_model: Annotated[Optional[Path], typer.Option(help="scan-turn only: the fine scan model, trained near the head.")] = None,
+    strategy: StrategyOption = "paper",
+    fine_model: FineModelOption = None,
     config: ConfigOption = None,
     set_: SetOption = None,
     json_path: Annotated[Optional[Path], typer.Option("--json", help="Write the trial record as JSON.")] = None,
@@ -220,7 +238,7 @@ def fasten(
 
     With --strategy scan-turn the scenario is the scan model's training scenario (or,
     for a reference, the defaults with a tilt scan) unless --config says otherwise."""
-    from forcealign.fasten.config import FasteningConfig, ScanTurnConfig
+    from forcealign.fasten.config import FasteningConfig
     from forcealign.learn import LearnError
     from forcealign.reports.fastening import run_fasten
 
@@ -228,12 +246,11 @@ def fasten(
         raise UsageError("give exactly one of --model DIR or --reference oracle|zero")
     if reference not in (None, "oracle", "zero"):
         raise UsageError(f"--reference {reference!r}: must be oracle or zero")
-    if strategy not in ("paper", "scan-turn"):
-        raise UsageError(f"--strategy {strategy!r}: choose one of paper, scan-turn")
-    if fine_model is not None and (strategy != "scan-turn" or model is None):
-        raise UsageError("--fine-model is for --strategy scan-turn with --model only")
+    scan_turn = _scan_turn(strategy, fine_model)
+    if fine_model is not None and model is None:
+        raise UsageError("--fine-model goes with --model: a reference needs no scan models")
     error = _misalignment(dx, dy, dtheta)
-    if strategy == "scan-turn" and config is None:
+    if scan_turn is not None and config is None:
         from forcealign.evaluate import EvaluationError, training_scenario
 
         try:
@@ -247,7 +264,7 @@ def fasten(
         scenario = _scenario(config, set_)
     try:
         offset = PlanarPose(x=screw_x, y=screw_y, theta=screw_theta)
-        fastening = FasteningConfig(max_attempts=max_attempts, scan_turn=ScanTurnConfig() if strategy == "scan-turn" else None)
+        fastening = FasteningConfig(max_attempts=max_attempts, scan_turn=scan_turn)
     except ValidationError as exc:
         raise UsageError(describe_validation_error(exc, FasteningConfig)) from None
     try:
@@ -268,26 +285,21 @@ def evaluate(
     trials: Annotated[int, typer.Option(help="Number of fastening trials.")] = 200,
     workers: Annotated[int, typer.Option(help="Parallel simulations.")] = 2,
     seed: Annotated[int, typer.Option(help="Seed of the trials (true poses and estimate noise).")] = 0,
-    strategy: Annotated[str, typer.Option(help="paper (probe, predict, re-align) or scan-turn (README 'Unknown rotation').")] = "paper",
-    fine_model: Annotated[Optional[Path], typer.Option(help="scan-turn only: the fine scan model, trained near the head.")] = None,
+    strategy: StrategyOption = "paper",
+    fine_model: FineModelOption = None,
     set_: SetOption = None,
     progress: Annotated[bool, typer.Option(help="Show a progress bar.")] = True,
 ) -> None:
     """Run fastening trials with a trained model and print the Table III row beside the paper's."""
     from forcealign.evaluate import EvaluationError, ScanModels, evaluate as run_evaluation, training_scenario
-    from forcealign.fasten.config import FasteningConfig, ScanTurnConfig
+    from forcealign.fasten.config import FasteningConfig
     from forcealign.learn import LearnError
 
-    strategies = ("paper", "scan-turn")
-    if strategy not in strategies:
-        raise UsageError(f"--strategy {strategy!r}: choose one of {', '.join(strategies)}")
-    if fine_model is not None and strategy != "scan-turn":
-        raise UsageError("--fine-model is for --strategy scan-turn only")
+    scan_turn = _scan_turn(strategy, fine_model)
     try:
         scenario = apply_overrides(training_scenario(model), set_) if set_ else None
         predictor, fastening = model, None
-        if strategy == "scan-turn":
-            scan_turn = ScanTurnConfig()
+        if scan_turn is not None:
             scenario = scenario or training_scenario(model)
             fine = None if fine_model is None else str(fine_model.resolve())
             predictor = ScanModels(str(model.resolve()), fine, scan_turn.fine_range)

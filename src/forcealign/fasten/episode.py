@@ -90,83 +90,71 @@ class FasteningSimulator:
         return result
 
     def _fasten(self, true_pose: PlanarPose, estimate: PlanarPose, result: TrialResult) -> PlanarPose:
-        """Attempts until engaged or out of attempts; returns the last estimate."""
-        if self.config.scan_turn is not None:
-            return self._scan_and_turn(true_pose, estimate, result, self.config.scan_turn)
+        """Attempts until engaged, out of attempts or, for scan and turn, out of places to
+        look; returns the last estimate."""
         probe, config = self.probe, self.config
+        correct = self._correct if config.scan_turn is None else self._scan_and_turn(estimate, config.scan_turn)
         probe.reset(true_pose, probe.plan(estimate), config.force_limit)
         descent_end = self.scenario.probe.descent_duration  # the first attempt is exactly a probe
         for attempt in range(1, config.max_attempts + 1):
             result.attempts = attempt
             record, reading = self._attempt(estimate, descent_end)
             result.attempt_log.append(record)
-            if record.engaged:
-                result.success = True
-                break
-            if not record.aborted:
-                estimate = self._correct(estimate, record, reading)
-                result.ood_attempts += int(record.ood)
-            result.final_estimate = estimate.as_tuple()
-            if attempt < config.max_attempts:
-                self._reposition(estimate)
-                descent_end = probe.time + probe.contact_duration
-        return estimate
-
-    def _scan_and_turn(
-        self, true_pose: PlanarPose, estimate: PlanarPose, result: TrialResult, strategy: ScanTurnConfig
-    ) -> PlanarPose:
-        probe, config = self.probe, self.config
-        first, misses = estimate, iter(strategy.miss_offsets)
-        # How far off the estimate can be before this scan: the noise on the first
-        # descent, the fine range once a prediction has re-aligned it.
-        prior = wide = math.inf
-        probe.reset(true_pose, probe.plan(estimate), config.force_limit)
-        descent_end = self.scenario.probe.descent_duration
-        for attempt in range(1, config.max_attempts + 1):
-            result.attempts = attempt
-            record, reading = self._attempt(estimate, descent_end)
-            result.attempt_log.append(record)
-            tip_z = reading.tip_position[2]
-            record.landed = "seated" if probe.is_engaged(tip_z) else ("surface" if probe.landed_beside(tip_z) else "head")
-            if record.engaged:
-                result.success = True
-                break
-            if not record.aborted:
-                if record.landed == "surface":
-                    corner = next(misses, None)
-                    if corner is None:
-                        break
-                    estimate = PlanarPose(x=first.x + corner[0], y=first.y + corner[1], theta=first.theta)
-                    prior = wide
-                else:
-                    head, offset = self._locate(estimate.theta, record, result, prior)
-                    # After a re-alignment the head is near whatever the scan says: a wedged
-                    # corner (13-17 deg) reads like nothing the models saw, and a turn that
-                    # fails costs seconds, a wrong re-alignment a descent.
-                    if strategy.turn and (offset <= strategy.turn_within or prior <= strategy.fine_range):
-                        record.turned = True
-                        direction = -math.copysign(1.0, record.correction[2])
-                        # A turn that ends without the head dropping in turns back, which passes
-                        # every rotation again (a wedged corner can give way the other way) and
-                        # leaves the bit level at its old yaw for the next scan.
-                        if self._turn(strategy, direction) or (not self._aborted() and self._turn(strategy, -direction)):
-                            record.engaged = result.success = True
-                            break
-                        record.aborted = self._aborted()
-                        if not record.aborted:
-                            head, _ = self._locate(estimate.theta, record, result, strategy.fine_range)
+            if not (record.engaged or record.aborted):
+                corrected = correct(estimate, record, reading)
+                if corrected is None:
+                    break
+                estimate = corrected
+                if not record.engaged:  # scan and turn can engage while correcting
                     result.ood_attempts += int(record.ood)
-                    estimate = PlanarPose(x=head.x, y=head.y, theta=estimate.theta)
-                    prior = strategy.fine_range
+            if record.engaged:
+                result.success = True
+                break
             result.final_estimate = estimate.as_tuple()
             if attempt < config.max_attempts:
                 self._reposition(estimate)
                 descent_end = probe.time + probe.contact_duration
         return estimate
 
-    def _locate(
-        self, yaw: float, record: AttemptRecord, result: TrialResult, prior_radius: float
-    ) -> tuple[PlanarPose, float]:
+    def _scan_and_turn(self, first: PlanarPose, strategy: ScanTurnConfig):
+        """One trial's scan-and-turn correction: a function like :meth:`_correct`, which
+        may also engage the bit by turning it (setting ``record.engaged``) and returns
+        None once a miss has tried every corner. It remembers the corners tried and how
+        far off the estimate can be before each scan: the noise on the first descent and
+        after a miss, the fine range once a prediction has re-aligned it."""
+        misses = iter(strategy.miss_offsets)
+        prior = math.inf
+
+        def correct(estimate: PlanarPose, record: AttemptRecord, reading: ProbeResult) -> PlanarPose | None:
+            nonlocal prior
+            if record.landed == "surface":
+                corner = next(misses, None)
+                if corner is None:
+                    return None
+                prior = math.inf
+                return PlanarPose(x=first.x + corner[0], y=first.y + corner[1], theta=first.theta)
+            head, offset = self._locate(estimate.theta, record, prior)
+            # After a re-alignment the head is near whatever the scan says: a wedged
+            # corner (13-17 deg) reads like nothing the models saw, and a turn that
+            # fails costs seconds, a wrong re-alignment a descent.
+            if strategy.turn and (offset <= strategy.turn_within or prior <= strategy.fine_range):
+                record.turned = True
+                direction = -math.copysign(1.0, record.correction[2])
+                # A turn that ends without the head dropping in turns back, which passes
+                # every rotation again (a wedged corner can give way the other way) and
+                # leaves the bit level at its old yaw for the next scan.
+                if self._turn(strategy, direction) or (not self._aborted() and self._turn(strategy, -direction)):
+                    record.engaged = True
+                    return estimate
+                record.aborted = self._aborted()
+                if not record.aborted:
+                    head, _ = self._locate(estimate.theta, record, strategy.fine_range)
+            prior = strategy.fine_range
+            return PlanarPose(x=head.x, y=head.y, theta=estimate.theta)
+
+        return correct
+
+    def _locate(self, yaw: float, record: AttemptRecord, prior_radius: float) -> tuple[PlanarPose, float]:
         """Scan from rest at ``yaw`` and ask the model where the head is. Returns the
         head's estimated x-y (and ``yaw``) and its distance from the bit axis. The scan
         reads the head from where the bit really is, so the offset is taken from the
@@ -234,12 +222,14 @@ class FasteningSimulator:
             status="ok", error="", screw_pose=(math.nan,) * 3, estimated_pose=estimate.as_tuple(), misalignment=(math.nan,) * 3
         )
         probe.measure(reading, since=started)
+        tip_z = reading.tip_position[2]
         record = AttemptRecord(
             estimate=estimate.as_tuple(),
             wrench=reading.wrench,
             engaged=completed and reading.engaged,
             peak_force=reading.peak_force,
             aborted=not completed,
+            landed="seated" if probe.is_engaged(tip_z) else ("surface" if probe.landed_beside(tip_z) else "head"),
         )
         return record, reading
 

@@ -53,7 +53,8 @@ def train(
     out_dir = Path(out_dir)  # created by save_model, once the data has been read and trained on
     target = config.features.target
     names = [*config.features.inputs, target]
-    sources = [_open(d) for d in _as_list(data)]
+    given = _as_list(data)
+    sources = [_open(d) for d in given]
     label, info = _describe_all(sources)  # refuses mixed scenarios before any training
     arrays, dropped = _gather_all(sources, names)
     train_idx, val_idx = _split(len(arrays[target]), config)
@@ -94,7 +95,7 @@ def train(
         ood=OodRecord(detectors=config.ood.detectors),
         dataset=DatasetRecord(
             fingerprint=fingerprint(arrays),
-            source=" + ".join(str(d) for d in _as_list(data)) if all(isinstance(d, (str, Path)) for d in _as_list(data)) else label,
+            source=" + ".join(map(str, given)) if all(isinstance(d, (str, Path)) for d in given) else label,
             source_info=info,
             n_samples=len(arrays[target]),
             n_train=len(train_idx),

@@ -326,10 +326,10 @@ class ProbeSimulator:
         log = scene.wrench_log.FindLog(context)
         keep = log.sample_times() >= since - 1e-9
         times, wrenches = log.sample_times()[keep], log.data().T[keep]
-        final = scene.sensor.get_output_port().Eval(scene.sensor.GetMyContextFromRoot(context))
+        final = self.wrench()
         force = np.linalg.norm(wrenches[:, :3], axis=1)
 
-        X_WT = scene.arm.tip_frame.CalcPoseInWorld(plant_context)
+        X_WT = self.tip_pose()
         quaternion = X_WT.rotation().ToQuaternion().wxyz()
         tip_z = X_WT.translation()[2]
         result.wrench = tuple(float(v) for v in final)
