@@ -59,3 +59,19 @@ def test_large_grid_plan_is_cheap_and_complete():
     assert len(plan) == 270_000
     assert len(np.unique(plan.screw_poses, axis=0)) == 80
     assert len(np.unique(plan.misalignments, axis=0)) == 15**3
+
+
+def test_random_order_prefixes_are_nested_uniform_subsets_of_a_grid():
+    from forcealign.data.plan import random_order
+
+    spec = preset("unfixed-xy-xyt-l9")
+    plan = plan_samples(spec, SCENARIO)
+    order = random_order(len(plan))
+    assert np.array_equal(np.sort(order), np.arange(len(plan)))  # a permutation
+    assert np.array_equal(order, random_order(len(plan)))  # seeded
+    assert not np.array_equal(order, random_order(len(plan), seed=1))
+    # A collection stopped after 1 % already has every screw pose, in near-equal shares
+    # (plan order would have only the first pose).
+    first = plan.screw_poses[order[: len(plan) // 100]]
+    poses, counts = np.unique(first, axis=0, return_counts=True)
+    assert len(poses) == 9 and counts.min() > 0.7 * counts.mean()

@@ -112,3 +112,12 @@ def test_list_presets_estimates_compute_time_from_a_given_cost():
     assert fixed_s.core_seconds == pytest.approx(1331 * 4.0)
     assert fixed_s.wall_seconds == pytest.approx(1331 * 2.0)
     assert all(s.core_seconds is None for s in list_presets())
+
+
+def test_time_consistent_xy_preset_is_nine_poses_of_the_same_grid():
+    # The reading of Table I's x-y row that fits its 11 hours: 3 x 3 screw poses x 21^3.
+    literal, timed = preset("unfixed-xy-xyt-l"), preset("unfixed-xy-xyt-l9")
+    assert timed.sample_count == 9 * 21**3 == 83_349
+    assert timed.screw_poses.kind == literal.screw_poses.kind == "xy"
+    assert timed.misalignments == literal.misalignments
+    assert timed.sampling == "grid"

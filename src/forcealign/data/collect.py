@@ -12,7 +12,7 @@ from tqdm import tqdm
 
 from forcealign.data.backend_process import run_process_pool
 from forcealign.data.errors import SpecError
-from forcealign.data.plan import SampleRequest, plan_samples
+from forcealign.data.plan import SampleRequest, plan_samples, random_order
 from forcealign.data.runner import RunnerFactory, probe_runner
 from forcealign.data.spec import DatasetSpec
 from forcealign.data.writer import DatasetWriter
@@ -67,7 +67,8 @@ def collect(
     folder = Path(out_dir)
     writer = DatasetWriter.open(folder, spec, scenario, plan, shard_size, flush_interval_s)
     skipped = len(writer.done_ids)
-    todo = [plan.request(i) for i in range(len(plan)) if i not in writer.done_ids]
+    # In random order, so that a collection stopped early is still a uniform sample of the plan.
+    todo = [plan.request(int(i)) for i in random_order(len(plan)) if int(i) not in writer.done_ids]
     rows = _rows(scenario, todo, workers, backend, address, runner_factory)
     bar = tqdm(total=len(plan), initial=skipped, unit="sample", desc=spec.name, disable=not progress,
                dynamic_ncols=True, smoothing=0.05)

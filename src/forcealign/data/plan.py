@@ -4,6 +4,11 @@ Sample id = pose_index * misalignment_count + misalignment_index, so the plan is
 screw-pose major and an id means the same request for the same spec whatever the
 worker count, backend or resume history. Random sampling draws from one PCG64
 stream seeded by the spec, in a fixed order (all poses, then all misalignments).
+
+Collection visits the ids in ``random_order`` rather than plan order, so a partly
+collected dataset is a uniform random subset of the plan (a 21^3 grid stopped halfway
+covers all of it, not half the screw poses), and the first n ids of that order are the
+nested random subsets a learning curve trains on.
 """
 
 from __future__ import annotations
@@ -42,6 +47,15 @@ class SamplePlan:
             screw_pose=tuple(float(v) for v in self.screw_poses[sample_id]),  # type: ignore[arg-type]
             misalignment=tuple(float(v) for v in self.misalignments[sample_id]),  # type: ignore[arg-type]
         )
+
+
+# The order collection visits a plan in, and the default of learning-curve subsets.
+ORDER_SEED = 0
+
+
+def random_order(count: int, seed: int = ORDER_SEED) -> np.ndarray:
+    """A seeded permutation of ``range(count)``: its prefixes are nested uniform random subsets."""
+    return np.random.default_rng(seed).permutation(count)
 
 
 def _grid_axis(count: int, bounds: Range) -> np.ndarray:

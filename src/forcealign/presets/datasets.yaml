@@ -57,6 +57,18 @@ presets:
       screw_poses: {kind: xy, counts: [9, 9, 1]}
       misalignments: {counts: [21, 21, 21]}
 
+  # The reading of the same row that fits its 11 hours (15.2 core-s per sample, like the
+  # other large sets): 9 screw poses in all, a 3 x 3 grid over the envelope (5 cm apart),
+  # x 21^3 misalignments = 83,349 samples. Not a count printed in the table: the
+  # literal 9 x 9 preset above stays the row's default.
+  unfixed-xy-xyt-l9:
+    paper_hours: 11.0
+    spec:
+      description: 3 x 3 grid of screw x-y positions (9 poses), 21^3 grid of misalignments each (the time-consistent reading).
+      sampling: grid
+      screw_poses: {kind: xy, counts: [3, 3, 1]}
+      misalignments: {counts: [21, 21, 21]}
+
   unfixed-xy-xyt-s:
     paper_hours: 0.5
     spec:
