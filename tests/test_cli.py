@@ -127,6 +127,13 @@ def test_datasets_lists_the_table_i_presets_with_their_counts():
         (["compare", "{tmp}/nowhere=ours"], "no readable evaluation summary"),
         (["fasten", "--model", "{tmp}/nowhere", "--strategy", "scan-turn"], "not a forcealign model directory"),
         (["fasten", "--reference", "oracle", "--strategy", "scan-turn", "--set", "probe.nosuch=1"], "probe.nosuch"),
+        (["train", "--data", "{tmp}/a", "--data", "{tmp}/b", "--out", "{tmp}/m", "--subset", "5"],
+         "--subset 5 takes one --data folder, got 2"),
+        (["xy-study", "--data", "{tmp}/nowhere", "--out", "{tmp}/e"], "is not a forcealign dataset folder"),
+        (["xy-study", "--data", "{tmp}/nowhere", "--out", "{tmp}/e", "--sizes", "3000 lots"],
+         "--sizes 'lots': must be a sample count (e.g. 30000) or 'all'"),
+        (["xy-study", "--data", "{tmp}/nowhere", "--out", "{tmp}/e", "--sizes", "1 all"], "each must be 'all' or an integer >= 2"),
+        (["xy-study", "--data", "{tmp}/nowhere", "--out", "{tmp}/e", "--trials", "0"], "trials"),
     ],
 )
 def test_pipeline_commands_reject_bad_input_with_one_line(tmp_path, args, expected):
@@ -143,3 +150,17 @@ def test_fasten_with_scan_and_turn_turns_a_rotated_bit_into_the_head():
     )
     assert result.exit_code == 0, result.output
     assert "turned in place, engaged" in result.output and "success after 2 attempt(s)" in result.output
+
+
+def test_xy_study_refuses_an_out_that_is_a_file_and_a_random_dataset(tmp_path):
+    from forcealign.data import collect, preset
+
+    (tmp_path / "taken").write_text("keep me")
+    result = runner.invoke(app, ["xy-study", "--data", str(tmp_path), "--out", str(tmp_path / "taken")])
+    assert result.exit_code == 2 and "is a file" in result.stderr and len(result.stderr.strip().splitlines()) == 1
+    assert (tmp_path / "taken").read_text() == "keep me"
+    random = preset("smoke").model_copy(update={"sampling": "random"})  # no grid of screw poses to stand on
+    collect(random, tmp_path / "random", workers=1, progress=False)
+    result = runner.invoke(app, ["xy-study", "--data", str(tmp_path / "random"), "--out", str(tmp_path / "s")])
+    assert result.exit_code == 2 and "samples its screw poses at random" in result.stderr, result.output
+    assert not (tmp_path / "s").exists()

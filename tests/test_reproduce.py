@@ -8,8 +8,10 @@ import json
 import pytest
 
 from forcealign.reports.report import Code, Heading, Image, Link, Paragraph, Table, render_html, render_markdown
-from forcealign.reports.scales import ReproduceScale, load_scale, scale_names
-from forcealign.reports.stages import STATE_FILE, StageLog
+from forcealign.fasten.config import FasteningConfig
+from forcealign.pipeline.xy_study import XyStudyConfig
+from forcealign.reports.scales import ReproduceScale, XyStudyScale, load_scale, scale_names
+from forcealign.pipeline.stages import STATE_FILE, StageLog
 
 PNG = base64.b64decode(
     "iVBORw0KGgoAAAANSUhEUgAAAAEAAAABCAYAAAAfFcSJAAAADUlEQVR42mP8z8BQDwAEhQGAhKmMIQAAAABJRU5ErkJggg=="
@@ -65,10 +67,13 @@ MICRO = ReproduceScale(
     name="micro",
     description="Test scale: a few probes per dataset, 5 epochs, 2 trials per task.",
     datasets={"fixed-xyt-l": 0.08, "fixed-xyt-s": 0.2, "unfixed-xy-xyt-l": 0.1, "unfixed-xy-xyt-s": 0.3,
-              "unfixed-xyt-xyt-l": 0.15, "unfixed-xyt-xyt-s": 0.3},
+              "unfixed-xyt-xyt-l": 0.15, "unfixed-xyt-xyt-s": 0.3, "wrench-map-xy": 0.1},
     epochs={"fixed": 5, "unfixed": 5},
     ensemble=2,
     trials=2,
+    xy_study=XyStudyScale(dataset="unfixed-xy-xyt-l", study=XyStudyConfig(
+        sizes=(10, "all"), ablation_size="all", ablations={"wrench only": ("wrench",)}, trials=2, ceiling_ks=(1, 2),
+        fastening=FasteningConfig(max_attempts=2))),
     overrides=("simulation.time_step=0.005", "probe.descent_duration=1.0", "probe.settle_duration=0.5"),
 )
 
@@ -83,10 +88,10 @@ def test_micro_reproduction_writes_the_report_and_resumes(tmp_path):
         assert (out / name).is_file(), name
     markdown = (out / "report.md").read_text()
     for text in ("Table I", "Table II", "Table III", "97.5 %", "1.02", "2.64e-06", "drake", "torch",
-                 "forcealign evaluate --model"):
+                 "forcealign evaluate --model", "The x-y row, taken apart", "Input ablation", "one settled wrench"):
         assert text in markdown, text
     page = (out / "report.html").read_text()
-    assert page.count("data:image/png;base64,") == 3
+    assert page.count("data:image/png;base64,") == 6  # Figures 2-4, the learning curve, the wrench map and sweeps
     assert first.recordings and all(r.path.is_file() and "<html" in r.path.read_text()[:2000].lower()
                                     for r in first.recordings)
     assert all(r.replayed.success == r.evaluated.success for r in first.recordings)

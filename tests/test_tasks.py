@@ -20,8 +20,8 @@ def _arrays(trials):
 
 
 def test_the_presets_are_the_papers_three_cases_with_their_training_ranges():
-    assert task_names() == ["fixed", "xy", "xyt"]
-    for name in task_names():
+    assert task_names() == ["fixed", "xy", "xyt", "xy-grid"]
+    for name in ("fixed", "xy", "xyt"):
         task = load_task(name)
         train = preset(task.datasets.train)
         assert task.screw_poses.kind == train.screw_poses.kind == name
@@ -29,6 +29,19 @@ def test_the_presets_are_the_papers_three_cases_with_their_training_ranges():
         assert task.noise.dx_range == (-0.015, 0.015) and task.noise.dtheta_range == pytest.approx((-math.pi / 6, math.pi / 6))
         assert task.screw_poses.x_range == (-0.05, 0.05)  # the 10 cm x 10 cm envelope
     assert load_task("fixed").paper.success_rate == 0.975 and load_task("xyt").paper.mean_attempts is None
+
+
+def test_xy_grid_stands_every_screw_on_the_nine_pose_training_grid_with_the_xy_noise():
+    grid, uniform = load_task("xy-grid"), load_task("xy")
+    assert grid.screw_poses.grid == preset(grid.datasets.train).screw_poses.counts == (3, 3, 1)
+    nominal = np.array(ScenarioConfig().scene.screw_pose.as_tuple())
+    true, noise = _arrays(make_trials(grid, 300, seed=4))
+    offsets = {tuple(np.round(o, 9)) for o in true - nominal}
+    assert offsets == {(x, y, 0.0) for x in (-0.05, 0.0, 0.05) for y in (-0.05, 0.0, 0.05)}
+    _, uniform_noise = _arrays(make_trials(uniform, 300, seed=4))
+    np.testing.assert_allclose(noise, uniform_noise)  # the same trials but for where the screw stands
+    with pytest.raises(ValidationError, match="screw_poses.grid"):
+        ScrewPoseDistribution(kind="xy", grid=(0, 3, 1))
 
 
 @pytest.mark.parametrize("name", ["fixed", "xy", "xyt"])

@@ -196,16 +196,24 @@ def train(
     preset: Annotated[str, typer.Option(help="Training preset: fixed (200 epochs) or unfixed (1000).")] = "fixed",
     config: Annotated[Optional[Path], typer.Option("--config", help="Training config YAML.")] = None,
     set_: Annotated[Optional[list[str]], typer.Option("--set", help="Dotted override, e.g. --set optimiser.lr=0.0005.")] = None,
+    subset: Annotated[
+        Optional[int],
+        typer.Option(help="Train on this many rows of one dataset: a nested random subset (the order collection visits)."),
+    ] = None,
     progress: Annotated[bool, typer.Option(help="Show a progress bar per epoch.")] = True,
 ) -> None:
     """Train the paper's MLP (or an ensemble) to predict the misalignment; prints the Table II row."""
-    from forcealign.data import DatasetError
+    from forcealign.data import DatasetError, load_dataset
     from forcealign.learn import LearnError, TrainingConfig, load_training_config
     from forcealign.learn import train as train_model
 
+    if subset is not None and len(data) != 1:
+        raise UsageError(f"--subset {subset} takes one --data folder, got {len(data)}")
     try:
         training = load_training_config(preset, config, set_ or [])
         sources = data[0] if len(data) == 1 else data
+        if subset is not None:
+            sources = load_dataset(data[0]).subset_of(subset)
         train_model(sources, out, training, ensemble=ensemble, unseen=unseen, task=preset, progress=progress, log=typer.echo)
     except ValidationError as exc:
         raise UsageError(describe_validation_error(exc, TrainingConfig)) from None
@@ -333,6 +341,58 @@ def compare(
     except (EvaluationError, FileNotFoundError, ValueError) as exc:
         raise UsageError(str(exc)) from None
     typer.echo(table_iii(summaries, labels))
+
+
+def _size(text: str, option: str) -> int | str:
+    if text.strip() == "all":
+        return "all"
+    try:
+        return int(text.replace("_", "").replace(",", ""))
+    except ValueError:
+        raise UsageError(f"{option} {text!r}: must be a sample count (e.g. 30000) or 'all'") from None
+
+
+@app.command("xy-study")
+@_reports_usage_errors
+def xy_study(
+    data: Annotated[Path, typer.Option(help="The grid x-y training set, e.g. from --preset unfixed-xy-xyt-l9 (may still be collecting).")],
+    out: Annotated[Path, typer.Option(help="Study folder; rerun to resume or add sizes.")],
+    unseen: Annotated[Optional[Path], typer.Option(help="Held-out dataset for Table II's unseen loss and RMSE.")] = None,
+    wrench_map: Annotated[Optional[Path], typer.Option(help="Dense wrench map (--preset wrench-map-xy) for the single-wrench ceiling.")] = None,
+    sizes: Annotated[str, typer.Option(help="Learning-curve sizes, space-separated counts or 'all'.")] = "3000 10000 30000 all",
+    ablation_size: Annotated[str, typer.Option(help="Training-set size of the input ablations (a count or 'all').")] = "all",
+    trials: Annotated[int, typer.Option(help="Fastening trials per model and task.")] = 200,
+    seed: Annotated[int, typer.Option(help="Seed of the trials.")] = 0,
+    ensemble: Annotated[int, typer.Option(help="Networks per model.")] = 1,
+    workers: Annotated[int, typer.Option(help="Parallel simulations.")] = 2,
+    set_: Annotated[Optional[list[str]], typer.Option("--set", help="Training override, e.g. --set epochs=50.")] = None,
+    progress: Annotated[bool, typer.Option(help="Show progress bars.")] = True,
+) -> None:
+    """The paper's x-y row taken apart: learning curve, uniform vs training-pose screws, inputs, ceiling."""
+    from forcealign.data import DatasetError
+    from forcealign.evaluate import EvaluationError
+    from forcealign.learn import LearnError
+    from forcealign.pipeline.xy_study import XyStudyConfig, run
+    from forcealign.reports.xy_study import write_study_report
+
+    try:
+        config = XyStudyConfig(
+            sizes=tuple(_size(t, "--sizes") for t in sizes.split()), ablation_size=_size(ablation_size, "--ablation-size"),
+            trials=trials, seed=seed, ensemble=ensemble, training_overrides=tuple(set_ or ()),
+        )
+    except ValidationError as exc:
+        raise UsageError(describe_validation_error(exc, XyStudyConfig)) from None
+    if out.exists() and not out.is_dir():
+        raise UsageError(f"--out {out}: is a file; give a folder (it is created if missing)")
+    try:
+        study = run(data=data, out=out, study=config, unseen=unseen, wrench_map=wrench_map, workers=workers,
+                    progress=progress, log=typer.echo)
+    except ValidationError as exc:
+        raise UsageError(describe_validation_error(exc, XyStudyConfig)) from None
+    except (DatasetError, EvaluationError, LearnError, ValueError) as exc:
+        raise UsageError(str(exc)) from None
+    markdown, _ = write_study_report(study, out)
+    typer.echo(markdown.read_text())
 
 
 @app.command()

@@ -10,6 +10,7 @@ import pyarrow as pa
 
 from forcealign.data.errors import DatasetError
 from forcealign.data.info import DatasetInfo, read_info
+from forcealign.data.plan import ORDER_SEED, random_order
 from forcealign.data.schema import FEATURES
 from forcealign.data.storage import read_shards
 
@@ -21,10 +22,40 @@ class Dataset:
     into the folder moves them into a shard.
     """
 
-    def __init__(self, folder: Path, info: DatasetInfo, table: pa.Table):
+    def __init__(self, folder: Path, info: DatasetInfo, table: pa.Table, subset: str | None = None):
         self.folder = folder
         self.info = info
         self.table = table
+        self.subset = subset  # how a subset was drawn from the folder, None for all its rows
+
+    @property
+    def label(self) -> str:
+        return str(self.folder) if self.subset is None else f"{self.folder} [{self.subset}]"
+
+    def held_prefix(self, seed: int = ORDER_SEED) -> int:
+        """How many of the first ids of the seeded order are all here: the largest subset that
+        stays the same while the collection goes on (the whole set once it is complete)."""
+        present = np.zeros(self.info.counts.planned, dtype=bool)
+        present[self.sample_ids] = True
+        missing = np.flatnonzero(~present[random_order(self.info.counts.planned, seed)])
+        return int(missing[0]) if len(missing) else self.info.counts.planned
+
+    def subset_of(self, count: int, seed: int = ORDER_SEED) -> "Dataset":
+        """The first ``count`` rows in the seeded random order of the plan's ids.
+
+        Subsets of one seed are nested (the 3,000 lie inside the 10,000), and with the
+        default seed they are the order ``collect`` visits the plan in, so a dataset still
+        being collected already holds its first subsets. Failed rows count towards
+        ``count`` (they are samples of the plan) and are dropped by training as usual.
+        """
+        if not 1 <= count <= len(self):
+            raise DatasetError(f"subset of {count} rows: {self.folder} holds {len(self)} (need 1 <= count <= {len(self)})")
+        present = np.zeros(self.info.counts.planned, dtype=bool)
+        present[self.sample_ids] = True
+        order = random_order(self.info.counts.planned, seed)
+        chosen = np.sort(order[present[order]][:count])
+        rows = np.searchsorted(self.sample_ids, chosen)
+        return Dataset(self.folder, self.info, self.table.take(pa.array(rows)), f"{count} of seed-{seed} order")
 
     def __len__(self) -> int:
         return self.table.num_rows

@@ -23,7 +23,7 @@ import yaml
 from pydantic import Field, field_validator
 
 from forcealign.data.presets import preset
-from forcealign.data.spec import MisalignmentSetSpec, PoseSetSpec, RangedModel, StrictModel
+from forcealign.data.spec import MAX_COUNT, Counts, DatasetSpec, MisalignmentSetSpec, PoseSetSpec, RangedModel, StrictModel
 from forcealign.fasten.records import FasteningTrial
 from forcealign.overrides import merge, read_mapping
 from forcealign.scenario import PlanarPose, ScenarioConfig
@@ -38,7 +38,8 @@ _POSES, _MISALIGNMENTS = PoseSetSpec(), MisalignmentSetSpec()
 
 
 class ScrewPoseDistribution(RangedModel):
-    """True screw poses: offsets from ``scene.screw_pose`` in W (m, m, rad), uniform per varied axis."""
+    """True screw poses: offsets from ``scene.screw_pose`` in W (m, m, rad) per varied axis,
+    uniform over the ranges, or, with ``grid``, one of a grid's points, each equally likely."""
 
     _section = PoseSetSpec._section
     _range_limits = PoseSetSpec._range_limits
@@ -47,10 +48,41 @@ class ScrewPoseDistribution(RangedModel):
     x_range: Range = _POSES.x_range
     y_range: Range = _POSES.y_range
     theta_range: Range = _POSES.theta_range
+    grid: Counts | None = Field(
+        None,
+        description=(
+            "points per axis (x, y, theta) of a grid over the ranges, spaced as a grid dataset's screw "
+            "poses (the ends included; one point is the middle): the trial's screw stands on one of them. "
+            "None: uniform over the ranges. A task on a training set's own grid asks whether a model "
+            "has learned the contact or only where the training screws stood."
+        ),
+    )
+
+    @field_validator("grid")
+    @classmethod
+    def _grid(cls, value: Counts | None) -> Counts | None:
+        if value is not None and any(n < 1 or n > MAX_COUNT for n in value):
+            raise ValueError(f"screw_poses.grid = {value}: each count must be an integer in [1, {MAX_COUNT}]")
+        return value
 
     @property
     def varied(self) -> tuple[bool, bool, bool]:
         return {"fixed": (False,) * 3, "xy": (True, True, False), "xyt": (True,) * 3}[self.kind]
+
+    def offset(self, unit: np.ndarray) -> list[float]:
+        """The offset for three uniform [0, 1) draws: the same draws give the uniform and the grid pose."""
+        ranges = (self.x_range, self.y_range, self.theta_range)
+        counts = self.grid or (0, 0, 0)
+        offset = []
+        for u, varied, (low, high), n in zip(unit, self.varied, ranges, counts):
+            if not varied:
+                offset.append(0.0)
+            elif self.grid is None:
+                offset.append(low + u * (high - low))
+            else:
+                step = min(int(u * n), n - 1)
+                offset.append((low + high) / 2 if n == 1 else low + step * (high - low) / (n - 1))
+        return offset
 
 
 class NoiseDistribution(RangedModel):
@@ -143,16 +175,25 @@ def _training_ranges(entry: dict) -> dict:
     }
 
 
+def on_training_grid(task: TaskSpec, spec: DatasetSpec) -> TaskSpec:
+    """``task`` with its screws standing on the grid dataset ``spec``'s screw poses (its ranges and
+    counts), the same noise: trial i then differs from ``task``'s trial i in the screw pose only."""
+    if spec.sampling != "grid":
+        raise ValueError(f"dataset {spec.name!r} samples its screw poses at random; only a grid has poses to stand on")
+    poses = spec.screw_poses
+    grid = {"kind": task.screw_poses.kind, "x_range": poses.x_range, "y_range": poses.y_range,
+            "theta_range": poses.theta_range, "grid": poses.counts}
+    return TaskSpec.model_validate({
+        **task.model_dump(), "name": f"{task.name}-grid", "screw_poses": grid,
+        "description": f"{task.description} Screws on the {spec.name} grid of screw poses only.",
+    })
+
+
 def make_trial(task: TaskSpec, trial_id: int, seed: int, nominal: PlanarPose) -> FasteningTrial:
     """Trial ``trial_id``: its own random stream, seeded by ``(seed, trial_id)`` alone."""
     rng = np.random.default_rng([seed, trial_id])
     # Every axis is drawn whether varied or not, so the noise stream is the same for every kind.
-    unit = rng.random(3)
-    poses = task.screw_poses
-    offset = [
-        low + u * (high - low) if varied else 0.0
-        for u, varied, (low, high) in zip(unit, poses.varied, (poses.x_range, poses.y_range, poses.theta_range))
-    ]
+    offset = task.screw_poses.offset(rng.random(3))
     noise = task.noise
     if noise.distribution == "uniform":
         bounds = (noise.dx_range, noise.dy_range, noise.dtheta_range)

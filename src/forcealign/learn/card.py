@@ -102,5 +102,5 @@ def describe_source(source: object) -> tuple[str, Any]:
         json.dumps(info)
     except (TypeError, ValueError):
         info = None
-    path = getattr(source, "folder", None) or getattr(source, "path", None)
-    return (str(path) if path is not None else type(source).__name__), info
+    label = getattr(source, "label", None) or getattr(source, "folder", None) or getattr(source, "path", None)
+    return (str(label) if label is not None else type(source).__name__), info

@@ -159,3 +159,14 @@ presets:
       seed: 15
       screw_poses: {kind: xyt, counts: [40, 1, 1]}
       misalignments: {counts: [100, 1, 1]}
+
+  # Not in the paper: the settled wrench over x-y at one screw pose, the head's rotation
+  # matched (dtheta = 0), on a 0.5 mm grid over the whole +-15 mm noise range. Its rows
+  # through the centre are the dense x and y sweeps; the best single-wrench estimator built
+  # on it (forcealign.learn.ceiling) bounds what any method reading one settled wrench can do.
+  wrench-map-xy:
+    spec:
+      description: Settled wrench on a 61 x 61 grid of x-y misalignments (0.5 mm), dtheta 0, the nominal screw pose.
+      sampling: grid
+      screw_poses: {kind: fixed, counts: [1, 1, 1]}
+      misalignments: {counts: [61, 61, 1], dtheta_range: [0.0, 0.0]}

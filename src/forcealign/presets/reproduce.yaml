@@ -23,8 +23,12 @@ scales:
       unfixed-xy-xyt-s: 0.5    # 2 x 2 x 3^3 = 108
       unfixed-xyt-xyt-l: 0.3   # 2 screw poses x 5^3 = 250
       unfixed-xyt-xyt-s: 0.5   # 2^3 x 2^3 = 64
+      wrench-map-xy: 0.2       # 12 x 12 = 144 (2.5 mm apart: too coarse for a ceiling, shows the stage)
     ensemble: 3
     trials: 20
+    xy_study:                  # on the x-y task's own training set (2 x 2 screw poses here)
+      dataset: unfixed-xy-xyt-l
+      study: {sizes: [100, 250, all], ablation_size: all, trials: 20}
 
   small:
     description: >-
@@ -36,6 +40,9 @@ scales:
       unfixed-xyt-xyt-l: 0.5   # 3 x 2 x 2 x 8^3 = 6,144
     ensemble: 3
     trials: 100
+    xy_study:                  # 3 x 3 screw poses x 7^3
+      dataset: unfixed-xy-xyt-l
+      study: {sizes: [1000, all], ablation_size: all, trials: 100}
 
   paper:
     description: >-
@@ -44,3 +51,6 @@ scales:
     datasets: {}
     ensemble: 3
     trials: 200
+    xy_study:                  # the x-y row read as 9 poses x 21^3 (83,349), the reading its 11 h fit
+      dataset: unfixed-xy-xyt-l9
+      study: {sizes: [3000, 10000, 30000, all], ablation_size: all, trials: 200}

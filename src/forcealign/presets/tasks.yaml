@@ -32,3 +32,15 @@ tasks:
     datasets: {train: unfixed-xyt-xyt-l, unseen: unfixed-xyt-xyt-s}
     training: unfixed
     paper: {row: Unfixed (X-Y-theta), success_rate: 0.0, mean_attempts: null, trials: 200}
+
+  # Not in the paper: the x-y task with every screw standing on one of the 9 screw poses of
+  # the time-consistent training set unfixed-xy-xyt-l9 (a 3 x 3 grid, 5 cm apart), the same
+  # noise. With misalignments of at most 15 mm the tip position alone then says which
+  # training pose the screw stands on, and so the misalignment; the uniform task (xy) asks
+  # for the contact itself. Trial i differs from xy's trial i in the screw pose only.
+  xy-grid:
+    description: Screw x-y on the 3 x 3 grid of unfixed-xy-xyt-l9's screw poses, rotation fixed.
+    screw_poses: {kind: xy, grid: [3, 3, 1]}
+    datasets: {train: unfixed-xy-xyt-l9, unseen: unfixed-xy-xyt-s}
+    training: unfixed
+    paper: {row: Unfixed (X-Y), success_rate: 0.99, mean_attempts: 1.95, trials: 200}

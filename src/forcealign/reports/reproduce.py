@@ -3,7 +3,8 @@
     <out>/data/<preset>/       Table I datasets (train and unseen per task)
     <out>/models/<task>/       trained ensembles, loss curves (Table II, Figure 4)
     <out>/evaluations/<task>/  fastening trials and their summary (Table III)
-    <out>/figures/             figure2.png, figure3.png, figure4.png
+    <out>/xy-study/            the x-y row taken apart (pipeline.xy_study), where the scale asks for it
+    <out>/figures/             figure2.png, figure3.png, figure4.png (and the study's figures)
     <out>/recordings/          Meshcat recordings of one successful and one failed fastening
     <out>/report.md, report.html, reproduce.json
 
@@ -30,12 +31,14 @@ from forcealign.fasten.records import TrialResult
 from forcealign.fasten.tasks import TaskSpec, load_task, make_trial
 from forcealign.learn import TrainingReport, load_training_config, train
 from forcealign.learn.train import REPORT_FILE
+from forcealign.pipeline.xy_study import XyStudy
+from forcealign.pipeline.xy_study import run as run_xy_study
 from forcealign.reports.figures import loss_figure, probe_figures
 from forcealign.reports.probe import local_meshcat
 from forcealign.reports.report import render_html, render_markdown
 from forcealign.reports.reproduction_report import Recording, Reproduction, build_report
 from forcealign.reports.scales import ReproduceScale, load_scale
-from forcealign.reports.stages import StageLog
+from forcealign.pipeline.stages import StageLog
 
 TASKS = ("fixed", "xy", "xyt")
 SEED = 0
@@ -77,6 +80,10 @@ def reproduce(
         say(f"[evaluate] {name}: {chosen.trials} trials")
         summaries[name] = _evaluate(stages, chosen, task, out, workers, progress, say)
 
+    study = None
+    if chosen.xy_study is not None:
+        study = _xy_study(stages, chosen, out, collected, workers, backend, address, progress, flags, say)
+
     figures = out / "figures"
     probe_scenario = preset(load_task(TASKS[0]).datasets.train).with_overrides(list(chosen.overrides)).scenario_config()
     say("[figures] 2 (one probe), 3 (x sweep), 4 (loss curves)")
@@ -100,6 +107,7 @@ def reproduce(
         trained=trained,
         summaries=summaries,
         recordings=recordings,
+        study=study,
     )
     blocks = build_report(reproduction)
     (out / "report.md").write_text(render_markdown(blocks))
@@ -137,6 +145,25 @@ def _train(stages, scale, task: TaskSpec, out, progress) -> TrainingReport:
         return train(data, model_dir, config, unseen=unseen, task=task.name, progress=progress, log=None), True
 
     return stages.run(name, command, work, inputs=inputs)
+
+
+def _xy_study(stages, scale, out, collected, workers, backend, address, progress, flags, say) -> XyStudy:
+    """Collect the study's grid set and wrench map (unless a task already did) and run the study."""
+    chosen = scale.xy_study
+    for name in filter(None, (chosen.dataset, chosen.wrench_map)):
+        if name not in collected:
+            say(f"[collect] {name} at scale {scale.dataset_scale(name):g}")
+            collected[name] = _collect(stages, scale, name, out, workers, backend, address, progress, flags)
+    config = chosen.study
+    overrides = [f"epochs={scale.epochs[config.training]}"] if config.training in scale.epochs else []
+    config = config.model_copy(update={"training_overrides": (*config.training_overrides, *overrides)})
+    say(f"[xy-study] {chosen.dataset}: sizes {', '.join(map(str, config.sizes))}, {config.trials} trials per model and task")
+    return run_xy_study(
+        data=out / "data" / chosen.dataset, out=out / "xy-study", study=config,
+        unseen=out / "data" / load_task("xy").datasets.unseen,
+        wrench_map=None if chosen.wrench_map is None else out / "data" / chosen.wrench_map,
+        workers=workers, progress=progress, log=say,
+    )
 
 
 def _identity(folder: Path) -> dict:

@@ -16,7 +16,9 @@ from forcealign.fasten.tasks import load_task
 from forcealign.learn import TrainingReport
 from forcealign.learn.report import PAPER_TABLE_II
 from forcealign.reports.report import Block, Code, Heading, Image, Link, Paragraph, Table
+from forcealign.pipeline.xy_study import XyStudy
 from forcealign.reports.scales import ReproduceScale
+from forcealign.reports.xy_study import study_blocks, study_figures
 
 # Table II's rows by task.
 _TABLE_II_ROW = {"fixed": "fixed screw pose", "xy": "unfixed (x-y) screw pose", "xyt": "unfixed (x-y-theta) screw pose"}
@@ -42,6 +44,7 @@ class Reproduction:
     trained: dict[str, TrainingReport]
     summaries: dict[str, EvaluationSummary]
     recordings: list[Recording]
+    study: XyStudy | None = None
 
 
 def _seconds(value: float) -> str:
@@ -128,6 +131,12 @@ def _recording_blocks(r: Reproduction) -> list[Block]:
     return blocks
 
 
+def _study_section(r: Reproduction) -> list[Block]:
+    if r.study is None:
+        return []
+    return study_blocks(r.study, study_figures(r.study, r.out_dir / "figures"), r.out_dir)
+
+
 def build_report(r: Reproduction) -> list[Block]:
     total = sum(stage["seconds"] for stage in r.stages.values())
     stage_rows = [
@@ -156,6 +165,7 @@ def build_report(r: Reproduction) -> list[Block]:
         Image("figures/figure2.png", "Figure 2: contact wrench over one probe, dx = 3 mm"),
         Image("figures/figure3.png", "Figure 3: settled contact wrench against the x offset"),
         Image("figures/figure4.png", "Figure 4: training and validation loss of each task's networks"),
+        *_study_section(r),
         Heading("Meshcat recordings"),
         *_recording_blocks(r),
         Heading("How this was made"),

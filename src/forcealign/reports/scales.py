@@ -8,7 +8,19 @@ from pathlib import Path
 import yaml
 from pydantic import BaseModel, ConfigDict, Field
 
+from forcealign.pipeline.xy_study import XyStudyConfig
+
 SCALES_FILE = Path(__file__).parents[1] / "presets" / "reproduce.yaml"
+
+
+class XyStudyScale(BaseModel):
+    """The x-y study (``pipeline.xy_study``) of a reproduction: which grid set, which wrench map."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    dataset: str = Field("unfixed-xy-xyt-l9", description="grid x-y dataset preset, collected at the scale's factor")
+    wrench_map: str | None = Field("wrench-map-xy", description="dense wrench-map preset for the ceiling; None: none")
+    study: XyStudyConfig = XyStudyConfig()
 
 
 class ReproduceScale(BaseModel):
@@ -23,6 +35,7 @@ class ReproduceScale(BaseModel):
     )
     ensemble: int = Field(3, ge=1, le=64, description="networks per model: 2+ gives the spread OOD flag")
     trials: int = Field(200, ge=1, le=100_000)
+    xy_study: XyStudyScale | None = Field(None, description="the x-y row taken apart; None: not run")
 
     def dataset_scale(self, preset: str) -> float:
         return self.datasets.get(preset, 1.0)

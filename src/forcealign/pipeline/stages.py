@@ -1,4 +1,4 @@
-"""``reproduce.json``: each stage of a reproduction, what it took and what it was made from.
+"""``reproduce.json``: each stage of a pipeline, what it took and what it was made from.
 
 A rerun reuses a stage whose inputs are unchanged and keeps the compute time of
 the run that did the work, so the report's times are the real cost of each stage
@@ -25,8 +25,8 @@ def _plain(value: Any) -> Any:
 
 
 class StageLog:
-    def __init__(self, folder: Path, scale: dict[str, Any]):
-        self.path = folder / STATE_FILE
+    def __init__(self, folder: Path, scale: dict[str, Any], file: str = STATE_FILE):
+        self.path = folder / file
         stored = json.loads(self.path.read_text()) if self.path.exists() else {}
         if stored and stored.get("scale") != _plain(scale):
             raise ValueError(

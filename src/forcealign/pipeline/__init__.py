@@ -1,0 +1,1 @@
+"""Pipelines: multi-stage jobs (collect, train, evaluate) that resume stage by stage."""

@@ -1,0 +1,236 @@
+"""The paper's x-y row, taken apart: a learning curve, two screw-pose distributions, input
+ablations and the single-wrench ceiling (``forcealign xy-study``).
+
+    <out>/models/<row>/                 one model per row, trained on a nested random subset
+    <out>/models/<row>/eval-<task>/     its fastening trials on the uniform task and on the grid task
+    <out>/study.json                    every number below (XyStudy), for the report
+    <out>/stages.json                   what each stage took and was made from (reruns reuse it)
+
+Rows: the paper's method (its inputs, its training preset) on the first n samples of the
+collection order for each size (the learning curve), and at ``ablation_size`` the same
+method with fewer inputs. Every model is evaluated on the same trials twice: on the task
+as it stands (the screw uniform over the envelope) and with the screw standing on one of
+the training set's grid poses, the same noise (``fasten.tasks.on_training_grid``). The
+ceiling is a leave-one-out nearest-neighbour estimate on the dense wrench map
+(``learn.ceiling``). Every stage resumes: a model is retrained only when its data subset
+or config changed (its evaluations are then run again), evaluations skip journalled trials.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import shutil
+from collections.abc import Callable
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, field_validator
+
+from forcealign.data import load_dataset
+from forcealign.data.dataset import Dataset
+from forcealign.data.plan import ORDER_SEED
+from forcealign.evaluate import EvaluationSummary, evaluate
+from forcealign.fasten.config import FasteningConfig
+from forcealign.fasten.tasks import TaskSpec, load_task, on_training_grid
+from forcealign.learn import TrainingReport, load_training_config, train
+from forcealign.learn.ceiling import Ceiling, knn_ceiling
+from forcealign.learn.train import REPORT_FILE
+from forcealign.pipeline.stages import StageLog
+from forcealign.scenario import recorded_scenario
+
+STUDY_FILE, STAGES_FILE = "study.json", "stages.json"
+PAPER_INPUTS = ("wrench", "q", "tip_position", "tip_quaternion")
+Size = int | Literal["all"]
+
+
+class _Model(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class XyStudyConfig(_Model):
+    """What the study runs. Sizes are sample counts of the training set, or ``all``."""
+
+    task: str = Field("xy", description="the uniform task (presets/tasks.yaml); its grid twin is derived from the data")
+    sizes: tuple[Size, ...] = Field((3000, 10000, 30000, "all"), min_length=1, description="learning-curve points")
+    ablation_size: Size = Field("all", description="where the input ablations are trained")
+    ablations: dict[str, tuple[str, ...]] = Field(
+        default_factory=lambda: {"wrench only": ("wrench",), "wrench + joint angles": ("wrench", "q")},
+        description="label -> inputs; the paper's full input is the curve's own row at ablation_size",
+    )
+    training: str = Field("unfixed", description="training preset: the paper's 1000 epochs for unfixed screws")
+    training_overrides: tuple[str, ...] = Field((), description="dotted overrides, e.g. epochs=50 for a quick look")
+    ensemble: int = Field(1, ge=1, le=64, description="networks per model")
+    trials: int = Field(200, ge=1, le=100_000, description="fastening trials per model and task (the paper ran 200)")
+    seed: int = Field(0, ge=0, lt=2**32, description="of the trials")
+    subset_seed: int = Field(ORDER_SEED, ge=0, lt=2**32, description="of the nested subsets; the default is collection's order")
+    ceiling_ks: tuple[int, ...] = Field((1, 2, 4, 8, 16), min_length=1)
+    fastening: FasteningConfig = Field(default_factory=FasteningConfig, description="the loop every trial runs")
+
+    @field_validator("sizes")
+    @classmethod
+    def _sizes(cls, value: tuple[Size, ...]) -> tuple[Size, ...]:
+        if any(isinstance(n, int) and n < 2 for n in value):
+            raise ValueError(f"sizes = {list(value)}: each must be 'all' or an integer >= 2")
+        return value
+
+
+class StudyRow(_Model):
+    """One model: what it was trained on, its Table II row, and its Table III on both tasks."""
+
+    label: str
+    inputs: tuple[str, ...]
+    samples: int  # rows of the training set it drew from (failed ones included)
+    training: TrainingReport
+    uniform: EvaluationSummary
+    grid: EvaluationSummary
+
+
+class XyStudy(_Model):
+    data: str
+    data_planned: int
+    data_collected: int
+    unseen: str | None
+    uniform_task: str
+    grid_task: str
+    grid_description: str
+    config: XyStudyConfig
+    curve: tuple[StudyRow, ...]
+    ablations: tuple[StudyRow, ...]
+    ceiling: Ceiling | None
+    wrench_map: str | None
+
+
+def run(
+    *,
+    data: Path,
+    out: Path,
+    study: XyStudyConfig | None = None,
+    unseen: Path | None = None,
+    wrench_map: Path | None = None,
+    workers: int = 2,
+    progress: bool = True,
+    log: Callable[[str], None] | None = print,
+) -> XyStudy:
+    """Run (or resume) the study of the grid dataset ``data`` into ``out``; writes ``study.json``.
+
+    ``data`` may still be being collected: a subset is taken only once every one of its
+    samples is in (``Dataset.held_prefix``), so a rerun finds the same rows; ``all`` is
+    then the largest such subset, and a size not held yet is skipped with a message.
+    """
+    study = study or XyStudyConfig()
+    say = log or (lambda _: None)
+    dataset = load_dataset(data)
+    uniform = load_task(study.task)
+    grid = on_training_grid(uniform, dataset.info.spec)
+    out.mkdir(parents=True, exist_ok=True)  # once the input is known to be good
+    stages = StageLog(out, {"name": "xy-study", "data": str(data)}, STAGES_FILE)
+    held = dataset.held_prefix(study.subset_seed)
+    sizes = _sizes(study.sizes, held, say)
+
+    def row(label: str, inputs: tuple[str, ...], size: int) -> StudyRow:
+        subset = dataset.subset_of(size, study.subset_seed)
+        model_dir = out / "models" / label
+        report = _train(stages, study, subset, inputs, unseen, model_dir, label, progress)
+        evaluations = {
+            name: _evaluate(stages, study, task, model_dir, f"{label} {name}", workers, progress, say)
+            for name, task in (("uniform", uniform), ("grid", grid))
+        }
+        return StudyRow(label=label, inputs=inputs, samples=size, training=report, **evaluations)
+
+    curve = []
+    for size in sizes:
+        say(f"[xy-study] the paper's method on {size:,} samples")
+        curve.append(row(f"n{size}", PAPER_INPUTS, size))
+    ablations = []
+    ablation_size = _sizes((study.ablation_size,), held, say)
+    for name, inputs in study.ablations.items() if ablation_size else ():
+        say(f"[xy-study] {name} on {ablation_size[0]:,} samples")
+        ablations.append(row(f"n{ablation_size[0]}-{_slug(name)}", tuple(inputs), ablation_size[0]))
+
+    ceiling = None
+    if wrench_map is not None:
+        say(f"[xy-study] single-wrench ceiling on {wrench_map}")
+        ceiling = _ceiling(load_dataset(wrench_map), study.ceiling_ks)
+    result = XyStudy(
+        data=str(data),
+        data_planned=dataset.info.counts.planned,
+        data_collected=len(dataset),
+        unseen=None if unseen is None else str(unseen),
+        uniform_task=uniform.name,
+        grid_task=grid.name,
+        grid_description=grid.description,
+        config=study,
+        curve=tuple(curve),
+        ablations=tuple(ablations),
+        ceiling=ceiling,
+        wrench_map=None if wrench_map is None else str(wrench_map),
+    )
+    (out / STUDY_FILE).write_text(result.model_dump_json(indent=2) + "\n")
+    return result
+
+
+def read_study(out: Path) -> XyStudy:
+    return XyStudy.model_validate_json((out / STUDY_FILE).read_text())
+
+
+def _sizes(sizes: tuple[Size, ...], held: int, say: Callable[[str], None]) -> list[int]:
+    resolved = []
+    for size in sizes:
+        n = held if size == "all" else size
+        if n > held:
+            say(f"[xy-study] size {n:,} skipped: the dataset holds the first {held:,} samples of its order so far")
+        elif n not in resolved:
+            resolved.append(n)
+    return resolved
+
+
+def _slug(name: str) -> str:
+    return "-".join("".join(c if c.isalnum() else " " for c in name.lower()).split())
+
+
+def _ids_digest(subset: Dataset) -> str:
+    return hashlib.sha256(np.ascontiguousarray(subset.sample_ids, dtype=np.int64).tobytes()).hexdigest()
+
+
+def _train(stages: StageLog, study: XyStudyConfig, subset: Dataset, inputs: tuple[str, ...], unseen: Path | None,
+           model_dir: Path, label: str, progress: bool) -> TrainingReport:
+    overrides = [*study.training_overrides, f"ensemble={study.ensemble}", f"features.inputs=[{','.join(inputs)}]"]
+    config = load_training_config(study.training, overrides=overrides)
+    stage_inputs = {"sample_ids": _ids_digest(subset), "unseen": None if unseen is None else str(unseen),
+                    "config": config.model_dump(mode="json")}
+    sets = " ".join(f"--set {o}" for o in overrides)
+    command = (f"forcealign train --data {subset.folder} --subset {len(subset)} --out {model_dir} "
+               f"--preset {study.training} {sets}" + (f" --unseen {unseen}" if unseen else ""))
+    name = f"train {label}"
+
+    def work():
+        if stages.unchanged(name, stage_inputs) and (model_dir / REPORT_FILE).is_file():
+            return TrainingReport.model_validate_json((model_dir / REPORT_FILE).read_text()), False
+        # A model trained from other data or settings: it and the evaluations made with it go.
+        shutil.rmtree(model_dir, ignore_errors=True)
+        return train(subset, model_dir, config, unseen=unseen, task=label, progress=progress, log=None), True
+
+    return stages.run(name, command, work, inputs=stage_inputs)
+
+
+def _evaluate(stages: StageLog, study: XyStudyConfig, task: TaskSpec, model_dir: Path, name: str, workers: int,
+              progress: bool, say: Callable[[str], None]) -> EvaluationSummary:
+    folder = model_dir / f"eval-{task.name}"
+    command = (f"forcealign evaluate --model {model_dir} --task {task.name} --trials {study.trials} "
+               f"--seed {study.seed} --out {folder}")
+
+    def work():
+        done = folder.exists()
+        summary = evaluate(model_dir, task, folder, trials=study.trials, workers=workers, seed=study.seed,
+                           fastening=study.fastening, progress=progress, log=say)
+        return summary, not done
+
+    inputs = {**task.trial_fields(), "fastening": study.fastening.model_dump(mode="json")}
+    return stages.run(f"evaluate {name}", command, work, inputs=inputs)
+
+
+def _ceiling(wrench_map: Dataset, ks: tuple[int, ...]) -> Ceiling:
+    arrays = wrench_map.arrays(["wrench", "misalignment"])
+    fastener = recorded_scenario(wrench_map.info.scenario).fastener
+    return knn_ceiling(arrays["wrench"], arrays["misalignment"], fastener.clearance / 2, ks)

@@ -1,0 +1,192 @@
+"""Rendering the x-y study (``pipeline.xy_study``): its tables, the learning-curve figure and the
+wrench map, as report blocks for ``study.md`` / ``study.html`` and for the reproduction report."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")  # headless: plots are files, never windows
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from forcealign.data import load_dataset  # noqa: E402
+from forcealign.evaluate import EvaluationSummary  # noqa: E402
+from forcealign.pipeline.xy_study import StudyRow, XyStudy  # noqa: E402
+from forcealign.reports.report import Block, Heading, Image, Paragraph, Table, render_html, render_markdown  # noqa: E402
+
+PAPER_XY_SUCCESS = 0.99  # Table III, Unfixed (X-Y)
+PAPER_XY_ATTEMPTS = 1.95
+
+
+def _rate(s: EvaluationSummary) -> str:
+    low, high = s.success_rate_interval
+    return f"{100 * s.success_rate:.1f} % ({100 * low:.1f}-{100 * high:.1f})"
+
+
+def _realign(s: EvaluationSummary) -> str:
+    return "-" if s.mean_realignments is None else f"{s.mean_realignments:.2f}"
+
+
+def _row_cells(row: StudyRow) -> list[str]:
+    t = row.training
+    unseen = t.unseen
+    rmse = "-" if unseen is None else f"{unseen.rmse_dx_mm:.2f} / {unseen.rmse_dy_mm:.2f} / {unseen.rmse_dtheta_deg:.2f}"
+    return [
+        f"{row.samples:,}", " + ".join(row.inputs), f"{t.train.loss:.3g} / {t.validation.loss:.3g} / "
+        + ("-" if unseen is None else f"{unseen.loss:.3g}"), rmse,
+        _rate(row.uniform), _realign(row.uniform), _rate(row.grid), _realign(row.grid),
+    ]
+
+
+_HEADER = ["Training samples", "Inputs", "Loss train / val / unseen", "Unseen RMSE dx, dy (mm) / dtheta (deg)",
+           "Success, screw uniform (95 % CI)", "Re-alignments", "Success, screw on a training pose (95 % CI)",
+           "Re-alignments"]
+
+
+def study_figures(study: XyStudy, folder: Path) -> dict[str, Path]:
+    """learning_curve.png always; wrench_map.png when the study has a wrench map."""
+    folder.mkdir(parents=True, exist_ok=True)
+    paths = {"curve": _curve_figure(study, folder / "learning_curve.png")}
+    if study.wrench_map is not None:
+        arrays = load_dataset(Path(study.wrench_map)).arrays(["wrench", "misalignment"])
+        paths["map"] = _map_figure(arrays, folder / "wrench_map.png")
+        paths["sweeps"] = _sweep_figure(arrays, folder / "wrench_sweeps.png")
+    return paths
+
+
+def _curve_figure(study: XyStudy, path: Path) -> Path:
+    rows = sorted(study.curve, key=lambda r: r.samples)
+    n = np.array([r.samples for r in rows])
+    fig, (ax_s, ax_e) = plt.subplots(1, 2, figsize=(10, 4))
+    for key, label, marker in (("uniform", "screw uniform over the envelope", "o"), ("grid", "screw on a training pose", "s")):
+        summaries = [getattr(r, key) for r in rows]
+        rate = np.array([s.success_rate for s in summaries]) * 100
+        low = rate - np.array([s.success_rate_interval[0] for s in summaries]) * 100
+        high = np.array([s.success_rate_interval[1] for s in summaries]) * 100 - rate
+        ax_s.errorbar(n, rate, yerr=[low, high], marker=marker, capsize=3, label=label)
+    ax_s.axhline(PAPER_XY_SUCCESS * 100, color="k", linestyle="--", linewidth=1, label="paper: 99 %")
+    ax_s.set_xscale("log")
+    ax_s.set_ylim(-2, 102)
+    ax_s.set_xlabel("training samples")
+    ax_s.set_ylabel("fastening success (%)")
+    ax_s.set_title(f"Table III x-y, {rows[0].uniform.trials} trials each", fontsize=10)
+    ax_s.legend(fontsize=8)
+    unseen = [r.training.unseen for r in rows]
+    if all(u is not None for u in unseen):
+        ax_e.plot(n, [u.rmse_dx_mm for u in unseen], "o-", label="dx")
+        ax_e.plot(n, [u.rmse_dy_mm for u in unseen], "s-", label="dy")
+    ax_e.axhline(0.75, color="k", linestyle="--", linewidth=1, label="clearance per side, 0.75 mm")
+    ax_e.set_xscale("log")
+    ax_e.set_xlabel("training samples")
+    ax_e.set_ylabel("unseen RMSE (mm)")
+    ax_e.set_title("Held-out probes (screw uniform)", fontsize=10)
+    ax_e.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+_NAMES = ["fx (N)", "fy (N)", "fz (N)", "tx (N m)", "ty (N m)", "tz (N m)"]
+
+
+def _sweep_figure(arrays: dict[str, np.ndarray], path: Path) -> Path:
+    """The map's rows through the centre: the wrench along a pure x offset and along a pure y offset."""
+    xy, wrench = arrays["misalignment"][:, :2] * 1e3, arrays["wrench"]
+    fig, axes = plt.subplots(2, 2, figsize=(11, 6), sharex=True)
+    for column, (axis, other) in enumerate(((0, 1), (1, 0))):
+        line = np.abs(xy[:, other]) < 1e-6
+        order = np.argsort(xy[line, axis])
+        offset, values = xy[line, axis][order], wrench[line][order]
+        for k in range(3):
+            axes[0, column].plot(offset, values[:, k], ".-", label=_NAMES[k])
+            axes[1, column].plot(offset, values[:, 3 + k], ".-", label=_NAMES[3 + k])
+        name = "dx" if axis == 0 else "dy"
+        axes[0, column].set_title(f"pure {name} ({'dy' if axis == 0 else 'dx'} = 0, dtheta = 0)", fontsize=10)
+        axes[1, column].set_xlabel(f"{name} (mm)")
+    axes[0, 0].set_ylabel("force (N)")
+    axes[1, 0].set_ylabel("torque (N m)")
+    for ax in axes.flat:
+        ax.axvspan(-0.75, 0.75, color="0.9", zorder=0)
+        ax.legend(fontsize=7)
+    fig.suptitle("Settled wrench F_So_W along the x and y axes (shaded: within the clearance)", fontsize=11)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path
+
+
+def _map_figure(arrays: dict[str, np.ndarray], path: Path) -> Path:
+    xy, wrench = arrays["misalignment"][:, :2] * 1e3, arrays["wrench"]
+    names = _NAMES
+    fig, axes = plt.subplots(2, 3, figsize=(12, 7))
+    for k, ax in enumerate(axes.flat):
+        scatter = ax.scatter(xy[:, 0], xy[:, 1], c=wrench[:, k], s=6, marker="s", cmap="coolwarm" if k != 2 else "viridis")
+        fig.colorbar(scatter, ax=ax)
+        ax.set_title(names[k], fontsize=10)
+        ax.set_aspect("equal")
+        ax.set_xlabel("dx (mm)")
+        ax.set_ylabel("dy (mm)")
+    fig.suptitle("Settled wrench F_So_W over the x-y misalignment (dtheta = 0, nominal screw pose)", fontsize=11)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path
+
+
+def study_blocks(study: XyStudy, figures: dict[str, Path], root: Path) -> list[Block]:
+    """The study's section: the curve, uniform against grid, the ablation and the ceiling, the paper beside each."""
+    collected = (f"{study.data_collected:,} of {study.data_planned:,} planned samples collected"
+                 if study.data_collected < study.data_planned else f"all {study.data_planned:,} samples")
+    blocks: list[Block] = [
+        Heading("The x-y row, taken apart"),
+        Paragraph(
+            f"The paper's method (its inputs, MLP and training preset) trained on nested random subsets of {study.data} "
+            f"({collected}), each model evaluated on the same {study.config.trials} trials (seed {study.config.seed}) "
+            f"twice: task '{study.uniform_task}' (the screw uniform over the 10 cm envelope) and task "
+            f"'{study.grid_task}' ({study.grid_description}). The paper: {100 * PAPER_XY_SUCCESS:.0f} % success, "
+            f"{PAPER_XY_ATTEMPTS} attempts."
+        ),
+        Heading("Learning curve", 3),
+        Table(_HEADER, [_row_cells(r) for r in sorted(study.curve, key=lambda r: r.samples)]),
+        Image(figures["curve"].relative_to(root).as_posix(), "Success and unseen error against the training-set size"),
+    ]
+    if study.ablations:
+        full = [r for r in study.curve if r.samples == study.ablations[0].samples]
+        blocks += [
+            Heading("Input ablation", 3),
+            Paragraph("The same subset and training, fewer inputs; the paper's full input is the curve's row."),
+            Table(_HEADER, [_row_cells(r) for r in [*study.ablations, *full]]),
+        ]
+    if study.ceiling is not None:
+        c = study.ceiling
+        blocks += [
+            Heading("What one settled wrench can tell", 3),
+            Paragraph(
+                f"Leave-one-out k-nearest-neighbour estimates of (dx, dy) from the settled wrench alone, on the dense "
+                f"wrench map {study.wrench_map} ({c.samples:,} probes, {c.spacing_mm:.2f} mm apart, dtheta = 0): the "
+                f"best single-wrench estimator we built, so a ceiling for any method that reads one settled wrench. "
+                f"An estimate fits when its x-y error is under the clearance, {c.clearance_mm:.2f} mm per side."
+            ),
+            Table(
+                ["k", "RMSE dx (mm)", "RMSE dy (mm)", "Median error (mm)", "90th percentile (mm)", "Within clearance"],
+                [[str(r.k), f"{r.rmse_dx_mm:.2f}", f"{r.rmse_dy_mm:.2f}", f"{r.median_error_mm:.2f}",
+                  f"{r.p90_error_mm:.2f}", f"{100 * r.within_clearance:.1f} %"] for r in c.rows],
+            ),
+        ]
+        if "map" in figures:
+            blocks.append(Image(figures["map"].relative_to(root).as_posix(), "The settled wrench over x-y"))
+            blocks.append(Image(figures["sweeps"].relative_to(root).as_posix(), "The settled wrench along x and y"))
+    return blocks
+
+
+def write_study_report(study: XyStudy, out: Path) -> tuple[Path, Path]:
+    """``study.md`` and a self-contained ``study.html`` in ``out``, figures under ``out/figures``."""
+    figures = study_figures(study, out / "figures")
+    blocks = [Heading("forcealign: the paper's x-y row", 1), *study_blocks(study, figures, out)]
+    markdown, page = out / "study.md", out / "study.html"
+    markdown.write_text(render_markdown(blocks))
+    page.write_text(render_html(blocks, out, "forcealign: the x-y row"))
+    return markdown, page
