@@ -11,6 +11,12 @@ estimates that land inside the socket's clearance bounds a single wrench's succe
 
 Its own floor is the sample's spacing (a neighbour is at least one grid step away), so
 the spacing must be well below the clearance; 0.5 mm against 0.75 mm per side is.
+
+A simulated wrench is exact, and the differences that tell two misalignments apart can
+be far below what a wrist sensor resolves. With ``noise_std`` the left-out sample's
+wrench is read with seeded Gaussian noise (the reference samples stay exact, as a
+model's training data would), which says how much of the information survives a
+real sensor.
 """
 
 from __future__ import annotations
@@ -37,6 +43,7 @@ class Ceiling(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
     inputs: tuple[str, ...]
+    noise_std: tuple[float, ...] | None  # per input column, in its units; None: exact readings
     samples: int
     spacing_mm: float  # median distance to the nearest other sample's misalignment
     clearance_mm: float
@@ -47,49 +54,100 @@ class Ceiling(BaseModel):
         return min(self.rows, key=lambda r: r.median_error_mm)
 
 
+class SpacingRow(BaseModel):
+    """The best k's errors when only every ``step``-th grid point per axis is known."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    spacing_mm: float
+    references: int
+    best: CeilingRow
+
+
 def knn_ceiling(
     inputs: np.ndarray,
     misalignments: np.ndarray,
     clearance: float,
     ks: tuple[int, ...] = (1, 2, 4, 8, 16),
     names: tuple[str, ...] = ("wrench",),
+    noise_std: tuple[float, ...] | None = None,
+    seed: int = 0,
 ) -> Ceiling:
     """Leave-one-out k-NN of the x-y misalignment (m) from ``inputs`` (N, d), for each k.
 
     ``clearance`` (m) is the radial play the bit allows (0.75 mm for the paper's head
     and socket). Inputs are standardised per column, so newtons and newton-metres weigh
-    alike; neighbours are averaged with equal weight.
+    alike; neighbours are averaged with equal weight. ``noise_std`` (one per column) adds
+    noise to each query, drawn from ``seed``.
     """
     inputs, xy = np.asarray(inputs, float), np.asarray(misalignments, float)[:, :2]
     if len(inputs) != len(xy) or len(inputs) < 2:
         raise ValueError(f"{len(inputs)} inputs for {len(xy)} misalignments: need as many, and at least 2")
     if not ks or min(ks) < 1 or max(ks) >= len(inputs):
         raise ValueError(f"ks = {ks}: each k must be in [1, {len(inputs) - 1}]")
-    scale = inputs.std(axis=0)
-    standard = (inputs - inputs.mean(axis=0)) / np.where(scale > 0, scale, 1.0)
-    # k + 1 neighbours: the first is the sample itself (distance 0), left out.
-    _, index = cKDTree(standard).query(standard, k=max(ks) + 1)
-    neighbours = index[:, 1:]
+    if noise_std is not None and len(noise_std) != inputs.shape[1]:
+        raise ValueError(f"noise_std has {len(noise_std)} values for {inputs.shape[1]} input columns")
+    mean, scale = inputs.mean(axis=0), inputs.std(axis=0)
+    scale = np.where(scale > 0, scale, 1.0)
+    queries = inputs
+    if noise_std is not None:
+        queries = inputs + np.random.default_rng(seed).standard_normal(inputs.shape) * np.asarray(noise_std)
+    # k + 1 neighbours, and the sample itself left out wherever it comes (with noise it
+    # need not be the nearest).
+    _, index = cKDTree((inputs - mean) / scale).query((queries - mean) / scale, k=max(ks) + 1)
+    own = index == np.arange(len(index))[:, None]
+    keep = ~own
+    keep[~own.any(axis=1), -1] = False  # no self among them: drop the farthest instead
+    neighbours = index[keep].reshape(len(index), max(ks))
     spacing, _ = cKDTree(xy).query(xy, k=2)
-    rows = []
-    for k in ks:
-        error = xy[neighbours[:, :k]].mean(axis=1) - xy
-        length = np.linalg.norm(error, axis=1)
-        rmse = np.sqrt((error**2).mean(axis=0))
-        rows.append(
-            CeilingRow(
-                k=k,
-                rmse_dx_mm=float(rmse[0] * 1e3),
-                rmse_dy_mm=float(rmse[1] * 1e3),
-                median_error_mm=float(np.median(length) * 1e3),
-                p90_error_mm=float(np.quantile(length, 0.9) * 1e3),
-                within_clearance=float((length < clearance).mean()),
-            )
-        )
+    rows = [_row(k, xy[neighbours[:, :k]].mean(axis=1) - xy, clearance) for k in ks]
     return Ceiling(
         inputs=names,
+        noise_std=None if noise_std is None else tuple(float(v) for v in noise_std),
         samples=len(xy),
         spacing_mm=float(np.median(spacing[:, 1]) * 1e3),
         clearance_mm=clearance * 1e3,
         rows=tuple(rows),
+    )
+
+
+def thinned_ceilings(
+    inputs: np.ndarray,
+    misalignments: np.ndarray,
+    clearance: float,
+    steps: tuple[int, ...] = (2, 3, 4, 6),
+    ks: tuple[int, ...] = (1, 2, 4, 8),
+) -> tuple[SpacingRow, ...]:
+    """The ceiling with a sparser sample: on an x-y grid map, every ``step``-th point per axis is
+    kept as the reference and the others are estimated from it. Step 3 on the 0.5 mm map is the
+    1.5 mm spacing of the paper's 21^3 grid; it says how much of the ceiling a grid of that
+    spacing can reach, however well a model interpolates between its neighbours."""
+    inputs, xy = np.asarray(inputs, float), np.asarray(misalignments, float)[:, :2]
+    index = np.column_stack([np.unique(xy[:, a], return_inverse=True)[1] for a in (0, 1)])
+    mean, scale = inputs.mean(axis=0), inputs.std(axis=0)
+    standard = (inputs - mean) / np.where(scale > 0, scale, 1.0)
+    rows = []
+    for step in steps:
+        reference = (index % step == 0).all(axis=1)
+        if reference.sum() <= max(ks) or reference.all():
+            raise ValueError(f"step {step} keeps {reference.sum()} of {len(xy)} points: too few or all of them")
+        _, found = cKDTree(standard[reference]).query(standard[~reference], k=max(ks))
+        known, target = xy[reference], xy[~reference]
+        candidates = [_row(k, known[found[:, :k]].mean(axis=1) - target, clearance) for k in ks]
+        spacing, _ = cKDTree(known).query(known, k=2)
+        rows.append(SpacingRow(spacing_mm=float(np.median(spacing[:, 1]) * 1e3), references=int(reference.sum()),
+                               best=min(candidates, key=lambda r: r.median_error_mm)))
+    return tuple(rows)
+
+
+def _row(k: int, error: np.ndarray, clearance: float) -> CeilingRow:
+    length = np.linalg.norm(error, axis=1)
+    rmse = np.sqrt((error**2).mean(axis=0))
+    return CeilingRow(
+        k=k,
+        rmse_dx_mm=float(rmse[0] * 1e3),
+        rmse_dy_mm=float(rmse[1] * 1e3),
+        median_error_mm=float(np.median(length) * 1e3),
+        p90_error_mm=float(np.quantile(length, 0.9) * 1e3),
+        within_clearance=float((length < clearance).mean()),
     )

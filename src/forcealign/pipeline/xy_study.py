@@ -30,11 +30,13 @@ from pydantic import BaseModel, ConfigDict, Field, field_validator
 from forcealign.data import load_dataset
 from forcealign.data.dataset import Dataset
 from forcealign.data.plan import ORDER_SEED
-from forcealign.evaluate import EvaluationSummary, evaluate
+from forcealign.evaluate import EvaluationSummary, evaluate, read_summary
+from forcealign.evaluate.run import SUMMARY_JSON
 from forcealign.fasten.config import FasteningConfig
 from forcealign.fasten.tasks import TaskSpec, load_task, on_training_grid
 from forcealign.learn import TrainingReport, load_training_config, train
-from forcealign.learn.ceiling import Ceiling, knn_ceiling
+from forcealign.learn.ceiling import Ceiling, SpacingRow, knn_ceiling, thinned_ceilings
+from forcealign.learn.io import CARD_FILE
 from forcealign.learn.train import REPORT_FILE
 from forcealign.pipeline.stages import StageLog
 from forcealign.scenario import recorded_scenario
@@ -65,6 +67,14 @@ class XyStudyConfig(_Model):
     seed: int = Field(0, ge=0, lt=2**32, description="of the trials")
     subset_seed: int = Field(ORDER_SEED, ge=0, lt=2**32, description="of the nested subsets; the default is collection's order")
     ceiling_ks: tuple[int, ...] = Field((1, 2, 4, 8, 16), min_length=1)
+    ceiling_noise: tuple[float, float] | None = Field(
+        (0.05, 0.002),
+        description=(
+            "N, N m: per-axis standard deviation of the force and torque noise the ceiling is measured "
+            "again with (None: exact readings only). The order of a wrist F/T sensor's noise on an iiwa "
+            "(ATI Gamma or Mini45, Robotiq FT 300: 0.05-0.1 N, a few mN m)"
+        ),
+    )
     fastening: FasteningConfig = Field(default_factory=FasteningConfig, description="the loop every trial runs")
 
     @field_validator("sizes")
@@ -98,6 +108,8 @@ class XyStudy(_Model):
     curve: tuple[StudyRow, ...]
     ablations: tuple[StudyRow, ...]
     ceiling: Ceiling | None
+    ceiling_noisy: Ceiling | None = None  # the same with sensor noise (config.ceiling_noise)
+    ceiling_spacing: tuple[SpacingRow, ...] | None = None  # the same from sparser grids (every 2nd, 3rd, ... point)
     wrench_map: str | None
 
 
@@ -148,10 +160,18 @@ def run(
         say(f"[xy-study] {name} on {ablation_size[0]:,} samples")
         ablations.append(row(f"n{ablation_size[0]}-{_slug(name)}", tuple(inputs), ablation_size[0]))
 
-    ceiling = None
+    ceiling = ceiling_noisy = spacing = None
     if wrench_map is not None:
         say(f"[xy-study] single-wrench ceiling on {wrench_map}")
-        ceiling = _ceiling(load_dataset(wrench_map), study.ceiling_ks)
+        dense = load_dataset(wrench_map)
+        ceiling = _ceiling(dense, study.ceiling_ks, None)
+        arrays = dense.arrays(["wrench", "misalignment"])
+        clearance = recorded_scenario(dense.info.scenario).fastener.clearance / 2
+        steps = tuple(n for n in (2, 3, 4, 6) if len(arrays["wrench"]) >= (8 * n) ** 2)  # enough points left
+        spacing = thinned_ceilings(arrays["wrench"], arrays["misalignment"], clearance, steps) if steps else None
+        if study.ceiling_noise is not None:
+            force, torque = study.ceiling_noise
+            ceiling_noisy = _ceiling(dense, study.ceiling_ks, (force,) * 3 + (torque,) * 3)
     result = XyStudy(
         data=str(data),
         data_planned=dataset.info.counts.planned,
@@ -164,6 +184,8 @@ def run(
         curve=tuple(curve),
         ablations=tuple(ablations),
         ceiling=ceiling,
+        ceiling_noisy=ceiling_noisy,
+        ceiling_spacing=spacing,
         wrench_map=None if wrench_map is None else str(wrench_map),
     )
     (out / STUDY_FILE).write_text(result.model_dump_json(indent=2) + "\n")
@@ -219,18 +241,25 @@ def _evaluate(stages: StageLog, study: XyStudyConfig, task: TaskSpec, model_dir:
     folder = model_dir / f"eval-{task.name}"
     command = (f"forcealign evaluate --model {model_dir} --task {task.name} --trials {study.trials} "
                f"--seed {study.seed} --out {folder}")
+    card = hashlib.sha256((model_dir / CARD_FILE).read_bytes()).hexdigest()
+    inputs = {**task.trial_fields(), "fastening": study.fastening.model_dump(mode="json"), "model": card,
+              "seed": study.seed, "trials": study.trials}
+    stage = f"evaluate {name}"
 
     def work():
+        # A finished evaluation of the same model and trials is read, not reopened: reopening checks
+        # the code fingerprint, which any edit under learn/ or fasten/ changes.
+        if stages.unchanged(stage, inputs) and (folder / SUMMARY_JSON).is_file():
+            return read_summary(folder), False
         done = folder.exists()
         summary = evaluate(model_dir, task, folder, trials=study.trials, workers=workers, seed=study.seed,
                            fastening=study.fastening, progress=progress, log=say)
         return summary, not done
 
-    inputs = {**task.trial_fields(), "fastening": study.fastening.model_dump(mode="json")}
-    return stages.run(f"evaluate {name}", command, work, inputs=inputs)
+    return stages.run(stage, command, work, inputs=inputs)
 
 
-def _ceiling(wrench_map: Dataset, ks: tuple[int, ...]) -> Ceiling:
+def _ceiling(wrench_map: Dataset, ks: tuple[int, ...], noise_std: tuple[float, ...] | None) -> Ceiling:
     arrays = wrench_map.arrays(["wrench", "misalignment"])
     fastener = recorded_scenario(wrench_map.info.scenario).fastener
-    return knn_ceiling(arrays["wrench"], arrays["misalignment"], fastener.clearance / 2, ks)
+    return knn_ceiling(arrays["wrench"], arrays["misalignment"], fastener.clearance / 2, ks, noise_std=noise_std)

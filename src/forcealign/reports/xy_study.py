@@ -136,6 +136,16 @@ def _map_figure(arrays: dict[str, np.ndarray], path: Path) -> Path:
     return path
 
 
+def _ceiling_table(ceilings) -> Table:
+    rows = []
+    for c in ceilings:
+        reading = "exact" if c.noise_std is None else f"noise {c.noise_std[0]:g} N, {c.noise_std[3] * 1e3:g} mN m"
+        rows += [[reading, str(r.k), f"{r.rmse_dx_mm:.2f}", f"{r.rmse_dy_mm:.2f}", f"{r.median_error_mm:.2f}",
+                  f"{r.p90_error_mm:.2f}", f"{100 * r.within_clearance:.1f} %"] for r in c.rows]
+    return Table(["Wrench read", "k", "RMSE dx (mm)", "RMSE dy (mm)", "Median error (mm)", "90th percentile (mm)",
+                  "Fits in one step"], rows)
+
+
 def study_blocks(study: XyStudy, figures: dict[str, Path], root: Path) -> list[Block]:
     """The study's section: the curve, uniform against grid, the ablation and the ceiling, the paper beside each."""
     collected = (f"{study.data_collected:,} of {study.data_planned:,} planned samples collected"
@@ -170,12 +180,28 @@ def study_blocks(study: XyStudy, figures: dict[str, Path], root: Path) -> list[B
                 f"best single-wrench estimator we built, so a ceiling for any method that reads one settled wrench. "
                 f"An estimate fits when its x-y error is under the clearance, {c.clearance_mm:.2f} mm per side."
             ),
-            Table(
-                ["k", "RMSE dx (mm)", "RMSE dy (mm)", "Median error (mm)", "90th percentile (mm)", "Within clearance"],
-                [[str(r.k), f"{r.rmse_dx_mm:.2f}", f"{r.rmse_dy_mm:.2f}", f"{r.median_error_mm:.2f}",
-                  f"{r.p90_error_mm:.2f}", f"{100 * r.within_clearance:.1f} %"] for r in c.rows],
-            ),
+            _ceiling_table([c, *filter(None, [study.ceiling_noisy])]),
         ]
+        if study.ceiling_noisy is not None:
+            force, torque = study.ceiling_noisy.noise_std[0], study.ceiling_noisy.noise_std[3]
+            blocks.append(Paragraph(
+                f"Read with sensor noise (standard deviation {force:g} N per force axis, {torque * 1e3:g} mN m per "
+                f"torque axis, the order of a wrist F/T sensor's) against exact references, the best estimator "
+                f"fits {100 * study.ceiling_noisy.best.within_clearance:.1f} % of the probes in one step, against "
+                f"{100 * c.best.within_clearance:.1f} % with exact readings."
+            ))
+        if study.ceiling_spacing:
+            blocks += [
+                Paragraph(
+                    "With a sparser sample as the reference (every 2nd, 3rd, ... point of the map per axis; the paper's "
+                    "21^3 grid is 1.5 mm apart), estimated at the points left out:"
+                ),
+                Table(["Reference spacing (mm)", "Reference probes", "Best k", "Median error (mm)", "90th percentile (mm)",
+                       "Fits in one step"],
+                      [[f"{r.spacing_mm:.1f}", f"{r.references:,}", str(r.best.k), f"{r.best.median_error_mm:.2f}",
+                        f"{r.best.p90_error_mm:.2f}", f"{100 * r.best.within_clearance:.1f} %"]
+                       for r in study.ceiling_spacing]),
+            ]
         if "map" in figures:
             blocks.append(Image(figures["map"].relative_to(root).as_posix(), "The settled wrench over x-y"))
             blocks.append(Image(figures["sweeps"].relative_to(root).as_posix(), "The settled wrench along x and y"))
