@@ -16,6 +16,7 @@ import pytest
 from test_data_helpers import CRASHING_ID, FAILING_IDS, SMALL_SPEC, crashing_runner, deterministic, failing_runner
 
 from forcealign.data import CollectionError, collect, load_dataset, measure_sample_cost, preset
+from forcealign.data.plan import random_order
 from forcealign.data.storage import JOURNAL_FILE, shard_paths
 
 
@@ -113,7 +114,9 @@ def test_a_dead_worker_stops_the_run_and_keeps_what_finished(tmp_path):
     with pytest.raises(CollectionError, match="a worker process died .* rerun the same command to resume"):
         collect(SMALL_SPEC, folder, workers=1, progress=False, runner_factory=crashing_runner)
     kept = load_dataset(folder)
-    assert len(kept) < 27 and set(kept.sample_ids) <= set(range(CRASHING_ID))
+    # Collection visits the plan in its random order: what finished came before the crash in it.
+    order = list(random_order(27))
+    assert len(kept) < 27 and set(kept.sample_ids) <= set(order[: order.index(CRASHING_ID)])
 
 
 def test_measured_sample_cost_is_a_real_episode_time():

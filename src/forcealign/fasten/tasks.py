@@ -185,7 +185,7 @@ def on_training_grid(task: TaskSpec, spec: DatasetSpec) -> TaskSpec:
             "theta_range": poses.theta_range, "grid": poses.counts}
     return TaskSpec.model_validate({
         **task.model_dump(), "name": f"{task.name}-grid", "screw_poses": grid,
-        "description": f"{task.description} Screws on the {spec.name} grid of screw poses only.",
+        "description": f"the screw on one of the {math.prod(poses.counts)} screw poses of {spec.name}'s grid, the noise of {task.name}",
     })
 
 

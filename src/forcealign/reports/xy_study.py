@@ -75,13 +75,17 @@ def _curve_figure(study: XyStudy, path: Path) -> Path:
     ax_s.legend(fontsize=8)
     unseen = [r.training.unseen for r in rows]
     if all(u is not None for u in unseen):
-        ax_e.plot(n, [u.rmse_dx_mm for u in unseen], "o-", label="dx")
-        ax_e.plot(n, [u.rmse_dy_mm for u in unseen], "s-", label="dy")
+        ax_e.plot(n, [u.rmse_dx_mm for u in unseen], "o-", color="C0", label="dx, unseen (new screw poses)")
+        ax_e.plot(n, [u.rmse_dy_mm for u in unseen], "s-", color="C1", label="dy, unseen (new screw poses)")
+    validation = [r.training.validation for r in rows]
+    ax_e.plot(n, [v.rmse_dx_mm for v in validation], "o--", color="C0", label="dx, validation (training poses)")
+    ax_e.plot(n, [v.rmse_dy_mm for v in validation], "s--", color="C1", label="dy, validation (training poses)")
     ax_e.axhline(0.75, color="k", linestyle="--", linewidth=1, label="clearance per side, 0.75 mm")
     ax_e.set_xscale("log")
     ax_e.set_xlabel("training samples")
-    ax_e.set_ylabel("unseen RMSE (mm)")
-    ax_e.set_title("Held-out probes (screw uniform)", fontsize=10)
+    ax_e.set_yscale("log")
+    ax_e.set_ylabel("RMSE (mm)")
+    ax_e.set_title("Held-out probes", fontsize=10)
     ax_e.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
