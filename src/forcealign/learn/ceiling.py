@@ -26,10 +26,12 @@ from pydantic import BaseModel, ConfigDict
 from scipy.spatial import cKDTree
 
 
-class CeilingRow(BaseModel):
-    """One k: leave-one-out errors of the x-y estimate (mm), and the share of estimates that fit."""
-
+class _Record(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class CeilingRow(_Record):
+    """One k: leave-one-out errors of the x-y estimate (mm), and the share of estimates that fit."""
 
     k: int
     rmse_dx_mm: float
@@ -39,9 +41,7 @@ class CeilingRow(BaseModel):
     within_clearance: float  # share of samples whose x-y error is under the clearance
 
 
-class Ceiling(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
-
+class Ceiling(_Record):
     inputs: tuple[str, ...]
     noise_std: tuple[float, ...] | None  # per input column, in its units; None: exact readings
     samples: int
@@ -54,10 +54,8 @@ class Ceiling(BaseModel):
         return min(self.rows, key=lambda r: r.median_error_mm)
 
 
-class SpacingRow(BaseModel):
+class SpacingRow(_Record):
     """The best k's errors when only every ``step``-th grid point per axis is known."""
-
-    model_config = ConfigDict(extra="forbid", frozen=True)
 
     spacing_mm: float
     references: int
@@ -87,25 +85,23 @@ def knn_ceiling(
         raise ValueError(f"ks = {ks}: each k must be in [1, {len(inputs) - 1}]")
     if noise_std is not None and len(noise_std) != inputs.shape[1]:
         raise ValueError(f"noise_std has {len(noise_std)} values for {inputs.shape[1]} input columns")
-    mean, scale = inputs.mean(axis=0), inputs.std(axis=0)
-    scale = np.where(scale > 0, scale, 1.0)
     queries = inputs
     if noise_std is not None:
         queries = inputs + np.random.default_rng(seed).standard_normal(inputs.shape) * np.asarray(noise_std)
+    standard = _standardiser(inputs)
     # k + 1 neighbours, and the sample itself left out wherever it comes (with noise it
     # need not be the nearest).
-    _, index = cKDTree((inputs - mean) / scale).query((queries - mean) / scale, k=max(ks) + 1)
+    _, index = cKDTree(standard(inputs)).query(standard(queries), k=max(ks) + 1)
     own = index == np.arange(len(index))[:, None]
     keep = ~own
     keep[~own.any(axis=1), -1] = False  # no self among them: drop the farthest instead
     neighbours = index[keep].reshape(len(index), max(ks))
-    spacing, _ = cKDTree(xy).query(xy, k=2)
     rows = [_row(k, xy[neighbours[:, :k]].mean(axis=1) - xy, clearance) for k in ks]
     return Ceiling(
         inputs=names,
         noise_std=None if noise_std is None else tuple(float(v) for v in noise_std),
         samples=len(xy),
-        spacing_mm=float(np.median(spacing[:, 1]) * 1e3),
+        spacing_mm=_spacing_mm(xy),
         clearance_mm=clearance * 1e3,
         rows=tuple(rows),
     )
@@ -124,8 +120,7 @@ def thinned_ceilings(
     spacing can reach, however well a model interpolates between its neighbours."""
     inputs, xy = np.asarray(inputs, float), np.asarray(misalignments, float)[:, :2]
     index = np.column_stack([np.unique(xy[:, a], return_inverse=True)[1] for a in (0, 1)])
-    mean, scale = inputs.mean(axis=0), inputs.std(axis=0)
-    standard = (inputs - mean) / np.where(scale > 0, scale, 1.0)
+    standard = _standardiser(inputs)(inputs)
     rows = []
     for step in steps:
         reference = (index % step == 0).all(axis=1)
@@ -134,10 +129,22 @@ def thinned_ceilings(
         _, found = cKDTree(standard[reference]).query(standard[~reference], k=max(ks))
         known, target = xy[reference], xy[~reference]
         candidates = [_row(k, known[found[:, :k]].mean(axis=1) - target, clearance) for k in ks]
-        spacing, _ = cKDTree(known).query(known, k=2)
-        rows.append(SpacingRow(spacing_mm=float(np.median(spacing[:, 1]) * 1e3), references=int(reference.sum()),
+        rows.append(SpacingRow(spacing_mm=_spacing_mm(known), references=int(reference.sum()),
                                best=min(candidates, key=lambda r: r.median_error_mm)))
     return tuple(rows)
+
+
+def _standardiser(inputs: np.ndarray):
+    """Per-column z-scores with the sample's own statistics (a constant column is left unscaled)."""
+    mean, scale = inputs.mean(axis=0), inputs.std(axis=0)
+    scale = np.where(scale > 0, scale, 1.0)
+    return lambda values: (values - mean) / scale
+
+
+def _spacing_mm(xy: np.ndarray) -> float:
+    """Median distance from each misalignment to its nearest other one, in mm."""
+    distances, _ = cKDTree(xy).query(xy, k=2)
+    return float(np.median(distances[:, 1]) * 1e3)
 
 
 def _row(k: int, error: np.ndarray, clearance: float) -> CeilingRow:

@@ -25,11 +25,12 @@ from pathlib import Path
 from typing import Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, field_validator
+from pydantic import Field, field_validator
 
 from forcealign.data import load_dataset
 from forcealign.data.dataset import Dataset
 from forcealign.data.plan import ORDER_SEED
+from forcealign.data.spec import StrictModel
 from forcealign.evaluate import EvaluationSummary, evaluate, read_summary
 from forcealign.evaluate.run import SUMMARY_JSON
 from forcealign.fasten.config import FasteningConfig
@@ -46,11 +47,7 @@ PAPER_INPUTS = ("wrench", "q", "tip_position", "tip_quaternion")
 Size = int | Literal["all"]
 
 
-class _Model(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
-
-
-class XyStudyConfig(_Model):
+class XyStudyConfig(StrictModel):
     """What the study runs. Sizes are sample counts of the training set, or ``all``."""
 
     task: str = Field("xy", description="the uniform task (presets/tasks.yaml); its grid twin is derived from the data")
@@ -85,7 +82,7 @@ class XyStudyConfig(_Model):
         return value
 
 
-class StudyRow(_Model):
+class StudyRow(StrictModel):
     """One model: what it was trained on, its Table II row, and its Table III on both tasks."""
 
     label: str
@@ -96,7 +93,7 @@ class StudyRow(_Model):
     grid: EvaluationSummary
 
 
-class XyStudy(_Model):
+class XyStudy(StrictModel):
     data: str
     data_planned: int
     data_collected: int
@@ -163,15 +160,7 @@ def run(
     ceiling = ceiling_noisy = spacing = None
     if wrench_map is not None:
         say(f"[xy-study] single-wrench ceiling on {wrench_map}")
-        dense = load_dataset(wrench_map)
-        ceiling = _ceiling(dense, study.ceiling_ks, None)
-        arrays = dense.arrays(["wrench", "misalignment"])
-        clearance = recorded_scenario(dense.info.scenario).fastener.clearance / 2
-        steps = tuple(n for n in (2, 3, 4, 6) if len(arrays["wrench"]) >= (8 * n) ** 2)  # enough points left
-        spacing = thinned_ceilings(arrays["wrench"], arrays["misalignment"], clearance, steps) if steps else None
-        if study.ceiling_noise is not None:
-            force, torque = study.ceiling_noise
-            ceiling_noisy = _ceiling(dense, study.ceiling_ks, (force,) * 3 + (torque,) * 3)
+        ceiling, ceiling_noisy, spacing = _ceilings(load_dataset(wrench_map), study)
     result = XyStudy(
         data=str(data),
         data_planned=dataset.info.counts.planned,
@@ -259,7 +248,18 @@ def _evaluate(stages: StageLog, study: XyStudyConfig, task: TaskSpec, model_dir:
     return stages.run(stage, command, work, inputs=inputs)
 
 
-def _ceiling(wrench_map: Dataset, ks: tuple[int, ...], noise_std: tuple[float, ...] | None) -> Ceiling:
+def _ceilings(
+    wrench_map: Dataset, study: XyStudyConfig
+) -> tuple[Ceiling, Ceiling | None, tuple[SpacingRow, ...] | None]:
+    """The ceiling with exact readings, with sensor noise (if configured), and from sparser grids
+    (each step only where at least 8 points per axis remain)."""
     arrays = wrench_map.arrays(["wrench", "misalignment"])
-    fastener = recorded_scenario(wrench_map.info.scenario).fastener
-    return knn_ceiling(arrays["wrench"], arrays["misalignment"], fastener.clearance / 2, ks, noise_std=noise_std)
+    wrench, misalignment = arrays["wrench"], arrays["misalignment"]
+    clearance = recorded_scenario(wrench_map.info.scenario).fastener.clearance / 2
+    exact = knn_ceiling(wrench, misalignment, clearance, study.ceiling_ks)
+    noisy = None
+    if study.ceiling_noise is not None:
+        force, torque = study.ceiling_noise
+        noisy = knn_ceiling(wrench, misalignment, clearance, study.ceiling_ks, noise_std=(force,) * 3 + (torque,) * 3)
+    steps = tuple(n for n in (2, 3, 4, 6) if len(wrench) >= (8 * n) ** 2)
+    return exact, noisy, thinned_ceilings(wrench, misalignment, clearance, steps) if steps else None
