@@ -16,8 +16,9 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from forcealign.evaluate import ScanModels, evaluate, read_results, table_iii, training_scenario
-from forcealign.fasten.config import FasteningConfig, ScanTurnConfig
+from forcealign.evaluate import evaluate, read_results, table_iii, training_scenario
+from forcealign.fasten import registry
+from forcealign.fasten.config import FasteningConfig
 
 
 def main() -> None:
@@ -32,18 +33,18 @@ def main() -> None:
     args = parser.parse_args()
 
     scenario = training_scenario(args.coarse)
-    strategy = ScanTurnConfig()
     coarse, fine = str(args.coarse.resolve()), str(args.fine.resolve())
+    full, no_turn = registry.load("scan-turn"), registry.load("scan-turn", overrides=["turn=false"])
     variants = {
-        "full": (ScanModels(coarse, fine, strategy.fine_range), strategy, scenario),
-        "coarse-only": (ScanModels(coarse, None, strategy.fine_range), strategy, scenario),
-        "no-turn": (ScanModels(coarse, fine, strategy.fine_range), strategy.model_copy(update={"turn": False}), scenario),
+        "full": (registry.predictor_for(full, coarse, fine), full),
+        "coarse-only": (registry.predictor_for(full, coarse), full),
+        "no-turn": (registry.predictor_for(no_turn, coarse, fine), no_turn),
     }
     rows, labels = [], []
-    for name, (predictor, scan_turn, variant_scenario) in variants.items():
+    for name, (predictor, strategy) in variants.items():
         folder = args.out / name
         rows.append(evaluate(predictor, args.task, folder, trials=args.trials, workers=args.workers,
-                             scenario=variant_scenario, fastening=FasteningConfig(scan_turn=scan_turn), progress=False))
+                             scenario=scenario, fastening=FasteningConfig(strategy=strategy.config), progress=False))
         labels.append(f"{name} ({_seconds_per_trial(folder):.1f} s sim/trial)")
     if args.paper_model is not None:
         folder = args.out / "paper-method"

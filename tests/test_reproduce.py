@@ -10,7 +10,7 @@ import pytest
 from forcealign.reports.report import Code, Heading, Image, Link, Paragraph, Table, render_html, render_markdown
 from forcealign.fasten.config import FasteningConfig
 from forcealign.pipeline.xy_study import XyStudyConfig
-from forcealign.reports.scales import ReproduceScale, XyStudyScale, load_scale, scale_names
+from forcealign.pipeline.scales import ReproduceScale, XyStudyScale, load_scale, scale_names
 from forcealign.pipeline.stages import STATE_FILE, StageLog
 
 PNG = base64.b64decode(
@@ -80,7 +80,7 @@ MICRO = ReproduceScale(
 
 @pytest.mark.slow
 def test_micro_reproduction_writes_the_report_and_resumes(tmp_path):
-    from forcealign.reports.reproduce import reproduce
+    from forcealign.pipeline.reproduce import reproduce
 
     out = tmp_path / "report"
     first = reproduce(MICRO, out, workers=2, progress=False, log=None)

@@ -34,7 +34,7 @@ class _Oracle:
 @pytest.fixture(scope="module")
 def fastening():
     oracle = _Oracle()
-    return FasteningSimulator(SCENARIO, FasteningConfig(scan_turn=ScanTurnConfig()), oracle), oracle
+    return FasteningSimulator(SCENARIO, FasteningConfig(strategy=ScanTurnConfig()), oracle), oracle
 
 
 def _run(fastening, misalignment_mm_deg, true_pose=SCREW, trial_id=0):
@@ -101,7 +101,7 @@ def test_the_controller_never_reads_the_true_pose(fastening, monkeypatch):
 
 def test_the_strategy_needs_a_scenario_that_scans():
     with pytest.raises(ValueError, match="probe.scan is null"):
-        FasteningSimulator(ScenarioConfig(), FasteningConfig(scan_turn=ScanTurnConfig()), _Oracle())
+        FasteningSimulator(ScenarioConfig(), FasteningConfig(strategy=ScanTurnConfig()), _Oracle())
 
 
 class _Fixed:

@@ -6,15 +6,42 @@ import math
 import sys
 from functools import wraps
 from pathlib import Path
-from typing import Annotated, Callable, Optional
+from typing import Annotated, Callable, Literal, Optional
 
 import typer
 from pydantic import ValidationError
+from typer.core import TyperGroup
 
 from forcealign.cli.errors import UsageError, describe_validation_error
+from forcealign.fasten.config import StrategyName
 from forcealign.scenario import PlanarPose, ScenarioConfig, apply_overrides, load_scenario
 
-app = typer.Typer(add_completion=False, no_args_is_help=True, help="Find a screw by feel.")
+
+class _OneLineErrors(TyperGroup):
+    """Click's own usage errors (a bad option value, a missing option) as one 'error:'
+    line and exit status 2, like every other bad input, instead of a boxed message."""
+
+    def main(self, args=None, prog_name=None, complete_var=None, standalone_mode=True, **extra):
+        try:
+            code = super().main(args, prog_name, complete_var, standalone_mode=False, **extra)
+        except typer.Abort:
+            typer.echo("error: aborted", err=True)
+            code = 130
+        except typer.TyperException as exc:  # typer's click: usage errors, bad parameters
+            if type(exc).__name__ == "NoArgsIsHelpError":  # bare `forcealign`: the help, as no_args_is_help says
+                typer.echo(exc.ctx.get_help())
+                code = 0
+            else:
+                message = exc.format_message() if hasattr(exc, "format_message") else str(exc)
+                typer.echo(f"error: {' '.join(message.replace('Value error, ', '').split())}", err=True)
+                code = 2
+        if standalone_mode:
+            sys.exit(code or 0)
+        return code
+
+
+app = typer.Typer(cls=_OneLineErrors, add_completion=False, no_args_is_help=True, help="Find a screw by feel.")
+Backend = Literal["process", "ray"]
 
 ConfigOption = Annotated[
     Optional[str], typer.Option("--config", help="Scenario YAML file, or a preset name: default, paper.")
@@ -23,10 +50,10 @@ SetOption = Annotated[
     Optional[list[str]],
     typer.Option("--set", help="Dotted override, e.g. --set simulation.time_step=0.005 (repeatable)."),
 ]
-STRATEGIES = ("paper", "scan-turn")
 StrategyOption = Annotated[
-    str, typer.Option(help="paper (probe, predict, re-align) or scan-turn (README 'Unknown rotation').")
+    StrategyName, typer.Option(help="paper (probe, predict, re-align) or scan-turn (README 'Unknown rotation').")
 ]
+BackendOption = Annotated[Backend, typer.Option(help="Collection backend: process (local pool) or ray.")]
 FineModelOption = Annotated[
     Optional[Path], typer.Option(help="scan-turn only: the fine scan model, trained near the head.")
 ]
@@ -55,15 +82,14 @@ def _scenario(config: Optional[str], overrides: Optional[list[str]]) -> Scenario
         raise UsageError(str(exc)) from None
 
 
-def _scan_turn(strategy: str, fine_model: Path | None):
-    """The ScanTurnConfig --strategy asks for (None: the paper's loop)."""
-    from forcealign.fasten.config import ScanTurnConfig
+def _strategy(name: str, fine_model: Path | None):
+    """The strategy --strategy names, with its default config (``fasten.registry``)."""
+    from forcealign.fasten import registry
 
-    if strategy not in STRATEGIES:
-        raise UsageError(f"--strategy {strategy!r}: choose one of {', '.join(STRATEGIES)}")
-    if fine_model is not None and strategy != "scan-turn":
-        raise UsageError("--fine-model is for --strategy scan-turn only")
-    return ScanTurnConfig() if strategy == "scan-turn" else None
+    chosen = registry.load(name)
+    if fine_model is not None and not chosen.needs_scan:
+        raise UsageError(f"--fine-model is for a scan strategy (scan-turn), not --strategy {name}")
+    return chosen
 
 
 def _misalignment(dx: float, dy: float, dtheta: float) -> PlanarPose:
@@ -86,7 +112,7 @@ def simulate(
     record: Annotated[Optional[Path], typer.Option(help="Meshcat recording as static HTML.")] = None,
 ) -> None:
     """One probe episode: descend on the estimated screw pose, settle, report the wrench."""
-    from forcealign.reports.probe import run_simulate
+    from forcealign.cli.probe import run_simulate
 
     scenario = _scenario(config, set_)
     misalignment = _misalignment(dx, dy, dtheta)
@@ -107,7 +133,7 @@ def sweep(
     json_path: Annotated[Optional[Path], typer.Option("--json", help="Write the settled wrenches as JSON.")] = None,
 ) -> None:
     """Settled wrench against an offset along one axis."""
-    from forcealign.reports.probe import run_sweep
+    from forcealign.cli.probe import run_sweep
 
     if axis not in ("x", "y", "theta"):
         raise UsageError(f"--axis {axis!r}: must be one of x, y, theta")
@@ -126,7 +152,7 @@ def collect(
     spec: Annotated[Optional[Path], typer.Option(help="A custom dataset spec YAML.")] = None,
     scale: Annotated[float, typer.Option(help="Shrink every grid count by this factor, e.g. 0.25.")] = 1.0,
     workers: Annotated[int, typer.Option(help="Parallel simulations.")] = 2,
-    backend: Annotated[str, typer.Option(help="process (local pool) or ray.")] = "process",
+    backend: BackendOption = "process",
     address: Annotated[Optional[str], typer.Option(help="Ray cluster address (auto, or host:port); needs --backend ray.")] = None,
     set_: SetOption = None,
     shard_size: Annotated[int, typer.Option(help="Rows per Parquet shard.")] = 256,
@@ -139,8 +165,6 @@ def collect(
 
     if (preset is None) == (spec is None):
         raise UsageError("give exactly one of --preset NAME or --spec FILE.yaml")
-    if backend not in ("process", "ray"):
-        raise UsageError(f"--backend {backend!r}: must be process or ray")
     if address is not None and backend != "ray":
         raise UsageError("--address needs --backend ray")
     try:
@@ -248,17 +272,17 @@ def fasten(
     for a reference, the defaults with a tilt scan) unless --config says otherwise."""
     from forcealign.fasten.config import FasteningConfig
     from forcealign.learn import LearnError
-    from forcealign.reports.fastening import run_fasten
+    from forcealign.cli.fasten import run_fasten
 
     if (model is None) == (reference is None):
         raise UsageError("give exactly one of --model DIR or --reference oracle|zero")
     if reference not in (None, "oracle", "zero"):
         raise UsageError(f"--reference {reference!r}: must be oracle or zero")
-    scan_turn = _scan_turn(strategy, fine_model)
+    chosen = _strategy(strategy, fine_model)
     if fine_model is not None and model is None:
         raise UsageError("--fine-model goes with --model: a reference needs no scan models")
     error = _misalignment(dx, dy, dtheta)
-    if scan_turn is not None and config is None:
+    if chosen.needs_scan and config is None:
         from forcealign.evaluate import EvaluationError, training_scenario
 
         try:
@@ -272,7 +296,7 @@ def fasten(
         scenario = _scenario(config, set_)
     try:
         offset = PlanarPose(x=screw_x, y=screw_y, theta=screw_theta)
-        fastening = FasteningConfig(max_attempts=max_attempts, scan_turn=scan_turn)
+        fastening = FasteningConfig(max_attempts=max_attempts, strategy=chosen.config)
     except ValidationError as exc:
         raise UsageError(describe_validation_error(exc, FasteningConfig)) from None
     try:
@@ -299,21 +323,22 @@ def evaluate(
     progress: Annotated[bool, typer.Option(help="Show a progress bar.")] = True,
 ) -> None:
     """Run fastening trials with a trained model and print the Table III row beside the paper's."""
-    from forcealign.evaluate import EvaluationError, ScanModels, evaluate as run_evaluation, training_scenario
+    from forcealign.evaluate import EvaluationError, evaluate as run_evaluation, training_scenario
+    from forcealign.fasten import registry
     from forcealign.fasten.config import FasteningConfig
     from forcealign.learn import LearnError
 
-    scan_turn = _scan_turn(strategy, fine_model)
+    from forcealign.fasten.tasks import load_task
+
+    chosen = _strategy(strategy, fine_model)
     try:
-        scenario = apply_overrides(training_scenario(model), set_) if set_ else None
-        predictor, fastening = model, None
-        if scan_turn is not None:
-            scenario = scenario or training_scenario(model)
-            fine = None if fine_model is None else str(fine_model.resolve())
-            predictor = ScanModels(str(model.resolve()), fine, scan_turn.fine_range)
-            fastening = FasteningConfig(scan_turn=scan_turn)
+        task_spec = load_task(task)
+        scenario = apply_overrides(training_scenario(model), set_) if set_ else training_scenario(model)
+        fine = None if fine_model is None else str(fine_model.resolve())
+        predictor = registry.predictor_for(chosen, str(model.resolve()), fine)
+        fastening = FasteningConfig(strategy=chosen.config)
         summary = run_evaluation(
-            predictor, task, out, trials=trials, workers=workers, seed=seed, scenario=scenario, fastening=fastening,
+            predictor, task_spec, out, trials=trials, workers=workers, seed=seed, scenario=scenario, fastening=fastening,
             progress=progress, log=typer.echo,
         )
     except ValidationError as exc:
@@ -401,7 +426,7 @@ def reproduce(
     scale: Annotated[str, typer.Option(help="demo (minutes), small (about an hour here) or paper (Table I, for a cluster).")] = "demo",
     out: Annotated[Path, typer.Option(help="Report folder; rerun to resume.")] = Path("report"),
     workers: Annotated[int, typer.Option(help="Parallel simulations.")] = 2,
-    backend: Annotated[str, typer.Option(help="Collection backend: process or ray.")] = "process",
+    backend: BackendOption = "process",
     address: Annotated[Optional[str], typer.Option(help="Ray cluster address; needs --backend ray.")] = None,
     progress: Annotated[bool, typer.Option(help="Show progress bars.")] = True,
 ) -> None:
@@ -409,13 +434,11 @@ def reproduce(
     from forcealign.data import DatasetError
     from forcealign.evaluate import EvaluationError
     from forcealign.learn import LearnError
-    from forcealign.reports.reproduce import reproduce as run_reproduce
-    from forcealign.reports.scales import scale_names
+    from forcealign.pipeline.reproduce import reproduce as run_reproduce
+    from forcealign.pipeline.scales import scale_names
 
     if scale not in scale_names():
         raise UsageError(f"--scale {scale!r}: must be one of {', '.join(scale_names())}")
-    if backend not in ("process", "ray"):
-        raise UsageError(f"--backend {backend!r}: must be process or ray")
     if address is not None and backend != "ray":
         raise UsageError("--address needs --backend ray")
     try:

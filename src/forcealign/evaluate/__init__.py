@@ -9,7 +9,7 @@ from forcealign.evaluate.folder import read_results
 from forcealign.evaluate.run import SUMMARY_JSON, SUMMARY_MD, evaluate, read_summary, training_scenario
 from forcealign.evaluate.stats import bootstrap_mean_interval, wilson_interval
 from forcealign.evaluate.summary import EvaluationSummary, table_iii
-from forcealign.evaluate.workers import ModelPredictor, PredictorFactory, ScanModels, run_trial
+from forcealign.evaluate.workers import run_trial
 
 __all__ = [
     "SUMMARY_JSON",
@@ -17,9 +17,6 @@ __all__ = [
     "EvaluationError",
     "EvaluationMismatchError",
     "EvaluationSummary",
-    "ModelPredictor",
-    "PredictorFactory",
-    "ScanModels",
     "bootstrap_mean_interval",
     "evaluate",
     "read_results",

@@ -12,7 +12,8 @@ from tqdm import tqdm
 from forcealign.evaluate.errors import EvaluationError
 from forcealign.evaluate.folder import EvaluationFolder, new_manifest
 from forcealign.evaluate.summary import EvaluationSummary
-from forcealign.evaluate.workers import ModelPredictor, PredictorFactory, run_pool
+from forcealign.evaluate.workers import run_pool
+from forcealign.fasten.predictors import ModelPredictor, PredictorFactory
 from forcealign.fasten.config import FasteningConfig
 from forcealign.fasten.tasks import TaskSpec, load_task, make_trials
 from forcealign.learn import LearnError, load_model

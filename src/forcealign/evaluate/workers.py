@@ -1,82 +1,23 @@
 """Worker processes: each builds one fastening simulator and one predictor, once, and runs trials.
 
-A predictor factory travels to spawned workers by pickling, so it must be a small
-picklable object (a model folder's path, not the loaded model), and it names what
-its predictions depend on (``fingerprint``) so a resume can refuse a different one.
+A predictor factory (``fasten.predictors.PREDICTORS``) travels to spawned workers by
+pickling, so it is a small picklable object (a model folder's path, not the loaded model).
 """
 
 from __future__ import annotations
 
-import hashlib
 import time
-from collections.abc import Iterable, Iterator, Mapping
+from collections.abc import Iterable, Iterator
 from concurrent.futures.process import BrokenProcessPool
-from dataclasses import dataclass
-from pathlib import Path
-from typing import Any, Protocol
-
-import numpy as np
 
 from forcealign.evaluate.errors import EvaluationError
 from forcealign.fasten.config import FasteningConfig
 from forcealign.fasten.episode import FasteningSimulator
-from forcealign.fasten.predictors import CoarseToFine, learned_predictor
+from forcealign.fasten.predictors import PredictorFactory
 from forcealign.fasten.records import FasteningTrial, TrialResult
-from forcealign.learn import Estimate
-from forcealign.learn.card import CARD_FILE
 from forcealign.parallel import imap_unordered
 from forcealign.scenario import ScenarioConfig
 from forcealign.sim.episode import describe_failure
-
-
-class Predictor(Protocol):
-    def estimate(self, features: Mapping[str, np.ndarray]) -> Estimate: ...
-
-
-class PredictorFactory(Protocol):
-    """Picklable; called once in each worker."""
-
-    def fingerprint(self) -> dict[str, Any]: ...
-
-    def __call__(self) -> Predictor: ...
-
-
-@dataclass(frozen=True)
-class ModelPredictor:
-    """A trained model folder (``forcealign train --out``), loaded in the worker."""
-
-    model_dir: str
-
-    def fingerprint(self) -> dict[str, Any]:
-        # The card records the weights' sha256, so its bytes pin the whole model; the path may move.
-        card = (Path(self.model_dir) / CARD_FILE).read_bytes()
-        return {"kind": "model", "card_sha256": hashlib.sha256(card).hexdigest()}
-
-    def __call__(self) -> Predictor:
-        return learned_predictor(self.model_dir)
-
-
-@dataclass(frozen=True)
-class ScanModels:
-    """The scan-and-turn strategy's models: coarse (whole noise range) and optionally
-    fine (near the head), loaded in the worker."""
-
-    coarse_dir: str
-    fine_dir: str | None = None
-    fine_range: float = 0.003
-
-    def fingerprint(self) -> dict[str, Any]:
-        digest = lambda folder: hashlib.sha256((Path(folder) / CARD_FILE).read_bytes()).hexdigest()  # noqa: E731
-        return {
-            "kind": "scan_models",
-            "coarse_card_sha256": digest(self.coarse_dir),
-            "fine_card_sha256": None if self.fine_dir is None else digest(self.fine_dir),
-            "fine_range": self.fine_range,
-        }
-
-    def __call__(self) -> Predictor:
-        fine = None if self.fine_dir is None else learned_predictor(self.fine_dir)
-        return CoarseToFine(learned_predictor(self.coarse_dir), fine, self.fine_range)
 
 
 def failed_result(trial: FasteningTrial, exc: BaseException, compute_time: float) -> TrialResult:

@@ -3,10 +3,21 @@
 from __future__ import annotations
 
 import math
+from typing import Annotated, Literal, Union
 
 from pydantic import BaseModel, ConfigDict, Field
 
 from forcealign.scenario import AxialForceConfig
+
+StrategyName = Literal["paper", "scan-turn"]
+
+
+class PaperConfig(BaseModel):
+    """The paper's loop: probe, predict the misalignment from the settled wrench, re-align, retry."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    name: Literal["paper"] = "paper"
 
 
 class ScanTurnConfig(BaseModel):
@@ -25,6 +36,7 @@ class ScanTurnConfig(BaseModel):
 
     model_config = ConfigDict(extra="forbid", frozen=True)
 
+    name: Literal["scan-turn"] = "scan-turn"
     turn: bool = Field(True, description="turn in place; false re-aligns only (the ablation without the turn)")
     turn_within: float = Field(
         0.0025,
@@ -52,6 +64,9 @@ class ScanTurnConfig(BaseModel):
     )
 
 
+StrategyConfig = Annotated[Union[PaperConfig, ScanTurnConfig], Field(discriminator="name")]
+
+
 class FasteningConfig(BaseModel):
     """Moves between attempts are minimum-jerk with bounded speed and acceleration:
     the paper's fixed-pose failures were solver crashes after abrupt trajectory
@@ -72,8 +87,8 @@ class FasteningConfig(BaseModel):
     max_correction: tuple[float, float] = Field(
         (0.03, math.radians(60.0)), description="(m, rad): a larger predicted correction is clipped to this"
     )
-    scan_turn: ScanTurnConfig | None = Field(
-        None, description="null: the paper's loop (probe, predict, re-align); set: the scan-and-turn strategy"
+    strategy: StrategyConfig = Field(
+        PaperConfig(), description="what follows a descent that did not engage (fasten.registry names them)"
     )
 
 

@@ -1,20 +1,44 @@
 """What the fastening loop asks after each failed attempt: how far, and which way, it missed.
 
 Anything with ``estimate(features) -> forcealign.learn.Estimate`` serves: a trained
-:class:`forcealign.learn.MisalignmentModel`, or the two references below that check
-the loop itself without learning. ``features`` holds one attempt's settled
-``wrench``, ``q``, ``tip_position``, ``tip_quaternion`` and the controller's own
-``estimated_pose``.
+:class:`forcealign.learn.MisalignmentModel`, the two scan models of scan and turn
+(:class:`CoarseToFine`), or the two references that check the loop itself without
+learning. ``features`` holds one attempt's settled ``wrench``, ``q``,
+``tip_position``, ``tip_quaternion`` and the controller's own ``estimated_pose``
+(scan and turn: its ``scan`` and ``prior_radius``).
+
+Evaluation workers build their predictor from a *factory* (:data:`PREDICTORS`): a
+small picklable object that names what its predictions depend on (``fingerprint``),
+so a resumed evaluation can refuse a different one.
 """
 
 from __future__ import annotations
 
+import hashlib
 from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Literal, Protocol
 
 import numpy as np
 
 from forcealign.learn import Estimate, load_model
+from forcealign.learn.card import CARD_FILE
 from forcealign.scenario import PlanarPose
+
+PredictorName = Literal["model", "scan-models", "oracle", "zero"]
+
+
+class Predictor(Protocol):
+    def estimate(self, features: Mapping[str, np.ndarray]) -> Estimate: ...
+
+
+class PredictorFactory(Protocol):
+    """Picklable; called once in each worker."""
+
+    def fingerprint(self) -> dict[str, Any]: ...
+
+    def __call__(self) -> Predictor: ...
 
 
 def _certain(mean: np.ndarray) -> Estimate:
@@ -91,3 +115,70 @@ class CoarseToFine:
 def learned_predictor(model_dir: str) -> object:
     """A trained model folder (``forcealign train --out``), schema-checked on load."""
     return load_model(model_dir)
+
+
+def _card_sha256(folder: str) -> str:
+    # The card records the weights' sha256, so its bytes pin the whole model; the path may move.
+    return hashlib.sha256((Path(folder) / CARD_FILE).read_bytes()).hexdigest()
+
+
+@dataclass(frozen=True)
+class ModelPredictor:
+    """A trained model folder (``forcealign train --out``), loaded in the worker."""
+
+    model_dir: str
+
+    def fingerprint(self) -> dict[str, Any]:
+        return {"kind": "model", "card_sha256": _card_sha256(self.model_dir)}
+
+    def __call__(self) -> Predictor:
+        return learned_predictor(self.model_dir)
+
+
+@dataclass(frozen=True)
+class ScanModels:
+    """The scan-and-turn strategy's models: coarse (whole noise range) and optionally
+    fine (near the head), loaded in the worker."""
+
+    coarse_dir: str
+    fine_dir: str | None = None
+    fine_range: float = 0.003
+
+    def fingerprint(self) -> dict[str, Any]:
+        return {
+            "kind": "scan_models",
+            "coarse_card_sha256": _card_sha256(self.coarse_dir),
+            "fine_card_sha256": None if self.fine_dir is None else _card_sha256(self.fine_dir),
+            "fine_range": self.fine_range,
+        }
+
+    def __call__(self) -> Predictor:
+        fine = None if self.fine_dir is None else learned_predictor(self.fine_dir)
+        return CoarseToFine(learned_predictor(self.coarse_dir), fine, self.fine_range)
+
+
+@dataclass(frozen=True)
+class Oracle:
+    """The oracle for one trial's true pose (a test device: the controller never has it)."""
+
+    true_pose: tuple[float, float, float]
+    target: Literal["misalignment", "misalignment_E"] = "misalignment"
+
+    def fingerprint(self) -> dict[str, Any]:
+        return {"kind": "oracle", "true_pose": list(self.true_pose), "target": self.target}
+
+    def __call__(self) -> Predictor:
+        x, y, theta = self.true_pose
+        return OraclePredictor(PlanarPose(x=x, y=y, theta=theta), self.target)
+
+
+@dataclass(frozen=True)
+class Zero:
+    def fingerprint(self) -> dict[str, Any]:
+        return {"kind": "zero"}
+
+    def __call__(self) -> Predictor:
+        return ZeroPredictor()
+
+
+PREDICTORS: dict[PredictorName, type] = {"model": ModelPredictor, "scan-models": ScanModels, "oracle": Oracle, "zero": Zero}

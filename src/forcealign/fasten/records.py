@@ -8,12 +8,16 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass, field
+from typing import Literal, get_args
 
 from forcealign.scenario import PlanarPose
 
 NAN3 = (math.nan,) * 3
 
-FAILURE_CAUSES = ("model_inaccuracy", "force_limit", "simulation_failure", "out_of_attempts")
+TrialStatus = Literal["ok", "failed"]  # "failed": the simulation itself broke
+FailureCause = Literal["model_inaccuracy", "force_limit", "simulation_failure", "out_of_attempts"]
+FAILURE_CAUSES: tuple[FailureCause, ...] = get_args(FailureCause)
+Landing = Literal["", "seated", "head", "surface"]  # "": not measured yet
 
 
 @dataclass(frozen=True)
@@ -35,19 +39,19 @@ class AttemptRecord:
     correction: tuple[float, float, float] = NAN3  # predicted misalignment (dx, dy, dtheta)
     spread: float = math.nan
     ood: bool = False
-    landed: str = ""  # where the descent came to rest: "seated", "head" or "surface"
+    landed: Landing = ""  # where the descent came to rest
     turned: bool = False  # the bit turned in place after this descent (scan-and-turn)
 
 
 @dataclass
 class TrialResult:
     trial_id: int
-    status: str  # "ok", or "failed" when the simulation itself broke
+    status: TrialStatus
     error: str
     success: bool
     attempts: int
     peak_force: float
-    failure_cause: str  # "" on success, else one of FAILURE_CAUSES
+    failure_cause: FailureCause | Literal[""]  # "" on success
     ood_attempts: int  # attempts whose features the model flagged out of distribution
     true_pose: tuple[float, float, float]
     initial_estimate: tuple[float, float, float]

@@ -1,4 +1,4 @@
-# Scales of `forcealign reproduce` (forcealign.reports.reproduce): how much of the paper to redo.
+# Scales of `forcealign reproduce` (forcealign.pipeline.reproduce): how much of the paper to redo.
 #
 # datasets: the factor each Table I preset is shrunk by (DatasetSpec.scaled: every varied
 # axis' count times the factor, rounded, at least 1); a preset not listed runs in full.

@@ -17,7 +17,7 @@ from forcealign.learn import TrainingReport
 from forcealign.learn.report import PAPER_TABLE_II
 from forcealign.reports.report import Block, Code, Heading, Image, Link, Paragraph, Table
 from forcealign.pipeline.xy_study import XyStudy
-from forcealign.reports.scales import ReproduceScale
+from forcealign.pipeline.scales import ReproduceScale
 from forcealign.reports.xy_study import study_blocks, study_figures
 
 # Table II's rows by task.

@@ -34,10 +34,10 @@ from forcealign.learn.train import REPORT_FILE
 from forcealign.pipeline.xy_study import XyStudy
 from forcealign.pipeline.xy_study import run as run_xy_study
 from forcealign.reports.figures import loss_figure, probe_figures
-from forcealign.reports.probe import local_meshcat
+from forcealign.visualization import local_meshcat
 from forcealign.reports.report import render_html, render_markdown
 from forcealign.reports.reproduction_report import Recording, Reproduction, build_report
-from forcealign.reports.scales import ReproduceScale, load_scale
+from forcealign.pipeline.scales import ReproduceScale, load_scale
 from forcealign.pipeline.stages import StageLog
 
 TASKS = ("fixed", "xy", "xyt")

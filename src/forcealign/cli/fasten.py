@@ -1,4 +1,4 @@
-"""Library side of ``forcealign fasten``: one trial, printed attempt by attempt."""
+"""``forcealign fasten``: one trial, printed attempt by attempt."""
 
 from __future__ import annotations
 
@@ -9,27 +9,25 @@ import numpy as np
 
 from forcealign.fasten.config import FasteningConfig
 from forcealign.fasten.episode import FasteningSimulator
-from forcealign.fasten.predictors import CoarseToFine, OraclePredictor, ZeroPredictor, learned_predictor
+from forcealign.fasten import registry
 from forcealign.fasten.records import FasteningTrial, TrialResult
-from forcealign.reports.probe import local_meshcat, write_json, write_recording
+from forcealign.cli.probe import write_json
 from forcealign.scenario import PlanarPose, ScenarioConfig
+from forcealign.visualization import local_meshcat, write_recording
 
 
 def make_predictor(
     model: Path | None, reference: str | None, true_pose: PlanarPose, config: FasteningConfig, fine_model: Path | None = None
 ):
-    """A trained model folder (with scan-and-turn, the coarse scan model and optionally
-    the fine one), or one of the references that check the loop: 'oracle' (told the
-    true pose) or 'zero'."""
-    scan_turn = config.scan_turn
+    """The predictor the strategy reads: its trained models (``registry.predictor_for``),
+    or one of the references that check the loop: 'oracle' (told the true pose) or 'zero'."""
+    strategy = registry.of(config.strategy)
     if model is not None:
-        if scan_turn is None:
-            return learned_predictor(str(model))
-        fine = None if fine_model is None else learned_predictor(str(fine_model))
-        return CoarseToFine(learned_predictor(str(model)), fine, scan_turn.fine_range)
+        fine = None if fine_model is None else str(fine_model)
+        return registry.predictor_for(strategy, str(model), fine)()
     if reference == "oracle":
-        return OraclePredictor(true_pose, "misalignment" if scan_turn is None else "misalignment_E")
-    return ZeroPredictor()
+        return registry.predictor("oracle", true_pose=true_pose.as_tuple(), target=strategy.target)()
+    return registry.predictor("zero")()
 
 
 def summarize_trial(result: TrialResult) -> str:

@@ -1,4 +1,4 @@
-"""Library side of ``forcealign simulate`` and ``sweep``: run, write files, summarise."""
+"""``forcealign simulate`` and ``sweep``: run, write files, summarise."""
 
 from __future__ import annotations
 
@@ -12,13 +12,7 @@ from forcealign.reports.plots import plot_sweep, plot_wrench_series
 from forcealign.scenario import PlanarPose, ScenarioConfig
 from forcealign.sim.episode import ProbeRequest, ProbeResult, ProbeSimulator
 from forcealign.sim.sweep import sweep
-
-
-def local_meshcat():
-    """A Meshcat server on localhost only: Drake's default host is every interface."""
-    from pydrake.geometry import Meshcat, MeshcatParams
-
-    return Meshcat(MeshcatParams(host="localhost"))
+from forcealign.visualization import local_meshcat, write_recording
 
 
 def summarize(result: ProbeResult) -> str:
@@ -97,11 +91,4 @@ def _settled(result: ProbeResult) -> dict:
 def write_json(path: Path, payload: dict) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(payload, indent=1, allow_nan=True))
-    return path
-
-
-def write_recording(meshcat, path: Path) -> Path:
-    """The Meshcat scene and its recorded animation as one self-contained HTML page."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(meshcat.StaticHtml())
     return path
