@@ -29,9 +29,17 @@ FAST = ["--set", "simulation.time_step=0.01"]
             "probe.approach_height = 0.002 m must exceed probe.standoff",
         ),
         (["--config", "/nonexistent/scenario.yaml"], "no such file or preset; presets: default, paper, reference"),
+        (["--config", "{tmp}/broken.yaml"], "broken.yaml: not valid YAML (expected ',' or '}'"),
+        (["--set", "probe.scan={{"], "override 'probe.scan={': the value is not valid YAML"),
+        (["--dx", "1.0"], "--dx 1 --dy 0 --dtheta 0: the arm cannot reach that pose (IkFailure"),
+        (["--dx", "abc"], "Invalid value for '--dx'"),
+        (["--json", "{tmp}"], "is a folder; give a file name"),
+        (["--record", "{tmp}/broken.yaml/r.html"], "broken.yaml is a file, not a folder"),
     ],
 )
-def test_bad_config_is_one_clear_line_and_exit_2(args, expected):
+def test_bad_config_is_one_clear_line_and_exit_2(tmp_path, args, expected):
+    (tmp_path / "broken.yaml").write_text("simulation: {time_step: 0.01\n")
+    args = [a.format(tmp=tmp_path) for a in args]
     result = runner.invoke(app, ["simulate", *args])
     assert result.exit_code == 2, result.output
     lines = [line for line in result.stderr.splitlines() if line.strip()]
@@ -134,14 +142,29 @@ def test_datasets_lists_the_table_i_presets_with_their_counts():
          "--sizes 'lots': must be a sample count (e.g. 30000) or 'all'"),
         (["xy-study", "--data", "{tmp}/nowhere", "--out", "{tmp}/e", "--sizes", "1 all"], "each must be 'all' or an integer >= 2"),
         (["xy-study", "--data", "{tmp}/nowhere", "--out", "{tmp}/e", "--trials", "0"], "trials"),
+        (["collect", "--preset", "smoke", "--out", "{tmp}/taken"], "--out {tmp}/taken: is a file"),
+        (["train", "--data", "{tmp}/nowhere", "--out", "{tmp}/taken"], "--out {tmp}/taken: is a file"),
+        (["evaluate", "--model", "{tmp}/nowhere", "--task", "xyt", "--out", "{tmp}/taken"], "--out {tmp}/taken: is a file"),
+        (["reproduce", "--out", "{tmp}/taken/report"], "{tmp}/taken is a file, not a folder"),
+        (["collect", "--spec", "{tmp}/broken.yaml", "--out", "{tmp}/d"], "broken.yaml: not valid YAML"),
+        (["train", "--data", "{tmp}/nowhere", "--out", "{tmp}/m", "--config", "{tmp}/broken.yaml"], "not valid YAML"),
+        (["evaluate", "--model", "{tmp}/nowhere", "--task", "{tmp}/broken.yaml", "--out", "{tmp}/e"], "not valid YAML"),
+        (["sweep", "--from", "-0.01", "--to", "1.0", "--steps", "2"], "--axis x offset 1: the arm cannot reach that pose"),
+        (["fasten", "--reference", "zero", "--screw-x", "2.0"], "the arm cannot reach that pose"),
+        (["collect", "--preset", "smoke", "--out", "{tmp}/d", "--backend", "dask"], "Invalid value for '--backend'"),
+        (["collect", "--preset", "smoke", "--out", "{tmp}/d", "--backend", "ray", "--address", "127.0.0.1:9"],
+         "--address 127.0.0.1:9: no Ray cluster answers there within 5 s"),
     ],
 )
 def test_pipeline_commands_reject_bad_input_with_one_line(tmp_path, args, expected):
+    (tmp_path / "taken").write_text("keep me")
+    (tmp_path / "broken.yaml").write_text("misalignments: [1, 2\n")
     result = runner.invoke(app, [a.format(tmp=tmp_path) for a in args])
     assert result.exit_code == 2, result.output
     lines = [line for line in result.stderr.splitlines() if line.strip()]
-    assert len(lines) == 1 and lines[0].startswith("error: ") and expected in lines[0], result.stderr
+    assert len(lines) == 1 and lines[0].startswith("error: ") and expected.format(tmp=tmp_path) in lines[0], result.stderr
     assert not (tmp_path / "m").exists() and not (tmp_path / "e").exists()
+    assert (tmp_path / "taken").read_text() == "keep me"
 
 
 def test_fasten_with_scan_and_turn_turns_a_rotated_bit_into_the_head():

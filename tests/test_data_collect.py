@@ -120,5 +120,7 @@ def test_a_dead_worker_stops_the_run_and_keeps_what_finished(tmp_path):
 
 
 def test_measured_sample_cost_is_a_real_episode_time():
-    cost = measure_sample_cost(preset("smoke"), samples=1)
-    assert 0.01 < cost < 30.0
+    cost = measure_sample_cost(preset("smoke"), samples=2)
+    assert 0.01 < cost.core_seconds < 30.0 and cost.samples == 2 and cost.cores >= 1
+    assert cost.core_seconds <= cost.wall_seconds * 1.2  # one process uses at most about one core
+    assert ("machine is busy" in cost.describe()) == cost.busy

@@ -217,9 +217,24 @@ def test_a_dataset_stays_readable_when_the_scenario_model_changes(folder):
         write_fake_dataset(folder, SPEC)
 
 
-def test_resume_refuses_a_changed_simulator(folder):
+def _made_by_other_code(folder):
     info = json.loads((folder / "info.json").read_text())
     info["versions"]["simulation_code"] = "0" * 64
     (folder / "info.json").write_text(json.dumps(info))
+
+
+def test_resume_refuses_a_changed_simulator(tmp_path):
+    folder = tmp_path / "partial"
+    write_fake_dataset(folder, SPEC, ids=range(6))
+    _made_by_other_code(folder)
     with pytest.raises(ResumeMismatchError, match=r"versions.simulation_code: 0{64} in the folder, [0-9a-f]{64} now"):
         write_fake_dataset(folder, SPEC)
+
+
+def test_a_complete_dataset_opens_under_changed_code_and_stays_as_made(folder):
+    _made_by_other_code(folder)
+    before = load_dataset(folder)
+    write_fake_dataset(folder, SPEC, ids=[])  # what collect does with a complete folder: nothing to simulate
+    assert json.loads((folder / "info.json").read_text())["versions"]["simulation_code"] == "0" * 64
+    after = load_dataset(folder)
+    assert len(after) == len(before) == 12

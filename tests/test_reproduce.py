@@ -10,7 +10,7 @@ import pytest
 from forcealign.reports.report import Code, Heading, Image, Link, Paragraph, Table, render_html, render_markdown
 from forcealign.fasten.config import FasteningConfig
 from forcealign.pipeline.xy_study import XyStudyConfig
-from forcealign.pipeline.scales import ReproduceScale, XyStudyScale, load_scale, scale_names
+from forcealign.pipeline.scales import ReproduceScale, ScanTurnScale, XyStudyScale, load_scale, scale_names
 from forcealign.pipeline.stages import STATE_FILE, StageLog
 
 PNG = base64.b64decode(
@@ -67,13 +67,15 @@ MICRO = ReproduceScale(
     name="micro",
     description="Test scale: a few probes per dataset, 5 epochs, 2 trials per task.",
     datasets={"fixed-xyt-l": 0.08, "fixed-xyt-s": 0.2, "unfixed-xy-xyt-l": 0.1, "unfixed-xy-xyt-s": 0.3,
-              "unfixed-xyt-xyt-l": 0.15, "unfixed-xyt-xyt-s": 0.3, "wrench-map-xy": 0.1},
-    epochs={"fixed": 5, "unfixed": 5},
+              "unfixed-xyt-xyt-l": 0.15, "unfixed-xyt-xyt-s": 0.3, "wrench-map-xy": 0.1,
+              "scan-coarse": 0.08, "scan-coarse-s": 0.1, "scan-fine": 0.08, "scan-fine-s": 0.1},
+    epochs={"fixed": 5, "unfixed": 5, "scan": 5},
     ensemble=2,
     trials=2,
     xy_study=XyStudyScale(dataset="unfixed-xy-xyt-l", study=XyStudyConfig(
         sizes=(10, "all"), ablation_size="all", ablations={"wrench only": ("wrench",)}, trials=2, ceiling_ks=(1, 2),
         fastening=FasteningConfig(max_attempts=2))),
+    scan_turn=ScanTurnScale(ablation_trials=1),
     overrides=("simulation.time_step=0.005", "probe.descent_duration=1.0", "probe.settle_duration=0.5"),
 )
 
@@ -88,15 +90,20 @@ def test_micro_reproduction_writes_the_report_and_resumes(tmp_path):
         assert (out / name).is_file(), name
     markdown = (out / "report.md").read_text()
     for text in ("Table I", "Table II", "Table III", "97.5 %", "1.02", "2.64e-06", "drake", "torch",
-                 "forcealign evaluate --model", "The x-y row, taken apart", "Input ablation", "one settled wrench"):
+                 "forcealign evaluate --model", "The x-y row, taken apart", "Input ablation", "one settled wrench",
+                 "| scan and turn |", "forcealign evaluate --strategy scan-turn", "what each ingredient buys",
+                 "| no-turn |", "scan-coarse-s"):
         assert text in markdown, text
+    table_iii = [line for line in markdown.splitlines() if line.startswith("| Unfixed (X-Y-theta) |")]
+    assert [line.split("|")[2].strip() for line in table_iii] == ["the paper's", "scan and turn"]
     page = (out / "report.html").read_text()
-    assert page.count("data:image/png;base64,") == 6  # Figures 2-4, the learning curve, the wrench map and sweeps
-    assert first.recordings and all(r.path.is_file() and "<html" in r.path.read_text()[:2000].lower()
-                                    for r in first.recordings)
+    # Figures 2-4, the scan, offsets and descents figures, the learning curve, the wrench map and sweeps
+    assert page.count("data:image/png;base64,") == 9
+    assert {r.method for r in first.recordings} == {"paper", "scan-turn"}
+    assert all(r.path.is_file() and "<html" in r.path.read_text()[:2000].lower() for r in first.recordings)
     assert all(r.replayed.success == r.evaluated.success for r in first.recordings)
 
     second = reproduce(MICRO, out, workers=2, progress=False, log=None)
     stages = json.loads((out / STATE_FILE).read_text())["stages"]
     assert all(stages[name]["reused"] for name in stages if name.split()[0] in ("collect", "train", "evaluate"))
-    assert second.summaries == first.summaries
+    assert second.methods == first.methods and second.ablation == first.ablation

@@ -12,8 +12,20 @@ from typing import Any
 import yaml
 
 
+def _yaml_problem(exc: yaml.YAMLError) -> str:
+    """One line: what is wrong and where (line and column, 1-based)."""
+    mark = getattr(exc, "problem_mark", None)
+    problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
+    return f"{problem} at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else problem
+
+
 def read_mapping(path: str | Path, what: str) -> dict[str, Any]:
-    loaded = yaml.safe_load(Path(path).read_text())
+    try:
+        loaded = yaml.safe_load(Path(path).read_text())
+    except yaml.YAMLError as exc:
+        raise ValueError(f"{path}: not valid YAML ({_yaml_problem(exc)}); a {what} file is a YAML mapping") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ValueError(f"{path}: cannot read the {what} file ({exc.strerror if isinstance(exc, OSError) else exc})") from None
     if loaded is None:
         return {}
     if not isinstance(loaded, dict):
@@ -43,7 +55,10 @@ def apply_dotted(data: dict[str, Any], overrides: list[str], example: str) -> di
         node = patch
         for part in parts[:-1]:
             node = node.setdefault(part, {})
-        node[parts[-1]] = yaml.safe_load(raw)
+        try:
+            node[parts[-1]] = yaml.safe_load(raw)
+        except yaml.YAMLError as exc:
+            raise ValueError(f"override {item!r}: the value is not valid YAML ({_yaml_problem(exc)})") from None
         for depth in range(1, len(parts)):
             value = _lookup(data, parts[:depth])
             if value is not None and not isinstance(value, dict):

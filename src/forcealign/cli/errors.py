@@ -19,6 +19,19 @@ class UsageError(Exception):
     """Bad input from the user: printed as one line, exit status 2."""
 
 
+class RunFailed(Exception):
+    """Good input whose run broke (a solver failure): printed as one line, exit status 1."""
+
+
+def check_probe(ok: bool, error: str, what: str) -> None:
+    """A probe that failed: unreachable (bad input, exit 2) or a broken simulation (exit 1)."""
+    if ok:
+        return
+    if error.startswith("IkFailure"):
+        raise UsageError(f"{what}: the arm cannot reach that pose ({error})")
+    raise RunFailed(f"{what}: the simulation failed ({error})")
+
+
 def describe_validation_error(exc: ValidationError, model: type[BaseModel], prefix: str = "") -> str:
     """The first problem, with its dotted field path, the bad value and what is valid."""
     error = exc.errors()[0]

@@ -11,6 +11,7 @@ from forcealign.fasten.config import FasteningConfig
 from forcealign.fasten.episode import FasteningSimulator
 from forcealign.fasten import registry
 from forcealign.fasten.records import FasteningTrial, TrialResult
+from forcealign.cli.errors import check_probe
 from forcealign.cli.probe import write_json
 from forcealign.scenario import PlanarPose, ScenarioConfig
 from forcealign.visualization import local_meshcat, write_recording
@@ -65,6 +66,7 @@ def run_fasten(
     predictor = make_predictor(model, reference, true_pose, config, fine_model)
     simulator = FasteningSimulator(scenario, config, predictor, meshcat=meshcat)
     result = simulator.run(FasteningTrial(0, true_pose, true_pose + estimate_error))
+    check_probe(result.status == "ok", result.error, "the screw pose and estimate")
     lines = [summarize_trial(result)]
     if json_path is not None:
         lines.append(f"wrote {write_json(json_path, result.to_dict())}")

@@ -12,7 +12,7 @@ import typer
 from pydantic import ValidationError
 from typer.core import TyperGroup
 
-from forcealign.cli.errors import UsageError, describe_validation_error
+from forcealign.cli.errors import RunFailed, UsageError, describe_validation_error
 from forcealign.fasten.config import StrategyName
 from forcealign.scenario import PlanarPose, ScenarioConfig, apply_overrides, load_scenario
 
@@ -66,11 +66,36 @@ def _reports_usage_errors(command: Callable) -> Callable:
     def wrapper(*args, **kwargs):
         try:
             return command(*args, **kwargs)
-        except UsageError as exc:
-            typer.echo(f"error: {exc}", err=True)
-            raise typer.Exit(2) from None
+        except (UsageError, RunFailed) as exc:
+            # One line whatever the message: a list of problems is joined, not broken over lines.
+            typer.echo(f"error: {'; '.join(part.strip() for part in str(exc).splitlines() if part.strip())}", err=True)
+            raise typer.Exit(2 if isinstance(exc, UsageError) else 1) from None
 
     return wrapper
+
+
+def _output_file(path: Optional[Path], option: str) -> None:
+    """An output file must be writable where it is named, checked before any work is done."""
+    if path is None:
+        return
+    if path.is_dir():
+        raise UsageError(f"{option} {path}: is a folder; give a file name")
+    for parent in path.parents:
+        if parent.exists():
+            if not parent.is_dir():
+                raise UsageError(f"{option} {path}: {parent} is a file, not a folder")
+            break
+
+
+def _output_folder(path: Path, option: str = "--out") -> None:
+    """An output folder may exist (to resume) but must not be a file, nor lie under one."""
+    if path.exists() and not path.is_dir():
+        raise UsageError(f"{option} {path}: is a file; give a folder (it is created if missing)")
+    for parent in path.parents:
+        if parent.exists():
+            if not parent.is_dir():
+                raise UsageError(f"{option} {path}: {parent} is a file, not a folder")
+            break
 
 
 def _scenario(config: Optional[str], overrides: Optional[list[str]]) -> ScenarioConfig:
@@ -114,6 +139,8 @@ def simulate(
     """One probe episode: descend on the estimated screw pose, settle, report the wrench."""
     from forcealign.cli.probe import run_simulate
 
+    for path, option in ((json_path, "--json"), (plot, "--plot"), (record, "--record")):
+        _output_file(path, option)
     scenario = _scenario(config, set_)
     misalignment = _misalignment(dx, dy, dtheta)
     result = run_simulate(scenario, misalignment, json_path=json_path, plot=plot, record=record)
@@ -134,6 +161,9 @@ def sweep(
 ) -> None:
     """Settled wrench against an offset along one axis."""
     from forcealign.cli.probe import run_sweep
+
+    _output_file(plot, "--plot")
+    _output_file(json_path, "--json")
 
     if axis not in ("x", "y", "theta"):
         raise UsageError(f"--axis {axis!r}: must be one of x, y, theta")
@@ -159,6 +189,7 @@ def collect(
     progress: Annotated[bool, typer.Option(help="Show a progress bar.")] = True,
 ) -> None:
     """Collect (or resume) a dataset of probe episodes."""
+    _output_folder(out)
     from forcealign.data import DatasetError, DatasetSpec, load_spec
     from forcealign.data import collect as collect_dataset
     from forcealign.data import preset as dataset_preset
@@ -196,13 +227,17 @@ def datasets(
     from forcealign.data import preset as dataset_preset
 
     try:
+        measured = None
         if measure and cost is None:
-            cost = measure_sample_cost(dataset_preset("fixed-xyt-s"), samples=3)
+            measured = measure_sample_cost(dataset_preset("fixed-xyt-s"), samples=3)
+            cost = measured.core_seconds
         summaries = list_presets(sample_cost_s=cost, workers=workers)
     except DatasetError as exc:
         raise UsageError(str(exc)) from None
-    if cost is not None:
-        typer.echo(f"per-sample cost: {cost:.3f} core-s; wall time with {workers} workers")
+    if measured is not None:
+        typer.echo(f"{measured.describe()}; wall time with {workers} workers")
+    elif cost is not None:
+        typer.echo(f"per-sample cost: {cost:.3f} core-s (given); wall time with {workers} workers")
     typer.echo(f"{'preset':<20} {'samples':>9} {'paper h':>8} {'core h':>8} {'wall h':>8}  description")
     for s in summaries:
         hours = lambda v: f"{v / 3600:8.2f}" if v is not None else f"{'-':>8}"  # noqa: E731
@@ -227,6 +262,7 @@ def train(
     progress: Annotated[bool, typer.Option(help="Show a progress bar per epoch.")] = True,
 ) -> None:
     """Train the paper's MLP (or an ensemble) to predict the misalignment; prints the Table II row."""
+    _output_folder(out)
     from forcealign.data import DatasetError, load_dataset
     from forcealign.learn import LearnError, TrainingConfig, load_training_config
     from forcealign.learn import train as train_model
@@ -276,6 +312,8 @@ def fasten(
 
     if (model is None) == (reference is None):
         raise UsageError("give exactly one of --model DIR or --reference oracle|zero")
+    _output_file(json_path, "--json")
+    _output_file(record, "--record")
     if reference not in (None, "oracle", "zero"):
         raise UsageError(f"--reference {reference!r}: must be oracle or zero")
     chosen = _strategy(strategy, fine_model)
@@ -323,6 +361,7 @@ def evaluate(
     progress: Annotated[bool, typer.Option(help="Show a progress bar.")] = True,
 ) -> None:
     """Run fastening trials with a trained model and print the Table III row beside the paper's."""
+    _output_folder(out)
     from forcealign.evaluate import EvaluationError, evaluate as run_evaluation, training_scenario
     from forcealign.fasten import registry
     from forcealign.fasten.config import FasteningConfig
@@ -407,8 +446,7 @@ def xy_study(
         )
     except ValidationError as exc:
         raise UsageError(describe_validation_error(exc, XyStudyConfig)) from None
-    if out.exists() and not out.is_dir():
-        raise UsageError(f"--out {out}: is a file; give a folder (it is created if missing)")
+    _output_folder(out)
     try:
         study = run(data=data, out=out, study=config, unseen=unseen, wrench_map=wrench_map, workers=workers,
                     progress=progress, log=typer.echo)
@@ -431,6 +469,7 @@ def reproduce(
     progress: Annotated[bool, typer.Option(help="Show progress bars.")] = True,
 ) -> None:
     """Collect, train and evaluate all three tasks, and write the report (Tables I-III, Figures 2-4)."""
+    _output_folder(out)
     from forcealign.data import DatasetError
     from forcealign.evaluate import EvaluationError
     from forcealign.learn import LearnError

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
+from forcealign.cli.errors import check_probe
 from forcealign.reports.plots import plot_sweep, plot_wrench_series
 from forcealign.scenario import PlanarPose, ScenarioConfig
 from forcealign.sim.episode import ProbeRequest, ProbeResult, ProbeSimulator
@@ -45,6 +46,7 @@ def run_simulate(
 ) -> str:
     meshcat = local_meshcat() if record is not None else None
     result = ProbeSimulator(scenario, meshcat=meshcat).run(ProbeRequest(misalignment, screw_pose))
+    check_probe(result.ok, result.error, f"--dx {misalignment.x:g} --dy {misalignment.y:g} --dtheta {misalignment.theta:g}")
     lines = [summarize(result)]
     if json_path is not None:
         lines.append(f"wrote {write_json(json_path, {'scenario': scenario.model_dump(), 'result': result.to_dict()})}")
@@ -67,6 +69,8 @@ def run_sweep(
 ) -> str:
     results = sweep(ProbeSimulator(scenario), axis, start, stop, steps)
     index = ("x", "y", "theta").index(axis)
+    for r in results:
+        check_probe(r.ok, r.error, f"--axis {axis} offset {r.misalignment[index]:g}")
     lines = [f"{'offset':>10} {'fx':>8} {'fy':>8} {'fz':>8} {'tx':>8} {'ty':>8} {'tz':>8}  engaged  peak|F|"]
     for r in results:
         w = r.wrench

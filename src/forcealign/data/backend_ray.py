@@ -8,6 +8,7 @@ whose nodes need forcealign installed in the same version (info.json records it)
 from __future__ import annotations
 
 import os
+import socket
 from collections.abc import Iterable, Iterator
 
 from forcealign.data.errors import CollectionError
@@ -16,6 +17,25 @@ from forcealign.data.runner import RunnerFactory, run_sample
 from forcealign.scenario import ScenarioConfig
 
 QUEUE_PER_ACTOR = 2
+CONNECT_TIMEOUT_S = 5.0
+
+
+def check_reachable(address: str, timeout_s: float = CONNECT_TIMEOUT_S) -> None:
+    """Fail in one line, within ``timeout_s``, when nothing listens at a Ray cluster's
+    host:port: ray.init itself retries for minutes. "auto" is resolved by Ray, which fails
+    fast when it finds no running cluster."""
+    if address == "auto":
+        return
+    target = address.removeprefix("ray://")
+    host, sep, port = target.rpartition(":")
+    if not sep or not port.isdigit():
+        raise CollectionError(f"--address {address!r}: give auto, host:port or ray://host:port")
+    try:
+        with socket.create_connection((host.strip("[]"), int(port)), timeout=timeout_s):
+            pass
+    except OSError as exc:
+        reason = exc.strerror or type(exc).__name__
+        raise CollectionError(f"--address {address}: no Ray cluster answers there within {timeout_s:g} s ({reason})") from None
 
 
 class _SimulatorActor:
@@ -46,7 +66,11 @@ def run_ray(
         if address is None:
             ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False, logging_level="warning")
         else:
-            ray.init(address=address, log_to_driver=False, logging_level="warning")
+            check_reachable(address)
+            try:
+                ray.init(address=address, log_to_driver=False, logging_level="warning")
+            except ConnectionError as exc:
+                raise CollectionError(f"--address {address}: {str(exc).splitlines()[0]}") from None
     try:
         actor_class = ray.remote(num_cpus=1)(_SimulatorActor)
         actors = [actor_class.remote(scenario.model_dump_json(), factory) for _ in range(workers)]

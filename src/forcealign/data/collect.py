@@ -8,7 +8,6 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
 
-from tqdm import tqdm
 
 from forcealign.data.backend_process import run_process_pool
 from forcealign.data.errors import SpecError
@@ -16,6 +15,7 @@ from forcealign.data.plan import SampleRequest, plan_samples, random_order
 from forcealign.data.runner import RunnerFactory, probe_runner
 from forcealign.data.spec import DatasetSpec
 from forcealign.data.writer import DatasetWriter
+from forcealign.progress import progress_bar
 from forcealign.scenario import ScenarioConfig
 
 Backend = Literal["process", "ray"]
@@ -70,8 +70,7 @@ def collect(
     # In random order, so that a collection stopped early is still a uniform sample of the plan.
     todo = [plan.request(int(i)) for i in random_order(len(plan)) if int(i) not in writer.done_ids]
     rows = _rows(scenario, todo, workers, backend, address, runner_factory)
-    bar = tqdm(total=len(plan), initial=skipped, unit="sample", desc=spec.name, disable=not progress,
-               dynamic_ncols=True, smoothing=0.05)
+    bar = progress_bar(total=len(plan), initial=skipped, unit="sample", desc=spec.name, enabled=progress)
     start = time.perf_counter()
     try:
         for row in rows:

@@ -2,22 +2,52 @@
 
 from __future__ import annotations
 
-import statistics
+import os
+import time
+from dataclasses import dataclass
 
 from forcealign.data.plan import plan_samples
 from forcealign.data.runner import probe_runner, run_sample
 from forcealign.data.spec import DatasetSpec
 
 
-def measure_sample_cost(spec: DatasetSpec, samples: int = 3) -> float:
-    """Median core-seconds per sample over the first ``samples`` requests of ``spec``'s plan.
+@dataclass(frozen=True)
+class SampleCost:
+    core_seconds: float  # CPU time of this process per sample, after warm-up
+    wall_seconds: float  # wall time per sample over the same samples
+    samples: int
+    load: float  # the 1-minute load average when measured
+    cores: int
 
-    The diagram is built before timing starts, as a collection worker builds it once.
-    """
+    @property
+    def busy(self) -> bool:
+        """Other work was running: more runnable processes than cores beside this one."""
+        return self.load > self.cores - 0.5
+
+    def describe(self) -> str:
+        text = f"per-sample cost: {self.core_seconds:.3f} core-s (marginal, after warm-up, over {self.samples} samples)"
+        if self.busy:
+            text += (
+                f"; the machine is busy (load {self.load:.1f} on {self.cores} cores), and on a shared machine a core-second "
+                "runs 2-4x long: measure again when it is idle"
+            )
+        return text
+
+
+def measure_sample_cost(spec: DatasetSpec, samples: int = 3) -> SampleCost:
+    """Core-seconds per sample over requests 1 .. ``samples`` of ``spec``'s plan, as a
+    collection worker pays them: the diagram is built and one episode run (lazy geometry
+    and solver set-up) before timing starts. Process CPU time, so time spent waiting for
+    a core while another job runs does not count; the load average says whether one did."""
+    if samples < 1:
+        raise ValueError(f"samples = {samples} must be >= 1")
     scenario = spec.scenario_config()
     plan = plan_samples(spec, scenario)
     runner = probe_runner(scenario)
-    # The first episode in a process pays one-off costs (lazy geometry and solver set-up).
     run_sample(runner, plan.request(0))
-    rows = [run_sample(runner, plan.request(i)) for i in range(min(samples, len(plan)))]
-    return statistics.median(row["compute_time"] for row in rows)
+    ids = [1 + k % max(len(plan) - 1, 1) for k in range(samples)] if len(plan) > 1 else [0] * samples
+    cpu, wall = time.process_time(), time.perf_counter()
+    for i in ids:
+        run_sample(runner, plan.request(i))
+    cpu, wall = time.process_time() - cpu, time.perf_counter() - wall
+    return SampleCost(cpu / samples, wall / samples, samples, os.getloadavg()[0], os.cpu_count() or 1)

@@ -13,10 +13,10 @@ import math
 from pathlib import Path
 from typing import ClassVar, Literal
 
-import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, ValidationInfo, field_validator, model_validator
 
 from forcealign.data.errors import SpecError
+from forcealign.overrides import read_mapping
 from forcealign.scenario import ScenarioConfig, load_scenario
 
 # The paper's screw envelope is 10 cm x 10 cm around the nominal pose.
@@ -204,16 +204,16 @@ def parse_spec(data: object, source: str) -> DatasetSpec:
     try:
         return DatasetSpec.model_validate(data)
     except ValidationError as exc:
-        raise SpecError(f"{source}: invalid dataset spec:\n{_explain(exc)}") from exc
+        raise SpecError(f"{source}: invalid dataset spec: {_explain(exc)}") from exc
 
 
 def load_spec(path: str | Path) -> DatasetSpec:
     """Read a custom spec from YAML. A relative ``scenario`` path is taken from the spec's folder."""
     path = Path(path)
     try:
-        data = yaml.safe_load(path.read_text())
-    except (OSError, yaml.YAMLError) as exc:
-        raise SpecError(f"{path}: cannot read dataset spec: {exc}") from exc
+        data = read_mapping(path, "dataset spec")
+    except ValueError as exc:
+        raise SpecError(str(exc)) from None
     spec = parse_spec(data, str(path))
     if spec.scenario is not None and not Path(spec.scenario).is_absolute():
         spec = spec.model_copy(update={"scenario": str((path.parent / spec.scenario).resolve())})
@@ -221,9 +221,9 @@ def load_spec(path: str | Path) -> DatasetSpec:
 
 
 def _explain(exc: ValidationError) -> str:
-    # One line per problem, "field.path: message", which reads better than pydantic's default.
-    lines = []
+    # "field.path: message" per problem, on one line, which reads better than pydantic's default.
+    problems = []
     for error in exc.errors():
         where = ".".join(str(part) for part in error["loc"]) or "(spec)"
-        lines.append(f"  {where}: {error['msg']}")
-    return "\n".join(lines)
+        problems.append(f"{where}: {error['msg']}")
+    return "; ".join(problems)

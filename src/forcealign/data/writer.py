@@ -102,10 +102,17 @@ class DatasetWriter:
         diffs = _differences(stored.spec.model_dump(mode="json"), spec.model_dump(mode="json"))
         diffs = [f"spec.{d}" for d in diffs if not d.startswith("description")]
         diffs += [f"scenario.{d}" for d in _differences(stored.scenario, fresh.scenario)]
-        for key in ("drake", "simulation_code"):
-            old, new = getattr(stored.versions, key), getattr(fresh.versions, key)
-            if old != new:
-                diffs.append(f"versions.{key}: {old} in the folder, {new} now")
+        versions = [
+            f"versions.{key}: {getattr(stored.versions, key)} in the folder, {getattr(fresh.versions, key)} now"
+            for key in ("drake", "simulation_code")
+            if getattr(stored.versions, key) != getattr(fresh.versions, key)
+        ]
+        # A complete dataset of the same spec and scenario has nothing left to simulate, so
+        # no rows from two simulators can mix: it is kept as it was made (its info.json
+        # still names the code that made it).
+        complete = stored.counts.planned > 0 and stored.counts.written >= stored.counts.planned
+        if not (complete and not diffs):
+            diffs += versions
         if diffs:
             raise ResumeMismatchError(
                 f"{folder / INFO_FILE}: this folder holds a different dataset, so it cannot be resumed:\n  "

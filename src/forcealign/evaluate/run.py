@@ -7,7 +7,6 @@ from collections.abc import Callable
 from pathlib import Path
 
 from pydantic import ValidationError
-from tqdm import tqdm
 
 from forcealign.evaluate.errors import EvaluationError
 from forcealign.evaluate.folder import EvaluationFolder, new_manifest
@@ -17,6 +16,7 @@ from forcealign.fasten.predictors import ModelPredictor, PredictorFactory
 from forcealign.fasten.config import FasteningConfig
 from forcealign.fasten.tasks import TaskSpec, load_task, make_trials
 from forcealign.learn import LearnError, load_model
+from forcealign.progress import progress_bar
 from forcealign.scenario import ScenarioConfig, recorded_scenario
 
 SUMMARY_JSON, SUMMARY_MD = "summary.json", "summary.md"
@@ -65,8 +65,8 @@ def evaluate(
         todo = [t for t in make_trials(spec, trials, seed, scenario) if t.trial_id not in folder.done]
         if log is not None and len(todo) < trials:
             log(f"{out_dir}: {trials - len(todo)} of {trials} trials already finished, running {len(todo)}")
-        bar = tqdm(total=trials, initial=trials - len(todo), unit="trial", desc=f"evaluate {spec.name}",
-                   disable=not progress, dynamic_ncols=True)
+        bar = progress_bar(total=trials, initial=trials - len(todo), unit="trial", desc=f"evaluate {spec.name}",
+                           enabled=progress)
         if todo:
             rows = run_pool(todo, min(workers, len(todo)), scenario, fastening, factory)
             try:

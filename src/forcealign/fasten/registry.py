@@ -46,7 +46,7 @@ def load(name: str, config: StrategyConfig | None = None, overrides: list[str] |
     if not isinstance(base, cls.Config):
         raise ValueError(f"strategy {name!r} takes a {cls.Config.__name__}, not a {type(base).__name__}")
     if overrides:
-        base = cls.Config.model_validate(apply_dotted(base.model_dump(), list(overrides)))
+        base = cls.Config.model_validate(apply_dotted(base.model_dump(), list(overrides), "turn=false"))
     return cls(base)
 
 

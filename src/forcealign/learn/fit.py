@@ -9,11 +9,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import torch
-from tqdm.auto import tqdm
 
 from forcealign.learn.config import TrainingConfig
 from forcealign.learn.loss import axis_weights, baseline_loss, misalignment_loss
 from forcealign.learn.model import MisalignmentMLP
+from forcealign.progress import progress_bar
 
 
 @dataclass
@@ -82,7 +82,7 @@ def fit_network(
     weights = as_tensor(axis_weights(config.loss.radius))
     batch_size, n = config.optimiser.batch_size, len(x_train)
     history = History()
-    bar = tqdm(range(config.epochs), desc=label or "training", unit="epoch", disable=not progress, leave=False)
+    bar = progress_bar(range(config.epochs), desc=label or "training", unit="epoch", enabled=progress, leave=False)
     for _ in bar:
         start, lr = time.perf_counter(), optimiser.param_groups[0]["lr"]
         total = 0.0

@@ -1,11 +1,14 @@
 """``forcealign reproduce``: collect -> train -> evaluate for the paper's three tasks, then one report.
 
-    <out>/data/<preset>/       Table I datasets (train and unseen per task)
-    <out>/models/<task>/       trained ensembles, loss curves (Table II, Figure 4)
-    <out>/evaluations/<task>/  fastening trials and their summary (Table III)
-    <out>/xy-study/            the x-y row taken apart (pipeline.xy_study), where the scale asks for it
-    <out>/figures/             figure2.png, figure3.png, figure4.png (and the study's figures)
-    <out>/recordings/          Meshcat recordings of one successful and one failed fastening
+    <out>/data/<preset>/                 Table I datasets (train and unseen per task), the scan sets
+    <out>/models/<task>/                 the paper's trained ensembles, loss curves (Table II, Figure 4)
+    <out>/models/scan-coarse, scan-fine/ scan and turn's two scan models
+    <out>/evaluations/<task>/            the paper's method: fastening trials and their summary (Table III)
+    <out>/evaluations/<task>-scan-turn/  scan and turn on the same trials
+    <out>/evaluations/ablation/<variant>/ scan and turn without its fine model, without its turn
+    <out>/xy-study/                      the x-y row taken apart (pipeline.xy_study), where the scale asks for it
+    <out>/figures/                       figure2-4.png, the scan, offsets and descents figures, the study's
+    <out>/recordings/                    Meshcat recordings of fastening trials, both methods
     <out>/report.md, report.html, reproduce.json
 
 Every stage resumes: collection and evaluation skip what their journals hold,
@@ -15,6 +18,8 @@ the same command after an interruption finishes the job without redoing it.
 
 from __future__ import annotations
 
+import math
+import json
 import platform
 from collections.abc import Callable
 from importlib import metadata
@@ -24,25 +29,44 @@ from typing import Literal
 from forcealign.data import CollectReport, collect, preset
 from forcealign.data.info import read_info
 from forcealign.evaluate import EvaluationSummary, evaluate, read_results, training_scenario
-from forcealign.fasten.config import FasteningConfig
+from forcealign.fasten import registry
+from forcealign.fasten.config import FasteningConfig, StrategyName
 from forcealign.fasten.episode import FasteningSimulator
-from forcealign.fasten.predictors import learned_predictor
 from forcealign.fasten.records import TrialResult
 from forcealign.fasten.tasks import TaskSpec, load_task, make_trial
 from forcealign.learn import TrainingReport, load_training_config, train
 from forcealign.learn.train import REPORT_FILE
+from forcealign.pipeline.scales import ReproduceScale, ScanTurnScale, load_scale
+from forcealign.pipeline.stages import StageLog
 from forcealign.pipeline.xy_study import XyStudy
 from forcealign.pipeline.xy_study import run as run_xy_study
-from forcealign.reports.figures import loss_figure, probe_figures
-from forcealign.visualization import local_meshcat
+from forcealign.reports.figures import loss_figure
+from forcealign.reports.plots import plot_scans, plot_sweep, plot_wrench_series
 from forcealign.reports.report import render_html, render_markdown
 from forcealign.reports.reproduction_report import Recording, Reproduction, build_report
-from forcealign.pipeline.scales import ReproduceScale, load_scale
-from forcealign.pipeline.stages import StageLog
+from forcealign.scenario import PlanarPose, ScenarioConfig
+from forcealign.sim.episode import ProbeRequest, ProbeSimulator
+from forcealign.sim.sweep import sweep
+from forcealign.visualization import local_meshcat
 
 TASKS = ("fixed", "xy", "xyt")
 SEED = 0
 Backend = Literal["process", "ray"]
+# Figure 2 shows "a misaligned screw"; 3 mm in x is a miss by twice the per-side clearance.
+FIGURE2_MISALIGNMENT = PlanarPose(x=0.003)
+# Figure 3's sweep: the training range in x, 11 points as the small sets' grids.
+FIGURE3_RANGE, FIGURE3_STEPS = (-0.015, 0.015), 11
+# The scan figure: a centred bit turned off the head, small and large offsets, a turned and offset one.
+SCAN_FIGURE_MISALIGNMENTS = (
+    PlanarPose(theta=math.radians(20.0)),
+    PlanarPose(x=0.003),
+    PlanarPose(x=-0.002, y=-0.006, theta=math.radians(-10.0)),
+    PlanarPose(x=0.009, y=0.007, theta=math.radians(25.0)),
+)
+ABLATION_VARIANTS: dict[str, tuple[bool, list[str]]] = {  # variant -> (fine model used, strategy overrides)
+    "coarse-only": (False, []),
+    "no-turn": (True, ["turn=false"]),
+}
 
 
 def reproduce(
@@ -80,6 +104,25 @@ def reproduce(
         say(f"[evaluate] {name}: {chosen.trials} trials")
         summaries[name] = _evaluate(stages, chosen, task, out, workers, progress, say)
 
+    methods: dict[StrategyName, dict[str, EvaluationSummary]] = {"paper": summaries}
+    ablation: dict[str, EvaluationSummary] = {}
+    scan_scenario = None
+    if chosen.scan_turn is not None:
+        scan = chosen.scan_turn
+        for dataset in scan.datasets():
+            say(f"[collect] {dataset} at scale {chosen.dataset_scale(dataset):g}")
+            collected[dataset] = _collect(stages, chosen, dataset, out, workers, backend, address, progress, flags)
+        for role, (data, unseen) in (("coarse", (scan.coarse, scan.coarse_unseen)), ("fine", (scan.fine, scan.fine_unseen))):
+            say(f"[train] scan-{role}")
+            trained[f"scan-{role}"] = _train_model(stages, chosen, f"scan-{role}", data, unseen, scan.training, out, progress)
+        scan_scenario = training_scenario(out / "models" / "scan-coarse")
+        methods["scan-turn"] = {}
+        for name in TASKS:
+            say(f"[evaluate] {name}, scan and turn: {chosen.trials} trials")
+            methods["scan-turn"][name] = _evaluate_scan_turn(stages, chosen, load_task(name), out, workers, progress, say)
+        if scan.ablation_trials > 0:
+            ablation = _ablation(stages, chosen, scan, out, methods, workers, progress, say)
+
     study = None
     if chosen.xy_study is not None:
         study = _xy_study(stages, chosen, out, collected, workers, backend, address, progress, flags, say)
@@ -94,8 +137,16 @@ def reproduce(
         inputs=probe_scenario.model_dump(mode="json"),
     )
     stages.run("figure 4", None, lambda: (loss_figure(_model_dirs(out), figures / "figure4.png"), True))
-    say("[recordings] one successful and one failed fastening")
-    recordings = stages.run("recordings", None, lambda: (_record(out, summaries), True))
+    if scan_scenario is not None:
+        say("[figures] one scan over the head's outline")
+        stages.run(
+            "scan figure",
+            None,
+            lambda: (None, _scan_figure(stages, scan_scenario, figures / "scans.png")),
+            inputs=scan_scenario.model_dump(mode="json"),
+        )
+    say("[recordings] fastening trials of each method")
+    recordings = stages.run("recordings", None, lambda: (_record(out, methods, scan_scenario), True))
 
     reproduction = Reproduction(
         scale=chosen,
@@ -105,7 +156,8 @@ def reproduce(
         stages=stages.stages,
         collected=collected,
         trained=trained,
-        summaries=summaries,
+        methods=methods,
+        ablation=ablation,
         recordings=recordings,
         study=study,
     )
@@ -130,19 +182,24 @@ def _collect(stages, scale, name, out, workers, backend, address, progress, flag
 
 
 def _train(stages, scale, task: TaskSpec, out, progress) -> TrainingReport:
-    data, unseen = out / "data" / task.datasets.train, out / "data" / task.datasets.unseen
-    model_dir = out / "models" / task.name
-    overrides = scale.training_overrides(task.training)
-    config = load_training_config(task.training, overrides=overrides)
+    return _train_model(stages, scale, task.name, task.datasets.train, task.datasets.unseen, task.training, out, progress)
+
+
+def _train_model(stages, scale, model: str, train_set: str, unseen_set: str, training: str, out, progress) -> TrainingReport:
+    """Train ``<out>/models/<model>`` on two collected datasets, unless it was, from the same inputs."""
+    data, unseen = out / "data" / train_set, out / "data" / unseen_set
+    model_dir = out / "models" / model
+    overrides = scale.training_overrides(training)
+    config = load_training_config(training, overrides=overrides)
     inputs = {"train": _identity(data), "unseen": _identity(unseen), "config": config.model_dump(mode="json")}
     sets = "".join(f" --set {o}" for o in overrides)
-    command = f"forcealign train --data {data} --unseen {unseen} --out {model_dir} --preset {task.training}{sets}"
-    name = f"train {task.name}"
+    command = f"forcealign train --data {data} --unseen {unseen} --out {model_dir} --preset {training}{sets}"
+    name = f"train {model}"
 
     def work():
         if stages.unchanged(name, inputs) and (model_dir / REPORT_FILE).is_file():
             return TrainingReport.model_validate_json((model_dir / REPORT_FILE).read_text()), False
-        return train(data, model_dir, config, unseen=unseen, task=task.name, progress=progress, log=None), True
+        return train(data, model_dir, config, unseen=unseen, task=model, progress=progress, log=None), True
 
     return stages.run(name, command, work, inputs=inputs)
 
@@ -188,11 +245,84 @@ def _evaluate(stages, scale, task: TaskSpec, out, workers, progress, say) -> Eva
     return stages.run(f"evaluate {task.name}", command, work)
 
 
-def _probe_figures(stages: StageLog, scenario, figures: Path) -> bool:
+def _scan_predictor(out: Path, strategy, fine: bool = True):
+    models = out / "models"
+    return registry.predictor_for(
+        strategy, str((models / "scan-coarse").resolve()), str((models / "scan-fine").resolve()) if fine else None
+    )
+
+
+def _evaluate_scan_turn(stages, scale, task: TaskSpec, out, workers, progress, say) -> EvaluationSummary:
+    """Scan and turn on the paper's method's trials (same seed and count) of ``task``."""
+    models, folder = out / "models", out / "evaluations" / f"{task.name}-scan-turn"
+    strategy = registry.load("scan-turn")
+    command = (
+        f"forcealign evaluate --strategy scan-turn --model {models / 'scan-coarse'} --fine-model {models / 'scan-fine'} "
+        f"--task {task.name} --trials {scale.trials} --workers {workers} --out {folder} --seed {SEED}"
+    )
+
+    def work():
+        before = len(read_results(folder)) if folder.exists() else 0
+        summary = evaluate(
+            _scan_predictor(out, strategy), task, folder, trials=scale.trials, workers=workers, seed=SEED,
+            scenario=training_scenario(models / "scan-coarse"), fastening=FasteningConfig(strategy=strategy.config),
+            progress=progress, log=say,
+        )
+        return summary, before < scale.trials
+
+    return stages.run(f"evaluate {task.name} scan-turn", command, work)
+
+
+def _ablation(stages, scale, scan: ScanTurnScale, out, methods, workers, progress, say) -> dict[str, EvaluationSummary]:
+    """What each ingredient of scan and turn buys, on the first ``ablation_trials`` x-y-theta
+    trials: the full strategy and the paper's method are those trials of the main
+    evaluations; each variant leaves one ingredient out."""
+    task = load_task("xyt")
+    trials = min(scan.ablation_trials, scale.trials)
+    rows = {
+        "scan and turn": _first(out / "evaluations" / "xyt-scan-turn", task, trials),
+        "the paper's method": _first(out / "evaluations" / "xyt", task, trials),
+    }
+    scenario = training_scenario(out / "models" / "scan-coarse")
+    for variant, (fine, overrides) in ABLATION_VARIANTS.items():
+        strategy = registry.load("scan-turn", overrides=overrides)
+        folder = out / "evaluations" / "ablation" / variant
+        say(f"[ablation] {variant}: {trials} x-y-theta trials")
+
+        def work(strategy=strategy, folder=folder, fine=fine):
+            before = len(read_results(folder)) if folder.exists() else 0
+            summary = evaluate(
+                _scan_predictor(out, strategy, fine), task, folder, trials=trials, workers=workers, seed=SEED,
+                scenario=scenario, fastening=FasteningConfig(strategy=strategy.config), progress=progress, log=say,
+            )
+            return summary, before < trials
+
+        rows[variant] = stages.run(f"ablation {variant}", None, work)
+    return rows
+
+
+def _first(folder: Path, task: TaskSpec, trials: int) -> EvaluationSummary:
+    """The summary of an evaluation's first ``trials`` trials, leaving its own summary as it is."""
+    results = read_results(folder)
+    predictor = json.loads((folder / "summary.json").read_text())["predictor"]
+    return EvaluationSummary.of(task, SEED, [results[i] for i in range(trials)], predictor)
+
+
+def _probe_figures(stages: StageLog, scenario: ScenarioConfig, figures: Path) -> bool:
     paths = (figures / "figure2.png", figures / "figure3.png")
     if stages.unchanged("figures 2-3", scenario.model_dump(mode="json")) and all(p.is_file() for p in paths):
         return False
-    probe_figures(scenario, *paths)
+    simulator = ProbeSimulator(scenario)  # built once for both figures
+    plot_wrench_series(simulator.run(ProbeRequest(FIGURE2_MISALIGNMENT)), paths[0])
+    plot_sweep(sweep(simulator, "x", *FIGURE3_RANGE, FIGURE3_STEPS), "x", paths[1])
+    return True
+
+
+def _scan_figure(stages: StageLog, scenario: ScenarioConfig, path: Path) -> bool:
+    if stages.unchanged("scan figure", scenario.model_dump(mode="json")) and path.is_file():
+        return False
+    simulator = ProbeSimulator(scenario)
+    plot_scans([simulator.run(ProbeRequest(m)) for m in SCAN_FIGURE_MISALIGNMENTS], scenario.fastener, path)
     return True
 
 
@@ -200,38 +330,47 @@ def _model_dirs(out: Path) -> dict[str, Path]:
     return {name: out / "models" / name for name in TASKS}
 
 
-def _pick(out: Path, summaries: dict[str, EvaluationSummary]) -> dict[str, tuple[str, TrialResult]]:
-    """A success that needed a re-alignment if there is one (it shows the whole loop), and a failure
-    that is not a solver crash if there is one, searched from the hardest task down."""
-    results = {name: sorted(read_results(out / "evaluations" / name).values(), key=lambda r: r.trial_id)
-               for name in TASKS}
-    trials = {name: [r for r in results[name] if r.trial_id < summaries[name].trials] for name in TASKS}
-    picked: dict[str, tuple[str, TrialResult]] = {}
-    for wanted in (lambda r: r.success and r.attempts > 1, lambda r: r.success):
-        found = next(((n, r) for n in TASKS for r in trials[n] if wanted(r)), None)
-        if found and "success" not in picked:
-            picked["success"] = found
-    for wanted in (lambda r: not r.success and r.status == "ok", lambda r: not r.success):
-        found = next(((n, r) for n in reversed(TASKS) for r in trials[n] if wanted(r)), None)
-        if found and "failure" not in picked:
-            picked["failure"] = found
+def _pick(out: Path, methods: dict[str, dict[str, EvaluationSummary]]) -> list[tuple[str, str, str, TrialResult]]:
+    """(method, role, task, trial) to record: for each method a success that needed a
+    re-alignment if there is one (it shows the whole loop), and a failure that is not a
+    solver crash if there is one, searched from the hardest task down."""
+    picked = []
+    for method, summaries in methods.items():
+        suffix = "" if method == "paper" else f"-{method}"
+        trials = {
+            name: sorted((r for r in read_results(out / "evaluations" / f"{name}{suffix}").values()
+                          if r.trial_id < summaries[name].trials), key=lambda r: r.trial_id)
+            for name in summaries
+        }
+        for role, wanted_in_order, order in (
+            ("success", (lambda r: r.success and r.attempts > 1, lambda r: r.success), TASKS),
+            ("failure", (lambda r: not r.success and r.status == "ok", lambda r: not r.success), tuple(reversed(TASKS))),
+        ):
+            for wanted in wanted_in_order:
+                found = next(((n, r) for n in order for r in trials.get(n, []) if wanted(r)), None)
+                if found:
+                    picked.append((method, role, *found))
+                    break
     return picked
 
 
-def _record(out: Path, summaries: dict[str, EvaluationSummary]) -> list[Recording]:
+def _record(out: Path, methods, scan_scenario: ScenarioConfig | None) -> list[Recording]:
     """Replay the picked trials with a Meshcat recording attached (localhost only) and save each as static HTML."""
     recordings = []
-    for role, (name, evaluated) in _pick(out, summaries).items():
-        model_dir = out / "models" / name
-        scenario = training_scenario(model_dir)
+    for method, role, name, evaluated in _pick(out, methods):
+        strategy = registry.load(method)
+        if method == "paper":
+            model_dir = out / "models" / name
+            scenario, factory = training_scenario(model_dir), registry.predictor_for(strategy, str(model_dir))
+        else:
+            scenario, factory = scan_scenario, _scan_predictor(out, strategy)
         meshcat = local_meshcat()
-        simulator = FasteningSimulator(scenario, FasteningConfig(), learned_predictor(str(model_dir)), meshcat=meshcat)
-        trial = make_trial(load_task(name), evaluated.trial_id, SEED, scenario.scene.screw_pose)
-        replayed = simulator.run(trial)
-        path = out / "recordings" / f"fastening_{role}.html"
+        simulator = FasteningSimulator(scenario, FasteningConfig(strategy=strategy.config), factory(), meshcat=meshcat)
+        replayed = simulator.run(make_trial(load_task(name), evaluated.trial_id, SEED, scenario.scene.screw_pose))
+        path = out / "recordings" / f"fastening_{method}_{role}.html"
         path.parent.mkdir(parents=True, exist_ok=True)
         path.write_text(meshcat.StaticHtml())
-        recordings.append(Recording(role, name, path, evaluated, replayed))
+        recordings.append(Recording(role, name, path, evaluated, replayed, method))
     return recordings
 
 

@@ -23,6 +23,26 @@ class XyStudyScale(BaseModel):
     study: XyStudyConfig = XyStudyConfig()
 
 
+class ScanTurnScale(BaseModel):
+    """Scan and turn in a reproduction: its scan datasets (collected at the scale's
+    factors), its two models, the same trials as the paper's method on every task, and
+    the ablation on the x-y-theta task."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    coarse: str = Field("scan-coarse", description="dataset preset of the coarse scan model")
+    coarse_unseen: str = Field("scan-coarse-s", description="its held-out set (Table II's unseen loss)")
+    fine: str = Field("scan-fine", description="dataset preset of the fine scan model (near the head)")
+    fine_unseen: str = Field("scan-fine-s", description="its held-out set")
+    training: str = Field("scan", description="training preset of both scan models")
+    ablation_trials: int = Field(
+        100, ge=0, le=100_000, description="x-y-theta trials per ablation variant (the first N of the task's); 0: none"
+    )
+
+    def datasets(self) -> tuple[str, str, str, str]:
+        return (self.coarse, self.coarse_unseen, self.fine, self.fine_unseen)
+
+
 class ReproduceScale(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
@@ -36,6 +56,7 @@ class ReproduceScale(BaseModel):
     ensemble: int = Field(3, ge=1, le=64, description="networks per model: 2+ gives the spread OOD flag")
     trials: int = Field(200, ge=1, le=100_000)
     xy_study: XyStudyScale | None = Field(None, description="the x-y row taken apart; None: not run")
+    scan_turn: ScanTurnScale | None = Field(None, description="scan and turn beside the paper's method; None: not run")
 
     def dataset_scale(self, preset: str) -> float:
         return self.datasets.get(preset, 1.0)

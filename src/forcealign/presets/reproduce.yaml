@@ -5,6 +5,9 @@
 # epochs: per training preset; a preset not listed keeps its own (200 fixed, 1000 unfixed).
 # trials: fastening trials per task (Table III; the paper ran 200). ensemble: networks per model.
 # overrides (optional): scenario overrides for every dataset, and so for the fastening too.
+# scan_turn: scan and turn beside the paper's method (pipeline.scales.ScanTurnScale): its scan
+# sets (scan-coarse, scan-fine and their held-out sets, at the factors under datasets), its
+# two models, the same trials on every task, and the ablation on x-y-theta's first trials.
 #
 # Costs were measured on a 2-core x86_64 machine shared with other work (load ~4), at
 # about 0.18 core-s per probe with the default protocol: demo 8.4 min of wall time
@@ -24,8 +27,13 @@ scales:
       unfixed-xyt-xyt-l: 0.3   # 2 screw poses x 5^3 = 250
       unfixed-xyt-xyt-s: 0.5   # 2^3 x 2^3 = 64
       wrench-map-xy: 0.2       # 12 x 12 = 144 (2.5 mm apart: too coarse for a ceiling, shows the stage)
+      scan-coarse: 0.4         # 10 screw poses x 40 scans = 400
+      scan-coarse-s: 0.3       # 3 x 12 = 36
+      scan-fine: 0.4           # 6 x 40 = 240
+      scan-fine-s: 0.3         # 3 x 9 = 27
     ensemble: 3
     trials: 20
+    scan_turn: {ablation_trials: 20}
     xy_study:                  # on the x-y task's own training set (2 x 2 screw poses here)
       dataset: unfixed-xy-xyt-l
       study: {sizes: [100, 250, all], ablation_size: all, trials: 20}
@@ -40,6 +48,7 @@ scales:
       unfixed-xyt-xyt-l: 0.5   # 3 x 2 x 2 x 8^3 = 6,144
     ensemble: 3
     trials: 100
+    scan_turn: {ablation_trials: 100}   # the full scan sets: 2,500 + 1,500 scans
     xy_study:                  # 3 x 3 screw poses x 7^3
       dataset: unfixed-xy-xyt-l
       study: {sizes: [1000, all], ablation_size: all, trials: 100}
@@ -51,6 +60,7 @@ scales:
     datasets: {}
     ensemble: 3
     trials: 200
+    scan_turn: {ablation_trials: 100}
     xy_study:                  # the x-y row read as 9 poses x 21^3 (83,349), the reading its 11 h fit
       dataset: unfixed-xy-xyt-l9
       study: {sizes: [3000, 10000, 30000, all], ablation_size: all, trials: 200}

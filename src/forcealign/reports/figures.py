@@ -1,4 +1,4 @@
-"""The paper's Figures 2-4 for a reproduction, drawn from a probe, a sweep and the training output."""
+"""The paper's Figure 4 for a reproduction, drawn from the training output."""
 
 from __future__ import annotations
 
@@ -10,22 +10,6 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from forcealign.learn.plots import CURVES_JSON
-from forcealign.reports.plots import plot_sweep, plot_wrench_series
-from forcealign.scenario import PlanarPose, ScenarioConfig
-from forcealign.sim.episode import ProbeRequest, ProbeSimulator
-from forcealign.sim.sweep import sweep
-
-# Figure 2 shows "a misaligned screw"; 3 mm in x is a miss by twice the per-side clearance.
-FIGURE2_MISALIGNMENT = PlanarPose(x=0.003)
-# Figure 3's sweep: the training range in x, 11 points as the small sets' grids.
-FIGURE3_RANGE, FIGURE3_STEPS = (-0.015, 0.015), 11
-
-
-def probe_figures(scenario: ScenarioConfig, figure2: Path, figure3: Path) -> None:
-    simulator = ProbeSimulator(scenario)  # built once for both figures
-    plot_wrench_series(simulator.run(ProbeRequest(FIGURE2_MISALIGNMENT)), figure2)
-    plot_sweep(sweep(simulator, "x", *FIGURE3_RANGE, FIGURE3_STEPS), "x", figure3)
-
 
 def loss_figure(model_dirs: Mapping[str, Path], path: Path) -> Path:
     """Figure 4: one panel per task, every ensemble member's training and validation loss."""

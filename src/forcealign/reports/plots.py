@@ -1,4 +1,5 @@
-"""The paper's Figure 2 (wrench over one episode) and Figure 3 (settled wrench vs offset)."""
+"""The paper's Figure 2 (wrench over one episode) and Figure 3 (settled wrench vs offset), and
+the scan over the head's outline: drawn from finished probes, never simulated here."""
 
 from __future__ import annotations
 
@@ -10,6 +11,8 @@ matplotlib.use("Agg")  # headless: plots are files, never windows
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from forcealign.geometry.hexagon import corners  # noqa: E402
+from forcealign.scenario import SCAN_DIRECTIONS, FastenerConfig  # noqa: E402
 from forcealign.sim.episode import ProbeResult  # noqa: E402
 from forcealign.sim.wrist_sensor import WRENCH_NAMES  # noqa: E402
 
@@ -54,10 +57,98 @@ def plot_sweep(results: list[ProbeResult], axis: str, path: str | Path) -> Path:
     return _save(fig, path)
 
 
-def _save(fig, path: str | Path) -> Path:
+def _outline(across_flats: float, centre: np.ndarray, yaw: float) -> np.ndarray:
+    c, s = np.cos(yaw), np.sin(yaw)
+    ring = corners(across_flats) @ np.array([[c, s], [-s, c]]) + centre
+    return np.vstack([ring, ring[:1]]) * 1e3
+
+
+def plot_scans(results: list[ProbeResult], fastener: FastenerConfig, path: str | Path) -> Path:
+    """One panel per probe with a tilt scan, in the estimate's frame E centred on the bit
+    axis: the socket's opening, the head's outline where it really is (at minus the
+    misalignment, turned by minus dtheta), and where each of the six tilts found the
+    contact (numbered by tilt direction, k x 60 degrees from E's x axis)."""
+    fig, axes = plt.subplots(1, len(results), figsize=(3.6 * len(results), 3.8), squeeze=False)
+    for ax, result in zip(axes[0], results):
+        dx, dy = result.misalignment_E[:2]
+        dtheta = result.misalignment[2]
+        ax.plot(*_outline(fastener.socket_across_flats, np.zeros(2), 0.0).T, color="0.5", lw=1.5, label="socket opening")
+        ax.plot(*_outline(fastener.head_across_flats, -np.array([dx, dy]), -dtheta).T, color="C0", lw=2, label="head")
+        tilts = np.asarray(result.scan[1:]).reshape(SCAN_DIRECTIONS, 3)
+        found = np.isfinite(tilts[:, :2]).all(axis=1)
+        ax.scatter(tilts[found, 0] * 1e3, tilts[found, 1] * 1e3, color="C3", zorder=3, label="contact per tilt")
+        for k in np.flatnonzero(found):
+            ax.annotate(str(k), tilts[k, :2] * 1e3, textcoords="offset points", xytext=(4, 4), fontsize=8, color="C3")
+        ax.plot(0, 0, "k+", ms=10)
+        ax.set_title(f"d_E ({dx * 1e3:+.0f}, {dy * 1e3:+.0f}) mm, {np.degrees(dtheta):+.0f} deg", fontsize=9)
+        ax.set_aspect("equal")
+        ax.set_xlabel("x_E (mm)")
+        ax.grid(alpha=0.3)
+    axes[0][0].set_ylabel("y_E (mm)")
+    axes[0][0].legend(loc="lower left", fontsize=7)
+    fig.suptitle("Tilt scan: where the contact sits under each tilt, over the head's outline", fontsize=10)
+    return _save(fig, path)
+
+
+def plot_offsets_by_descents(results: dict[str, dict[str, list]], path: str | Path, max_attempts: int = 10) -> Path:
+    """Each trial's initial x-y estimate error (in W), coloured by the descents it took; a
+    failure is a black cross. ``results`` is method -> task -> TrialResults: one row of
+    panels per method, one column per task."""
+    methods = list(results)
+    tasks = list(next(iter(results.values())))
+    fig, axes = plt.subplots(len(methods), len(tasks), figsize=(3.6 * len(tasks), 3.4 * len(methods)), squeeze=False)
+    scale = None
+    for i, method in enumerate(methods):
+        for j, task in enumerate(tasks):
+            ax, trials = axes[i][j], results[method].get(task, [])
+            error = np.array([np.subtract(r.initial_estimate, r.true_pose)[:2] for r in trials]).reshape(-1, 2) * 1e3
+            ok = np.array([r.success for r in trials], dtype=bool)
+            descents = np.array([r.attempts for r in trials])
+            if ok.any():
+                scale = ax.scatter(error[ok, 0], error[ok, 1], c=descents[ok], cmap="viridis", vmin=1, vmax=max_attempts, s=14)
+            if (~ok).any():
+                ax.scatter(error[~ok, 0], error[~ok, 1], marker="x", color="k", s=14, label="failed")
+                ax.legend(loc="lower left", fontsize=7)
+            ax.set_title(f"{method}, {task}: {int(ok.sum())}/{len(trials)} fastened", fontsize=9)
+            ax.set_aspect("equal")
+            ax.grid(alpha=0.3)
+            ax.set_xlabel("estimate error x (mm)")
+            if j == 0:
+                ax.set_ylabel("estimate error y (mm)")
+    if scale is not None:
+        fig.colorbar(scale, ax=axes, shrink=0.8, label="descents to engage")
+    return _save(fig, path, tight=False)
+
+
+def plot_descent_histogram(results: dict[str, dict[str, list]], path: str | Path, max_attempts: int = 10) -> Path:
+    """Trials by the descent that engaged, per method and task; failures in the last bin."""
+    methods = list(results)
+    tasks = list(next(iter(results.values())))
+    fig, axes = plt.subplots(1, len(tasks), figsize=(3.8 * len(tasks), 3.2), squeeze=False, sharey=True)
+    bins = np.arange(1, max_attempts + 3)
+    width = 0.8 / len(methods)
+    for j, task in enumerate(tasks):
+        ax = axes[0][j]
+        for i, method in enumerate(methods):
+            trials = results[method].get(task, [])
+            counts = np.zeros(len(bins) - 1)
+            for r in trials:
+                counts[(r.attempts if r.success else max_attempts + 1) - 1] += 1
+            ax.bar(bins[:-1] + (i - (len(methods) - 1) / 2) * width, counts, width=width, label=method)
+        ax.set_xticks(bins[:-1], [*map(str, bins[:-2]), "failed"], fontsize=7)
+        ax.set_title(task, fontsize=9)
+        ax.set_xlabel("descents to engage")
+        ax.grid(alpha=0.3, axis="y")
+    axes[0][0].set_ylabel("trials")
+    axes[0][0].legend(fontsize=7)
+    return _save(fig, path)
+
+
+def _save(fig, path: str | Path, tight: bool = True) -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.tight_layout()
+    if tight:
+        fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
     return path
