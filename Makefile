@@ -5,7 +5,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed-stamp
 
-.PHONY: demo test test-slow bench clean
+.PHONY: demo test test-slow test-browser browser lint bench clean
 
 $(STAMP): requirements.lock pyproject.toml
 	@command -v $(PYTHON) >/dev/null || { echo "error: $(PYTHON) not found; forcealign needs Python 3.11 (set PYTHON=...)"; exit 2; }
@@ -18,11 +18,26 @@ $(STAMP): requirements.lock pyproject.toml
 demo: $(STAMP)
 	$(VENV)/bin/forcealign reproduce --scale demo --out out/demo
 
-test: $(STAMP)
+lint: $(STAMP)
+	$(VENV)/bin/ruff check src tests benchmarks
+
+test: lint
 	$(PY) -m pytest -q
 
 test-slow: $(STAMP)
 	$(PY) -m pytest -q -m slow
+
+# Headless Chromium and its WebDriver from the OS packages (Debian: chromium, chromium-driver),
+# for the report's browser test. Installs only what is missing; needs root or sudo.
+browser:
+	@command -v chromium >/dev/null && command -v chromedriver >/dev/null || { \
+	  SUDO=$$( [ "$$(id -u)" = 0 ] || echo sudo ); \
+	  $$SUDO apt-get update -q && DEBIAN_FRONTEND=noninteractive $$SUDO apt-get install -y -q chromium chromium-driver; }
+
+# Opens a reproduction's report.html in the browser (FORCEALIGN_REPORT=path/report.html, default
+# out/demo/report.html from `make demo`; without one the test builds a micro reproduction first).
+test-browser: $(STAMP) browser
+	$(PY) -m pytest -q -m browser tests/test_report_browser.py
 
 bench: $(STAMP)
 	$(PY) benchmarks/probe_cost.py

@@ -8,8 +8,8 @@ from __future__ import annotations
 import argparse
 
 import numpy as np
-from _common import PAPER_CORE_SECONDS_PER_SAMPLE, core_seconds, machine
 
+from _common import PAPER_CORE_SECONDS_PER_SAMPLE, core_seconds, machine
 from forcealign.scenario import PlanarPose, ScenarioConfig, load_scenario
 
 

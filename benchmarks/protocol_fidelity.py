@@ -10,8 +10,8 @@ from __future__ import annotations
 import argparse
 
 import numpy as np
-from _common import PAPER_CORE_SECONDS_PER_SAMPLE, core_seconds, machine
 
+from _common import PAPER_CORE_SECONDS_PER_SAMPLE, core_seconds, machine
 from forcealign.scenario import PlanarPose, ScenarioConfig, apply_overrides, load_scenario
 from forcealign.sim.fidelity import FidelityTolerance, compare
 
@@ -38,7 +38,8 @@ def main() -> None:
     print(f"machine: {machine()}; {len(misalignments)} misalignments over the whole range")
     ref_cost, reference = core_seconds(load_scenario("reference"), misalignments)
     cost, default = core_seconds(apply_overrides(ScenarioConfig(), args.overrides), misalignments)
-    print(f"reference (paper protocol, SAP 1 ms, 4 s + 2 s): {ref_cost:7.3f} core-s/sample  (paper: {PAPER_CORE_SECONDS_PER_SAMPLE:.1f}, x{PAPER_CORE_SECONDS_PER_SAMPLE / ref_cost:.1f} cheaper)")
+    print(f"reference (paper protocol, SAP 1 ms, 4 s + 2 s): {ref_cost:7.3f} core-s/sample  "
+          f"(paper: {PAPER_CORE_SECONDS_PER_SAMPLE:.1f}, x{PAPER_CORE_SECONDS_PER_SAMPLE / ref_cost:.1f} cheaper)")
     print(f"default{' + ' + ' '.join(args.overrides) if args.overrides else ''}: {cost:7.3f} core-s/sample  "
           f"x{ref_cost / cost:.1f} cheaper than the reference, x{PAPER_CORE_SECONDS_PER_SAMPLE / cost:.0f} cheaper than the paper")
     report = compare(default, reference, tolerance)
@@ -46,7 +47,8 @@ def main() -> None:
         for m, c, r in zip(misalignments, default, reference):
             dF = np.linalg.norm(np.subtract(c.wrench[:3], r.wrench[:3]))
             dp = np.abs(np.subtract(c.tip_position, r.tip_position)).max()
-            print(f"  d=({m.x * 1e3:6.2f} mm, {m.y * 1e3:6.2f} mm, {np.degrees(m.theta):6.1f} deg)  F {np.round(c.wrench[:3], 3)} ref {np.round(r.wrench[:3], 3)}  |dF| {dF:.3f} N  dp {dp * 1e3:.3f} mm  engaged {c.engaged}/{r.engaged}")
+            print(f"  d=({m.x * 1e3:6.2f} mm, {m.y * 1e3:6.2f} mm, {np.degrees(m.theta):6.1f} deg)  F {np.round(c.wrench[:3], 3)} "
+                  f"ref {np.round(r.wrench[:3], 3)}  |dF| {dF:.3f} N  dp {dp * 1e3:.3f} mm  engaged {c.engaged}/{r.engaged}")
     print("fidelity, default vs reference:")
     for line in report.lines(tolerance):
         print("  " + line)

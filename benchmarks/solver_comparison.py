@@ -13,8 +13,8 @@ import argparse
 import warnings
 
 import numpy as np
-from _common import core_seconds, machine
 
+from _common import core_seconds, machine
 from forcealign.scenario import PlanarPose, apply_overrides, load_scenario
 
 

@@ -29,29 +29,12 @@ import argparse
 import math
 
 import numpy as np
-from _common import machine
 
+from _common import machine
 from forcealign.control.search import contact_offset
 from forcealign.scenario import PlanarPose, ScenarioConfig, apply_overrides
 from forcealign.sim.episode import ProbeRequest, ProbeSimulator
-
-
-def centre_of_pressure(simulator: ProbeSimulator) -> tuple[np.ndarray, int, np.ndarray]:
-    """(x, y) of the vertical load's centre over all hydroelastic surfaces (W, m), their count, and each
-    surface's vertical load (N) on the bit."""
-    plant = simulator.scene.plant
-    context = plant.GetMyContextFromRoot(simulator.context)
-    results = plant.get_contact_results_output_port().Eval(context)
-    centroids, loads = [], []
-    for i in range(results.num_hydroelastic_contacts()):
-        info = results.hydroelastic_contact_info(i)
-        force = info.F_Ac_W().translational()
-        centroids.append(info.contact_surface().centroid()[:2])
-        loads.append(abs(force[2]))
-    if not loads:
-        return np.full(2, np.nan), 0, np.zeros(0)
-    loads_array = np.array(loads)
-    return (np.array(centroids) * loads_array[:, None]).sum(axis=0) / loads_array.sum(), len(loads), loads_array
+from forcealign.sim.inspect import centre_of_pressure
 
 
 def predicted_tilt(simulator: ProbeSimulator, q: np.ndarray, wrench_So_W: np.ndarray) -> np.ndarray:

@@ -12,9 +12,8 @@ from pydrake.systems.primitives import ConstantVectorSource
 from forcealign.control.accommodation import AccommodationController
 from forcealign.control.ik import IkFailure, joint_velocity_for_tip, solve_tip_pose
 from forcealign.control.trajectory import PoseTrajectory, minimum_jerk, rotation_error
-from forcealign.scenario import ScenarioConfig
+from forcealign.scenario import PlanarPose, ScenarioConfig
 from forcealign.sim.episode import tip_pose_over
-from forcealign.scenario import PlanarPose
 from forcealign.sim.scene import build_control_plant
 
 PERIOD = 0.001

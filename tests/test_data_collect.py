@@ -13,11 +13,11 @@ from pathlib import Path
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
-from test_data_helpers import CRASHING_ID, FAILING_IDS, SMALL_SPEC, crashing_runner, deterministic, failing_runner
 
 from forcealign.data import CollectionError, collect, load_dataset, measure_sample_cost, preset
 from forcealign.data.plan import random_order
 from forcealign.data.storage import JOURNAL_FILE, shard_paths
+from test_data_helpers import CRASHING_ID, FAILING_IDS, SMALL_SPEC, crashing_runner, deterministic, failing_runner, run_without_network
 
 
 @pytest.fixture(scope="module")
@@ -104,9 +104,34 @@ def test_an_injected_simulation_failure_becomes_a_failed_row(reference, tmp_path
 
 def test_ray_backend_gives_the_process_pool_rows(reference, tmp_path):
     pytest.importorskip("ray")
-    report = collect(SMALL_SPEC, tmp_path / "ds", workers=2, backend="ray", progress=False)
-    assert report.complete
-    assert deterministic(load_dataset(tmp_path / "ds").table).equals(deterministic(reference.table))
+    folder = tmp_path / "ds"
+    script = (
+        "from test_data_helpers import SMALL_SPEC\n"
+        "from forcealign.data import collect\n"
+        f"report = collect(SMALL_SPEC, {str(folder)!r}, workers=2, backend='ray', progress=False)\n"
+        "assert report.complete, report\n"
+    )
+    done = run_without_network(script)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert deterministic(load_dataset(folder).table).equals(deterministic(reference.table))
+
+
+def test_a_ray_address_that_does_not_answer_is_one_line_and_fast(tmp_path):
+    pytest.importorskip("ray")
+    script = (
+        "import time\n"
+        "from test_data_helpers import SMALL_SPEC\n"
+        "from forcealign.data import CollectionError, collect\n"
+        "start = time.monotonic()\n"
+        "try:\n"
+        f"    collect(SMALL_SPEC, {str(tmp_path / 'ds')!r}, workers=1, backend='ray', address='127.0.0.1:9', progress=False)\n"
+        "except CollectionError as exc:\n"
+        "    print(f'{time.monotonic() - start:.1f}|{exc}')\n"
+    )
+    done = run_without_network(script, timeout_s=120)
+    seconds, _, message = done.stdout.strip().partition("|")
+    assert message.startswith("--address 127.0.0.1:9: no Ray cluster answers there"), done.stdout + done.stderr[-2000:]
+    assert "\n" not in message and float(seconds) < 15.0
 
 
 def test_a_dead_worker_stops_the_run_and_keeps_what_finished(tmp_path):

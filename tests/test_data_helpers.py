@@ -4,8 +4,14 @@ not in a test body, because spawned workers import them by name."""
 from __future__ import annotations
 
 import math
+import os
+import shlex
+import shutil
+import subprocess
+import sys
 
 import pyarrow as pa
+import pytest
 
 from forcealign.data import DETERMINISTIC_COLUMNS, DatasetSpec, MisalignmentSetSpec, PoseSetSpec, plan_samples
 from forcealign.data.runner import probe_runner, run_sample
@@ -87,10 +93,10 @@ class _NanEqualTable:
     def __init__(self, table: pa.Table):
         self.table = table
 
-    def filter(self, mask) -> "_NanEqualTable":
+    def filter(self, mask) -> _NanEqualTable:
         return _NanEqualTable(self.table.filter(mask))
 
-    def equals(self, other: "_NanEqualTable") -> bool:
+    def equals(self, other: _NanEqualTable) -> bool:
         return self.table.schema.equals(other.table.schema) and _same(self.table.to_pylist(), other.table.to_pylist())
 
 
@@ -123,3 +129,19 @@ def crashing_runner(scenario):
         return fake(request)
 
     return run
+
+
+def run_without_network(script: str, timeout_s: float = 600.0) -> subprocess.CompletedProcess:
+    """Run a Python ``script`` in a fresh network namespace where loopback is the only
+    interface (``unshare -n``, then lo up): a local Ray listens on every interface and probes
+    an outside address at start-up, so nothing that starts Ray runs outside one. Skips where
+    the namespace cannot be made (it needs root or user namespaces)."""
+    if shutil.which("unshare") is None or shutil.which("ip") is None:
+        pytest.skip("needs unshare and ip (util-linux, iproute2) for a network namespace")
+    probe = subprocess.run(["unshare", "-n", "true"], capture_output=True)
+    if probe.returncode != 0:
+        pytest.skip(f"cannot make a network namespace here: {probe.stderr.decode().strip()}")
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([os.path.dirname(__file__), os.environ.get("PYTHONPATH", "")]),
+           "RAY_USAGE_STATS_ENABLED": "0"}
+    command = f"ip link set lo up && exec {shlex.quote(sys.executable)} -c {shlex.quote(script)}"
+    return subprocess.run(["unshare", "-n", "sh", "-c", command], env=env, capture_output=True, text=True, timeout=timeout_s)

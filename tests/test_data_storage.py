@@ -10,7 +10,6 @@ import shutil
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
-from test_data_helpers import CHEAP, fake_runner, write_fake_dataset
 
 from forcealign.data import (
     DatasetFormatError,
@@ -26,6 +25,7 @@ from forcealign.data.info import FORMAT_VERSION
 from forcealign.data.runner import run_sample
 from forcealign.data.storage import JOURNAL_FILE, shard_paths
 from forcealign.data.writer import DatasetWriter
+from test_data_helpers import CHEAP, fake_runner, write_fake_dataset
 
 SPEC = DatasetSpec(name="fake", misalignments=MisalignmentSetSpec(counts=(3, 2, 2)), overrides=CHEAP)  # 12 samples
 

@@ -11,12 +11,12 @@ import sys
 import time
 
 import pytest
-from test_evaluate_helpers import CHEAP, NEAR, NOMINAL_X, SHORT, RaisingFactory, ZeroFactory
 
 from forcealign.evaluate import EvaluationMismatchError, evaluate, read_results, read_summary
 from forcealign.evaluate.folder import JOURNAL_FILE
 from forcealign.fasten.config import FasteningConfig
 from forcealign.fasten.tasks import make_trials
+from test_evaluate_helpers import CHEAP, NEAR, NOMINAL_X, SHORT, RaisingFactory, ZeroFactory
 
 TRIALS = 8
 

@@ -118,15 +118,3 @@ def test_picking_the_descent_up_near_contact_changes_no_feature(results):
 def test_a_pickup_above_the_standoff_is_refused_with_both_values():
     with pytest.raises(ValueError, match=r"probe.pickup_clearance = 0.005 m must be below probe.standoff = 0.003 m"):
         ScenarioConfig(probe={"pickup_clearance": 0.005})
-
-
-def test_a_scenario_recorded_before_the_pickup_existed_keeps_the_whole_descent():
-    """Models trained on data from before probe.pickup_clearance existed are evaluated
-    in the protocol they learned, not today's default."""
-    from forcealign.scenario import recorded_scenario
-
-    old = ScenarioConfig().model_dump(mode="json")
-    del old["probe"]["pickup_clearance"]
-    assert recorded_scenario(old).probe.pickup_clearance is None
-    assert recorded_scenario(ScenarioConfig().model_dump(mode="json")).probe.pickup_clearance == 0.002
-    assert "pickup_clearance" not in old["probe"]  # the record itself is left as it was

@@ -7,11 +7,11 @@ import json
 
 import pytest
 
-from forcealign.reports.report import Code, Heading, Image, Link, Paragraph, Table, render_html, render_markdown
 from forcealign.fasten.config import FasteningConfig
-from forcealign.pipeline.xy_study import XyStudyConfig
 from forcealign.pipeline.scales import ReproduceScale, ScanTurnScale, XyStudyScale, load_scale, scale_names
 from forcealign.pipeline.stages import STATE_FILE, StageLog
+from forcealign.pipeline.xy_study import XyStudyConfig
+from forcealign.reports.report import Code, Heading, Image, Link, Paragraph, Table, render_html, render_markdown
 
 PNG = base64.b64decode(
     "iVBORw0KGgoAAAANSUhEUgAAAAEAAAABCAYAAAAfFcSJAAAADUlEQVR42mP8z8BQDwAEhQGAhKmMIQAAAABJRU5ErkJggg=="
@@ -95,7 +95,9 @@ def test_micro_reproduction_writes_the_report_and_resumes(tmp_path):
                  "| no-turn |", "scan-coarse-s"):
         assert text in markdown, text
     table_iii = [line for line in markdown.splitlines() if line.startswith("| Unfixed (X-Y-theta) |")]
-    assert [line.split("|")[2].strip() for line in table_iii] == ["the paper's", "scan and turn"]
+    # Table III's two rows, then the ablation's four (the full strategy, the paper's method and two variants)
+    assert [line.split("|")[2].strip() for line in table_iii] == [
+        "the paper's", "scan and turn", "scan and turn", "the paper's method", "coarse-only", "no-turn"]
     page = (out / "report.html").read_text()
     # Figures 2-4, the scan, offsets and descents figures, the learning curve, the wrench map and sweeps
     assert page.count("data:image/png;base64,") == 9

@@ -7,8 +7,9 @@ import numpy as np
 import pytest
 
 from forcealign.data import preset
-from forcealign.scenario import SCAN_COLUMNS, SCAN_DIRECTIONS, PlanarPose, ScenarioConfig
+from forcealign.scenario import SCAN_COLUMNS, SCAN_DIRECTIONS, PlanarPose, ScenarioConfig, apply_overrides
 from forcealign.sim.episode import ProbeRequest, ProbeSimulator, in_frame_of
+from forcealign.sim.inspect import scan_by_tilt
 
 SCENARIO = preset("scan-coarse").scenario_config()  # the protocol the scan models learned
 
@@ -35,10 +36,25 @@ def test_the_contact_sits_on_the_head_side_of_the_bit(simulator, offset):
     np.testing.assert_allclose(tilts[:, 2], SCENARIO.probe.scan.axial.force, atol=1.5)
 
 
-def test_a_centred_but_turned_bit_rests_all_round(simulator):
+def test_a_centred_but_turned_bit_rests_on_the_rim(simulator):
+    """Centred but turned off the head, the bit rests on the head's corners: every tilt finds
+    the contact on the rim, and the contacts spread over the head instead of pointing one way.
+    (Without SAP's near-rigid regularisation a tilt can stay on the corner the previous tilt
+    loaded, so the six do not average to the centre: benchmarks/scan_reading.py.)"""
     _, tilts = _tilts(simulator.run(ProbeRequest(PlanarPose(theta=math.radians(25.0)))))
-    assert np.linalg.norm(tilts[:, :2].mean(axis=0)) < 0.001  # the six corners carry it in turn
-    assert np.all(np.linalg.norm(tilts[:, :2], axis=1) > 0.003)
+    radii = np.linalg.norm(tilts[:, :2], axis=1)
+    assert np.all((radii > 0.003) & (radii < 0.0095))
+    assert np.ptp(tilts[:, 0]) > 0.008  # contacts on both sides of the axis, not one half like an offset bit
+
+
+def test_each_tilt_from_level_loads_its_own_low_side():
+    """The scan's physics: tilted about the axis at angle a, the bit rests on the side at a - 90 deg,
+    where Drake's contact surfaces put the centre of pressure, and the wrench says so too."""
+    bare = ProbeSimulator(apply_overrides(SCENARIO, ["probe.scan=null"]))
+    for k in (0, 3, 4):
+        (reading,) = scan_by_tilt(bare, PlanarPose(theta=math.radians(25.0)), SCENARIO.probe.scan, (k,))
+        low_side = np.array([math.sin(k * math.pi / 3.0), -math.cos(k * math.pi / 3.0)])
+        assert reading["cop"] @ low_side > 0.003 and reading["recorded"] @ low_side > 0.002, (k, reading)
 
 
 def test_the_scan_reads_the_misalignment_relative_to_the_estimate(simulator):

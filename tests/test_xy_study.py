@@ -97,7 +97,8 @@ def test_study_runs_resumes_and_reports(folders, tmp_path):
     assert again.curve == study.curve
     markdown, page = write_study_report(study, tmp_path)
     text = markdown.read_text()
-    assert "Learning curve" in text and "Input ablation" in text and "single-wrench" in text.lower() or "one settled wrench" in text
+    assert "Learning curve" in text and "Input ablation" in text
+    assert "single-wrench" in text.lower() or "one settled wrench" in text
     assert (tmp_path / "figures" / "learning_curve.png").stat().st_size > 1000
     assert (tmp_path / "figures" / "wrench_map.png").stat().st_size > 1000
     assert (tmp_path / "figures" / "wrench_sweeps.png").stat().st_size > 1000

@@ -59,7 +59,7 @@ class FastenerConfig(_Config):
         return self.socket_across_flats - self.head_across_flats
 
     @model_validator(mode="after")
-    def _socket_fits_head(self) -> "FastenerConfig":
+    def _socket_fits_head(self) -> FastenerConfig:
         if self.clearance <= 0.0:
             raise ValueError(
                 f"fastener.socket_across_flats = {self.socket_across_flats} m must exceed "
@@ -91,7 +91,7 @@ class ContactConfig(_Config):
     stiction_tolerance: float = Field(0.01, gt=0.0, description="m/s; TAMSI only")
 
     @model_validator(mode="after")
-    def _dynamic_not_above_static(self) -> "ContactConfig":
+    def _dynamic_not_above_static(self) -> ContactConfig:
         if self.dynamic_friction > self.static_friction:
             raise ValueError(
                 f"contact.dynamic_friction = {self.dynamic_friction} must not exceed "
@@ -124,8 +124,8 @@ class SimulationConfig(_Config):
     contact_model: Literal["hydroelastic", "hydroelastic_with_fallback", "point"] = "hydroelastic"
     # SAP softens constraints it deems near-rigid (Drake's default threshold 1) for
     # conditioning. Our contacts all qualify, and at 10 ms the softening, not the step,
-    # was what set the settled torque 10 N mm off the 1 ms reference; off (0), the
-    # 10 ms step matches it to 1.7 N mm and costs a fifth less (README "Probe cost").
+    # sets the settled torque 10 N mm off the 1 ms reference; off (0), the 10 ms step
+    # matches it to 1.7 N mm and costs a fifth less (README "Probe cost").
     sap_near_rigid_threshold: float = Field(
         0.0, ge=0.0, le=10.0, description="SAP's near-rigid regularisation; 0 turns it off, Drake's default is 1"
     )
@@ -249,7 +249,7 @@ class ProbeConfig(_Config):
     scan: ScanConfig | None = Field(None, description="a tilt scan after the settle; null records none")
 
     @model_validator(mode="after")
-    def _pickup_below_the_standoff(self) -> "ProbeConfig":
+    def _pickup_below_the_standoff(self) -> ProbeConfig:
         if self.pickup_clearance is not None and self.pickup_clearance >= self.standoff:
             raise ValueError(
                 f"probe.pickup_clearance = {self.pickup_clearance} m must be below probe.standoff = "
@@ -258,7 +258,7 @@ class ProbeConfig(_Config):
         return self
 
     @model_validator(mode="after")
-    def _approach_starts_above_the_standoff(self) -> "ProbeConfig":
+    def _approach_starts_above_the_standoff(self) -> ProbeConfig:
         if self.approach_fraction > 0.0 and self.approach_height <= self.standoff:
             raise ValueError(
                 f"probe.approach_height = {self.approach_height} m must exceed probe.standoff = "
@@ -281,7 +281,7 @@ class PlanarPose(_Config):
             raise ValueError(f"must be a finite number, got {value}")
         return value
 
-    def __add__(self, other: "PlanarPose") -> "PlanarPose":
+    def __add__(self, other: PlanarPose) -> PlanarPose:
         return PlanarPose(x=self.x + other.x, y=self.y + other.y, theta=self.theta + other.theta)
 
     def as_tuple(self) -> tuple[float, float, float]:
@@ -330,27 +330,6 @@ def resolve_scenario(name_or_path: str | Path) -> Path:
     raise ValueError(
         f"--config {name_or_path}: no such file or preset; presets: {', '.join(scenario_presets())}"
     )
-
-
-# Fields added after scenarios were first recorded, with the value that reproduces the
-# behaviour from before they existed. A recorded scenario (a dataset's info.json, a
-# model card) that lacks one gets this value, not today's default: a model is only
-# valid for the protocol it was trained on.
-_BEFORE_FIELD_EXISTED: dict[tuple[str, ...], Any] = {
-    ("probe", "pickup_clearance"): None,
-    ("simulation", "sap_near_rigid_threshold"): 1.0,
-}
-
-
-def recorded_scenario(data: dict[str, Any]) -> ScenarioConfig:
-    """A scenario as recorded by an earlier (or this) version of forcealign."""
-    filled = {**data}
-    for path, value in _BEFORE_FIELD_EXISTED.items():
-        section = filled
-        for key in path[:-1]:
-            section[key] = section = {**section.get(key, {})}
-        section.setdefault(path[-1], value)
-    return ScenarioConfig.model_validate(filled)
 
 
 def load_scenario(path: str | Path | None = None, overrides: list[str] | None = None) -> ScenarioConfig:

@@ -7,12 +7,12 @@ from pathlib import Path
 
 import numpy as np
 
-from forcealign.fasten.config import FasteningConfig
-from forcealign.fasten.episode import FasteningSimulator
-from forcealign.fasten import registry
-from forcealign.fasten.records import FasteningTrial, TrialResult
 from forcealign.cli.errors import check_probe
 from forcealign.cli.probe import write_json
+from forcealign.fasten import registry
+from forcealign.fasten.config import FasteningConfig
+from forcealign.fasten.episode import FasteningSimulator
+from forcealign.fasten.records import FasteningTrial, TrialResult
 from forcealign.scenario import PlanarPose, ScenarioConfig
 from forcealign.visualization import local_meshcat, write_recording
 

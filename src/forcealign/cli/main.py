@@ -4,9 +4,10 @@ from __future__ import annotations
 
 import math
 import sys
+from collections.abc import Callable
 from functools import wraps
 from pathlib import Path
-from typing import Annotated, Callable, Literal, Optional
+from typing import Annotated, Literal, Optional
 
 import typer
 from pydantic import ValidationError
@@ -306,9 +307,9 @@ def fasten(
 
     With --strategy scan-turn the scenario is the scan model's training scenario (or,
     for a reference, the defaults with a tilt scan) unless --config says otherwise."""
+    from forcealign.cli.fasten import run_fasten
     from forcealign.fasten.config import FasteningConfig
     from forcealign.learn import LearnError
-    from forcealign.cli.fasten import run_fasten
 
     if (model is None) == (reference is None):
         raise UsageError("give exactly one of --model DIR or --reference oracle|zero")
@@ -362,12 +363,12 @@ def evaluate(
 ) -> None:
     """Run fastening trials with a trained model and print the Table III row beside the paper's."""
     _output_folder(out)
-    from forcealign.evaluate import EvaluationError, evaluate as run_evaluation, training_scenario
+    from forcealign.evaluate import EvaluationError, training_scenario
+    from forcealign.evaluate import evaluate as run_evaluation
     from forcealign.fasten import registry
     from forcealign.fasten.config import FasteningConfig
-    from forcealign.learn import LearnError
-
     from forcealign.fasten.tasks import load_task
+    from forcealign.learn import LearnError
 
     chosen = _strategy(strategy, fine_model)
     try:

@@ -23,7 +23,6 @@ from scipy.linalg import lapack
 from forcealign.control.trajectory import rotation_error
 from forcealign.scenario import ControllerConfig
 
-
 _ORIGIN = np.zeros(3)
 
 

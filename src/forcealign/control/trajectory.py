@@ -63,7 +63,7 @@ class PoseTrajectory:
         self._start_time = start_time
         self._end_time = start_time
 
-    def then_move_to(self, X_end: RigidTransform, duration: float) -> "PoseTrajectory":
+    def then_move_to(self, X_end: RigidTransform, duration: float) -> PoseTrajectory:
         if not duration > 0.0:
             raise ValueError(f"segment duration must be > 0 s, got {duration}")
         rotation = rotation_error(X_end.rotation(), self._X_end.rotation())
@@ -75,7 +75,7 @@ class PoseTrajectory:
         self._end_time += duration
         return self
 
-    def then_hold(self, duration: float) -> "PoseTrajectory":
+    def then_hold(self, duration: float) -> PoseTrajectory:
         return self.then_move_to(self._X_end, duration)
 
     @property

@@ -8,7 +8,6 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
 
-
 from forcealign.data.backend_process import run_process_pool
 from forcealign.data.errors import SpecError
 from forcealign.data.plan import SampleRequest, plan_samples, random_order

@@ -40,7 +40,7 @@ class Dataset:
         missing = np.flatnonzero(~present[random_order(self.info.counts.planned, seed)])
         return int(missing[0]) if len(missing) else self.info.counts.planned
 
-    def subset_of(self, count: int, seed: int = ORDER_SEED) -> "Dataset":
+    def subset_of(self, count: int, seed: int = ORDER_SEED) -> Dataset:
         """The first ``count`` rows in the seeded random order of the plan's ids.
 
         Subsets of one seed are nested (the 3,000 lie inside the 10,000), and with the

@@ -2,12 +2,10 @@
 
 from __future__ import annotations
 
-import hashlib
 import json
 import platform
 import subprocess
 from dataclasses import asdict
-from importlib import metadata
 from pathlib import Path
 from typing import Any
 
@@ -17,11 +15,11 @@ import forcealign
 from forcealign.data.errors import DatasetFormatError
 from forcealign.data.schema import FEATURES
 from forcealign.data.spec import DatasetSpec, StrictModel
+from forcealign.provenance import FORMATS, package_version, simulation_code_hash
 from forcealign.scenario import ScenarioConfig
 
-FORMAT = "forcealign-dataset"
-# Bump when a reader of the old layout would misread the new one (columns, files, meaning).
-FORMAT_VERSION = 2  # 2: misalignment_E and scan columns
+# Bump the version (provenance.FORMATS) when a reader of the old layout would misread the new one.
+FORMAT, FORMAT_VERSION = FORMATS["dataset"].name, FORMATS["dataset"].version
 INFO_FILE = "info.json"
 
 
@@ -64,37 +62,14 @@ class DatasetInfo(StrictModel):
 
 
 def current_versions() -> Versions:
-    def version(package: str) -> str:
-        try:
-            return metadata.version(package)
-        except metadata.PackageNotFoundError:
-            return "unknown"
-
     return Versions(
         forcealign=forcealign.__version__,
-        drake=version("drake"),
+        drake=package_version("drake"),
         python=platform.python_version(),
-        numpy=version("numpy"),
-        pyarrow=version("pyarrow"),
+        numpy=package_version("numpy"),
+        pyarrow=package_version("pyarrow"),
         simulation_code=simulation_code_hash(),
     )
-
-
-# What a sample's numbers depend on. The package version alone misses edits between
-# releases, and a resumed dataset must not mix rows from two simulators.
-_SIMULATION_SOURCES = ("sim", "control", "geometry", "models", "scenario.py", "data/runner.py", "data/plan.py")
-
-
-def simulation_code_hash() -> str:
-    root = Path(forcealign.__file__).parent
-    digest = hashlib.sha256()
-    for name in _SIMULATION_SOURCES:
-        target = root / name
-        files = sorted(target.rglob("*")) if target.is_dir() else [target]
-        for path in files:
-            if path.is_file() and "__pycache__" not in path.parts:
-                digest.update(path.relative_to(root).as_posix().encode() + b"\0" + path.read_bytes())
-    return digest.hexdigest()
 
 
 def git_commit() -> str | None:

@@ -88,7 +88,7 @@ class PoseSetSpec(RangedModel):
         return _check_counts(value)
 
     @model_validator(mode="after")
-    def _counts_match_kind(self) -> "PoseSetSpec":
+    def _counts_match_kind(self) -> PoseSetSpec:
         varied = {"fixed": (), "xy": (0, 1), "xyt": (0, 1, 2)}[self.kind]
         for axis, name in enumerate(("x", "y", "theta")):
             if axis not in varied and self.counts[axis] != 1:
@@ -162,7 +162,7 @@ class DatasetSpec(StrictModel):
     def sample_count(self) -> int:
         return self.pose_count * self.misalignment_count
 
-    def scaled(self, scale: float) -> "DatasetSpec":
+    def scaled(self, scale: float) -> DatasetSpec:
         """Shrink every varied axis' count by ``scale`` (rounded, at least 1).
 
         Each axis shrinks, so the sample count falls by about scale**(number of
@@ -184,7 +184,7 @@ class DatasetSpec(StrictModel):
             }
         )
 
-    def with_overrides(self, overrides: list[str]) -> "DatasetSpec":
+    def with_overrides(self, overrides: list[str]) -> DatasetSpec:
         """This spec with more scenario overrides appended (later ones win)."""
         return parse_spec({**self.model_dump(), "overrides": [*self.overrides, *overrides]}, f"spec {self.name!r}")
 

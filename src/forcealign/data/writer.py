@@ -74,7 +74,7 @@ class DatasetWriter:
         plan: SamplePlan,
         shard_size: int = 256,
         flush_interval_s: float = 60.0,
-    ) -> "DatasetWriter":
+    ) -> DatasetWriter:
         lock = lock_folder(
             folder, DatasetWriteError, "dataset", "another collect run is writing to this folder", (SHARD_DIR,)
         )

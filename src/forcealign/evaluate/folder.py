@@ -12,35 +12,24 @@ mid-write) is cut off on the next open, and the rerun simulates those trials aga
 
 from __future__ import annotations
 
-import hashlib
 import json
 import os
 from pathlib import Path
 from typing import IO, Any
 
-import forcealign
 from forcealign.data.errors import DatasetError
-from forcealign.data.info import current_versions
 from forcealign.data.storage import LOCK_FILE, Journal, lock_folder, read_journal, write_text_atomic
 from forcealign.evaluate.codec import trial_from_dict
 from forcealign.evaluate.errors import EvaluationError, EvaluationMismatchError
 from forcealign.fasten.records import TrialResult
+from forcealign.provenance import FORMATS, package_version, recorded_fastening, simulation_code_hash, trial_code_hash
 
-FORMAT, FORMAT_VERSION = "forcealign-evaluation", 1
+FORMAT, FORMAT_VERSION = FORMATS["evaluation"].name, FORMATS["evaluation"].version
 MANIFEST_FILE, JOURNAL_FILE = "evaluation.json", "trials.jsonl"
-
-# Beyond the probe's own sources (data.info): the loop, the tasks and the inference code decide a trial too.
-_TRIAL_SOURCES = ("fasten", "learn")
 
 
 def code_fingerprint() -> dict[str, str]:
-    root = Path(forcealign.__file__).parent
-    digest = hashlib.sha256()
-    for name in _TRIAL_SOURCES:
-        for path in sorted((root / name).rglob("*.py")):
-            digest.update(path.relative_to(root).as_posix().encode() + b"\0" + path.read_bytes())
-    versions = current_versions()
-    return {"drake": versions.drake, "simulation_code": versions.simulation_code, "trial_code": digest.hexdigest()}
+    return {"drake": package_version("drake"), "simulation_code": simulation_code_hash(), "trial_code": trial_code_hash()}
 
 
 def new_manifest(task: dict, seed: int, predictor: dict, scenario: dict, fastening: dict) -> dict[str, Any]:
@@ -73,7 +62,7 @@ class EvaluationFolder:
         self._journal = Journal(folder / JOURNAL_FILE)
 
     @classmethod
-    def open(cls, folder: Path, manifest: dict[str, Any]) -> "EvaluationFolder":
+    def open(cls, folder: Path, manifest: dict[str, Any]) -> EvaluationFolder:
         lock = lock_folder(folder, EvaluationError, "evaluation", "another evaluation is writing to this folder")
         try:
             _check_manifest(folder, manifest)
@@ -111,6 +100,8 @@ def _check_manifest(folder: Path, manifest: dict[str, Any]) -> None:
         raise EvaluationError(f"{path}: unreadable ({exc}); evaluate into a new folder") from exc
     if not isinstance(stored, dict) or stored.get("format") != FORMAT:
         raise EvaluationError(f"{path}: not a forcealign evaluation folder")
+    if isinstance(stored.get("fastening"), dict):
+        stored = {**stored, "fastening": recorded_fastening(stored["fastening"])}
     diffs = [d for key in manifest for d in _differences(stored.get(key), manifest[key], key)]
     if diffs:
         raise EvaluationMismatchError(

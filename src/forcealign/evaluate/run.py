@@ -12,12 +12,13 @@ from forcealign.evaluate.errors import EvaluationError
 from forcealign.evaluate.folder import EvaluationFolder, new_manifest
 from forcealign.evaluate.summary import EvaluationSummary
 from forcealign.evaluate.workers import run_pool
-from forcealign.fasten.predictors import ModelPredictor, PredictorFactory
 from forcealign.fasten.config import FasteningConfig
+from forcealign.fasten.predictors import ModelPredictor, PredictorFactory
 from forcealign.fasten.tasks import TaskSpec, load_task, make_trials
 from forcealign.learn import LearnError, load_model
 from forcealign.progress import progress_bar
-from forcealign.scenario import ScenarioConfig, recorded_scenario
+from forcealign.provenance import recorded_scenario
+from forcealign.scenario import ScenarioConfig
 
 SUMMARY_JSON, SUMMARY_MD = "summary.json", "summary.md"
 

@@ -54,7 +54,7 @@ class EvaluationSummary(BaseModel):
     @classmethod
     def of(
         cls, task: TaskSpec, seed: int, results: Iterable[TrialResult], predictor: dict[str, Any]
-    ) -> "EvaluationSummary":
+    ) -> EvaluationSummary:
         ordered = sorted(results, key=lambda r: r.trial_id)
         if not ordered:
             raise ValueError("no trial results to summarise")

@@ -20,7 +20,7 @@ import time
 
 import numpy as np
 from pydrake.geometry import Meshcat
-from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.math import RigidTransform
 
 from forcealign.control.ik import IkFailure
 from forcealign.control.trajectory import PoseTrajectory, rotation_error

@@ -96,7 +96,7 @@ class CoarseToFine:
             return self.coarse.estimate(features)
         if float(features.get("prior_radius", np.inf)) <= self.fine_range:
             # The head must be near: the fine model answers, flagged or not. The coarse
-            # one is worse there than a flagged fine answer: it sent a centred bit 16 mm off.
+            # one is worse there than a flagged fine answer: near the head its error reaches 10 mm.
             return self.fine.estimate(features)
         # Nothing known: the coarse model decides the regime; near the head its error
         # stays below twice the fine range on the held-out scans.

@@ -21,9 +21,9 @@ from pydantic import BaseModel, ConfigDict
 
 from forcealign.learn.config import TrainingConfig
 from forcealign.learn.features import FeatureSpec
+from forcealign.provenance import FORMATS
 
-FORMAT = "forcealign.misalignment-model"
-FORMAT_VERSION = 1
+FORMAT, FORMAT_VERSION = FORMATS["model"].name, FORMATS["model"].version
 WEIGHTS_FILE = "model.safetensors"
 CARD_FILE = "card.json"
 

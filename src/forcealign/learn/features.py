@@ -122,7 +122,7 @@ class InputEncoder:
     reference_quaternion: tuple[float, float, float, float] | None = None
 
     @classmethod
-    def fit(cls, inputs: Sequence[str], orientation_encoding: str, arrays: Mapping[str, np.ndarray]) -> "InputEncoder":
+    def fit(cls, inputs: Sequence[str], orientation_encoding: str, arrays: Mapping[str, np.ndarray]) -> InputEncoder:
         reference = None
         if "tip_quaternion" in inputs and orientation_encoding == "quaternion":
             reference = tuple(float(v) for v in mean_quaternion(arrays["tip_quaternion"]))
@@ -185,6 +185,6 @@ class InputEncoder:
         }
 
     @classmethod
-    def from_dict(cls, data: Mapping[str, Any]) -> "InputEncoder":
+    def from_dict(cls, data: Mapping[str, Any]) -> InputEncoder:
         reference = data["reference_quaternion"]
         return cls(tuple(data["inputs"]), data["orientation_encoding"], None if reference is None else tuple(reference))

@@ -20,7 +20,7 @@ class Normaliser:
     std: np.ndarray
 
     @classmethod
-    def fit(cls, values: np.ndarray) -> "Normaliser":
+    def fit(cls, values: np.ndarray) -> Normaliser:
         std = values.std(axis=0)
         return cls(values.mean(axis=0), np.where(std > MIN_STD, std, 1.0))
 
@@ -35,9 +35,9 @@ class Normaliser:
         return {"mean": self.mean.tolist(), "std": self.std.tolist()}
 
     @classmethod
-    def from_dict(cls, data: Mapping[str, Any]) -> "Normaliser":
+    def from_dict(cls, data: Mapping[str, Any]) -> Normaliser:
         return cls(np.asarray(data["mean"], dtype=np.float64), np.asarray(data["std"], dtype=np.float64))
 
     @classmethod
-    def identity(cls, width: int) -> "Normaliser":
+    def identity(cls, width: int) -> Normaliser:
         return cls(np.zeros(width), np.ones(width))

@@ -35,7 +35,7 @@ class SplitMetrics(_Record):
     @classmethod
     def measure(
         cls, prediction: np.ndarray, target: np.ndarray, train_mean: np.ndarray, radius: float, ood: np.ndarray
-    ) -> "SplitMetrics":
+    ) -> SplitMetrics:
         rmse = np.sqrt(((prediction - target) ** 2).mean(axis=0))
         return cls(
             n=len(target),

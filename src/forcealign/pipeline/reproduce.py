@@ -18,11 +18,9 @@ the same command after an interruption finishes the job without redoing it.
 
 from __future__ import annotations
 
-import math
 import json
-import platform
+import math
 from collections.abc import Callable
-from importlib import metadata
 from pathlib import Path
 from typing import Literal
 
@@ -40,6 +38,7 @@ from forcealign.pipeline.scales import ReproduceScale, ScanTurnScale, load_scale
 from forcealign.pipeline.stages import StageLog
 from forcealign.pipeline.xy_study import XyStudy
 from forcealign.pipeline.xy_study import run as run_xy_study
+from forcealign.provenance import package_versions
 from forcealign.reports.figures import loss_figure
 from forcealign.reports.plots import plot_scans, plot_sweep, plot_wrench_series
 from forcealign.reports.report import render_html, render_markdown
@@ -152,7 +151,7 @@ def reproduce(
         scale=chosen,
         out_dir=out,
         command=f"forcealign reproduce --scale {chosen.name} --out {out} {flags}",
-        versions=_versions(),
+        versions=package_versions(),
         stages=stages.stages,
         collected=collected,
         trained=trained,
@@ -372,13 +371,3 @@ def _record(out: Path, methods, scan_scenario: ScenarioConfig | None) -> list[Re
         path.write_text(meshcat.StaticHtml())
         recordings.append(Recording(role, name, path, evaluated, replayed, method))
     return recordings
-
-
-def _versions() -> dict[str, str]:
-    found = {"python": platform.python_version(), "machine": f"{platform.machine()}, {platform.system()}"}
-    for package in ("forcealign", "drake", "torch", "numpy"):
-        try:
-            found[package] = metadata.version(package)
-        except metadata.PackageNotFoundError:
-            found[package] = "not installed"
-    return found

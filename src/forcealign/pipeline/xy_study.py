@@ -40,7 +40,7 @@ from forcealign.learn.ceiling import Ceiling, SpacingRow, knn_ceiling, thinned_c
 from forcealign.learn.io import CARD_FILE
 from forcealign.learn.train import REPORT_FILE
 from forcealign.pipeline.stages import StageLog
-from forcealign.scenario import recorded_scenario
+from forcealign.provenance import recorded_scenario
 
 STUDY_FILE, STAGES_FILE = "study.json", "stages.json"
 PAPER_INPUTS = ("wrench", "q", "tip_position", "tip_quaternion")

@@ -11,6 +11,7 @@ from matplotlib.figure import Figure
 
 from forcealign.learn.plots import CURVES_JSON
 
+
 def loss_figure(model_dirs: Mapping[str, Path], path: Path) -> Path:
     """Figure 4: one panel per task, every ensemble member's training and validation loss."""
     figure = Figure(figsize=(4.2 * len(model_dirs), 3.6), layout="constrained")

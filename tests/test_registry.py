@@ -1,0 +1,49 @@
+"""Strategies and predictors by name: one registry, configs and overrides, clear errors."""
+
+from __future__ import annotations
+
+import typing
+
+import pytest
+
+from forcealign.fasten import registry
+from forcealign.fasten.config import FasteningConfig, ScanTurnConfig, StrategyName
+from forcealign.fasten.predictors import ModelPredictor, Oracle, ScanModels, Zero
+from forcealign.fasten.strategies import PaperStrategy, ScanTurnStrategy
+
+
+def test_every_strategy_name_loads_its_class_with_its_default_config():
+    assert set(registry.strategy_names()) == set(typing.get_args(StrategyName))
+    paper, scan = registry.load("paper"), registry.load("scan-turn")
+    assert isinstance(paper, PaperStrategy) and not paper.needs_scan and paper.target == "misalignment"
+    assert isinstance(scan, ScanTurnStrategy) and scan.needs_scan and scan.config == ScanTurnConfig()
+
+
+def test_overrides_apply_dotted_and_are_validated():
+    strategy = registry.load("scan-turn", overrides=["turn=false", "axial.force=6.0"])
+    assert strategy.config.turn is False and strategy.config.axial.force == 6.0
+    assert ScanTurnConfig().turn is True  # the default is not mutated
+    with pytest.raises(ValueError, match="turn_within"):
+        registry.load("scan-turn", overrides=["turn_within=0.5"])
+    with pytest.raises(ValueError, match="unknown strategy 'guess'; the strategies are: paper, scan-turn"):
+        registry.load("guess")
+
+
+def test_a_recorded_config_names_its_strategy():
+    config = FasteningConfig.model_validate({"strategy": {"name": "scan-turn", "turn": False}})
+    assert isinstance(registry.of(config.strategy), ScanTurnStrategy) and config.strategy.turn is False
+    assert isinstance(registry.of(FasteningConfig().strategy), PaperStrategy)
+
+
+def test_the_strategy_picks_the_predictor_its_models_need(tmp_path):
+    scan = registry.load("scan-turn", overrides=["fine_range=0.002"])
+    factory = registry.predictor_for(scan, "c", "f")
+    assert factory == ScanModels("c", "f", 0.002)
+    assert registry.predictor_for(registry.load("paper"), "m") == ModelPredictor("m")
+    with pytest.raises(ValueError, match="a fine model is for the scan-turn strategy only"):
+        registry.predictor_for(registry.load("paper"), "m", "f")
+    assert registry.predictor("zero") == Zero()
+    oracle = registry.predictor("oracle", true_pose=(0.5, 0.0, 0.1), target="misalignment_E")
+    assert isinstance(oracle, Oracle) and oracle.fingerprint()["target"] == "misalignment_E"
+    with pytest.raises(ValueError, match="unknown predictor 'psychic'"):
+        registry.predictor("psychic")
