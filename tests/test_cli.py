@@ -101,7 +101,7 @@ def test_sweep_prints_a_row_per_offset_and_plots(tmp_path):
     assert plot.exists()
 
 
-@pytest.mark.parametrize("args, expected", [(["--axis", "z"], "--axis 'z'"), (["--steps", "1"], "--steps 1")])
+@pytest.mark.parametrize("args, expected", [(["--axis", "z"], "Invalid value for '--axis': 'z' is not one of 'x', 'y', 'theta'"), (["--steps", "1"], "--steps 1")])
 def test_sweep_rejects_bad_arguments(args, expected):
     result = runner.invoke(app, ["sweep", *args])
     assert result.exit_code == 2
@@ -125,7 +125,7 @@ def test_datasets_lists_the_table_i_presets_with_their_counts():
         (["train", "--data", "{tmp}/nowhere", "--out", "{tmp}/m"], "is not a forcealign dataset folder"),
         (["evaluate", "--model", "{tmp}/nowhere", "--task", "fixed", "--out", "{tmp}/e"], "not a forcealign model directory"),
         (["evaluate", "--model", "{tmp}/nowhere", "--task", "nope", "--out", "{tmp}/e"], "the presets are fixed, xy, xyt"),
-        (["fasten", "--reference", "psychic"], "--reference 'psychic': must be oracle or zero"),
+        (["fasten", "--reference", "psychic"], "Invalid value for '--reference': 'psychic' is not one of 'oracle', 'zero'"),
         (["evaluate", "--model", "{tmp}/m", "--task", "xyt", "--out", "{tmp}/e", "--strategy", "guess"],
          "Invalid value for '--strategy': 'guess' is not one of 'paper', 'scan-turn'"),
         (["evaluate", "--model", "{tmp}/m", "--task", "xyt", "--out", "{tmp}/e", "--fine-model", "{tmp}/f"],

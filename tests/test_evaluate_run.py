@@ -87,6 +87,18 @@ def test_a_folder_of_another_evaluation_is_refused(reference, tmp_path):
         evaluate(RaisingFactory(), NEAR, folder, trials=TRIALS, scenario=CHEAP, fastening=SHORT, progress=False)
 
 
+def test_a_finished_evaluation_reads_under_changed_code_but_does_not_extend(tmp_path):
+    folder = tmp_path / "eval"
+    first = evaluate(ZeroFactory(), "fixed", folder, trials=2, workers=1, scenario=CHEAP, fastening=SHORT, progress=False)
+    manifest = json.loads((folder / "evaluation.json").read_text())
+    manifest["code"]["trial_code"] = "0" * 64
+    (folder / "evaluation.json").write_text(json.dumps(manifest))
+    again = evaluate(ZeroFactory(), "fixed", folder, trials=2, workers=1, scenario=CHEAP, fastening=SHORT, progress=False)
+    assert again == first
+    with pytest.raises(EvaluationMismatchError, match="code.trial_code"):
+        evaluate(ZeroFactory(), "fixed", folder, trials=3, workers=1, scenario=CHEAP, fastening=SHORT, progress=False)
+
+
 def test_a_simulation_failure_is_recorded_and_the_evaluation_completes(tmp_path):
     trials = make_trials(NEAR, 4, seed=0, scenario=CHEAP)
     doomed = {t.trial_id for t in trials if t.estimate.x > NOMINAL_X}

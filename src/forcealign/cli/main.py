@@ -151,7 +151,7 @@ def simulate(
 @app.command()
 @_reports_usage_errors
 def sweep(
-    axis: Annotated[str, typer.Option(help="x, y or theta.")] = "x",
+    axis: Annotated[Literal["x", "y", "theta"], typer.Option(help="x, y or theta.")] = "x",
     from_: Annotated[float, typer.Option("--from", help="First offset (m or rad).")] = -0.015,
     to: Annotated[float, typer.Option("--to", help="Last offset (m or rad).")] = 0.015,
     steps: Annotated[int, typer.Option(help="Number of offsets, >= 2.")] = 11,
@@ -166,8 +166,6 @@ def sweep(
     _output_file(plot, "--plot")
     _output_file(json_path, "--json")
 
-    if axis not in ("x", "y", "theta"):
-        raise UsageError(f"--axis {axis!r}: must be one of x, y, theta")
     if steps < 2:
         raise UsageError(f"--steps {steps}: must be >= 2")
     if not (math.isfinite(from_) and math.isfinite(to)):
@@ -287,7 +285,8 @@ def train(
 def fasten(
     model: Annotated[Optional[Path], typer.Option(help="Trained model folder (`forcealign train --out`).")] = None,
     reference: Annotated[
-        Optional[str], typer.Option(help="Instead of a model: oracle (told the true pose) or zero; checks the loop.")
+        Optional[Literal["oracle", "zero"]],
+        typer.Option(help="Instead of a model: oracle (told the true pose) or zero; checks the loop."),
     ] = None,
     dx: Annotated[float, typer.Option(help="Estimate error in world x (m).")] = 0.0,
     dy: Annotated[float, typer.Option(help="Estimate error in world y (m).")] = 0.0,
@@ -315,8 +314,6 @@ def fasten(
         raise UsageError("give exactly one of --model DIR or --reference oracle|zero")
     _output_file(json_path, "--json")
     _output_file(record, "--record")
-    if reference not in (None, "oracle", "zero"):
-        raise UsageError(f"--reference {reference!r}: must be oracle or zero")
     chosen = _strategy(strategy, fine_model)
     if fine_model is not None and model is None:
         raise UsageError("--fine-model goes with --model: a reference needs no scan models")

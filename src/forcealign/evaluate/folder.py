@@ -62,10 +62,12 @@ class EvaluationFolder:
         self._journal = Journal(folder / JOURNAL_FILE)
 
     @classmethod
-    def open(cls, folder: Path, manifest: dict[str, Any]) -> EvaluationFolder:
+    def open(cls, folder: Path, manifest: dict[str, Any], trials: int = 0) -> EvaluationFolder:
+        """``trials``: how many the caller needs; an evaluation that already holds them all
+        opens even if the code changed since, as nothing would be simulated."""
         lock = lock_folder(folder, EvaluationError, "evaluation", "another evaluation is writing to this folder")
         try:
-            _check_manifest(folder, manifest)
+            _check_manifest(folder, manifest, trials)
             done = _recover(folder / JOURNAL_FILE)
             return cls(folder, lock, done)
         except BaseException:
@@ -87,7 +89,7 @@ class EvaluationFolder:
         self._lock.close()
 
 
-def _check_manifest(folder: Path, manifest: dict[str, Any]) -> None:
+def _check_manifest(folder: Path, manifest: dict[str, Any], trials: int = 0) -> None:
     path = folder / MANIFEST_FILE
     if not path.exists():
         if any(p.name != LOCK_FILE for p in folder.iterdir()):
@@ -103,6 +105,9 @@ def _check_manifest(folder: Path, manifest: dict[str, Any]) -> None:
     if isinstance(stored.get("fastening"), dict):
         stored = {**stored, "fastening": recorded_fastening(stored["fastening"])}
     diffs = [d for key in manifest for d in _differences(stored.get(key), manifest[key], key)]
+    finished = trials > 0 and set(range(trials)) <= set(read_results(folder))
+    if finished and all(d.startswith("code.") for d in diffs):
+        return  # nothing left to simulate, so no trials from two versions of the code can mix
     if diffs:
         raise EvaluationMismatchError(
             f"{path}: this folder holds an evaluation of a different task, seed, model, scenario or code, so it "

@@ -61,7 +61,7 @@ def evaluate(
     manifest = new_manifest(
         spec.trial_fields(), seed, predictor, scenario.model_dump(mode="json"), fastening.model_dump(mode="json")
     )
-    folder = EvaluationFolder.open(Path(out_dir), manifest)
+    folder = EvaluationFolder.open(Path(out_dir), manifest, trials)
     try:
         todo = [t for t in make_trials(spec, trials, seed, scenario) if t.trial_id not in folder.done]
         if log is not None and len(todo) < trials:

@@ -39,7 +39,7 @@ class Trial(Protocol):
         """The estimate a failure is diagnosed with, once the trial is over."""
 
 
-def _fill_lost_tilts(scan: np.ndarray) -> np.ndarray:
+def fill_lost_tilts(scan: np.ndarray) -> np.ndarray:
     """A tilt that lifted off the head's edge located nothing (NaN); the contact is
     then best placed where the other tilts found it."""
     tilts = scan[1:].reshape(-1, 3).copy()
@@ -183,7 +183,7 @@ class ScanTurnTrial:
         sim = self.simulator
         p_WT = sim.probe.tip_pose().translation()
         bit = PlanarPose(x=float(p_WT[0]), y=float(p_WT[1]), theta=yaw)
-        features = _fill_lost_tilts(sim.probe.scan(yaw, sim.scenario.probe.scan))
+        features = fill_lost_tilts(sim.probe.scan(yaw, sim.scenario.probe.scan))
         said = sim.predictor.estimate(
             {"scan": features, "estimated_pose": np.array(bit.as_tuple()), "prior_radius": np.float64(prior_radius)}
         )
