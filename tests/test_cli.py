@@ -101,7 +101,9 @@ def test_sweep_prints_a_row_per_offset_and_plots(tmp_path):
     assert plot.exists()
 
 
-@pytest.mark.parametrize("args, expected", [(["--axis", "z"], "Invalid value for '--axis': 'z' is not one of 'x', 'y', 'theta'"), (["--steps", "1"], "--steps 1")])
+@pytest.mark.parametrize(
+    "args, expected", [(["--axis", "z"], "Invalid value for '--axis': 'z' is not one of 'x', 'y', 'theta'"), (["--steps", "1"], "--steps 1")]
+)
 def test_sweep_rejects_bad_arguments(args, expected):
     result = runner.invoke(app, ["sweep", *args])
     assert result.exit_code == 2
