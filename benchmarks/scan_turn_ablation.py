@@ -16,7 +16,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from forcealign.evaluate import evaluate, read_results, table_iii, training_scenario
+from forcealign.evaluate import evaluate, read_results, summarise_first, table_iii, training_scenario
 from forcealign.fasten import registry
 from forcealign.fasten.config import FasteningConfig
 
@@ -26,6 +26,8 @@ def main() -> None:
     parser.add_argument("--coarse", type=Path, required=True)
     parser.add_argument("--fine", type=Path, required=True)
     parser.add_argument("--paper-model", type=Path, help="a paper-method xyt model for the no-scan row")
+    parser.add_argument("--full-eval", type=Path, help="a finished scan-turn evaluation of the task: its first trials are the full row")
+    parser.add_argument("--paper-eval", type=Path, help="a finished paper-method evaluation of the task, instead of --paper-model")
     parser.add_argument("--task", default="xyt")
     parser.add_argument("--trials", type=int, default=100)
     parser.add_argument("--workers", type=int, default=2)
@@ -43,19 +45,26 @@ def main() -> None:
     rows, labels = [], []
     for name, (predictor, strategy) in variants.items():
         folder = args.out / name
+        if name == "full" and args.full_eval is not None:
+            rows.append(summarise_first(args.full_eval, args.task, args.trials))
+            labels.append(f"{name} ({_seconds_per_trial(args.full_eval, args.trials):.1f} s sim/trial)")
+            continue
         rows.append(evaluate(predictor, args.task, folder, trials=args.trials, workers=args.workers,
                              scenario=scenario, fastening=FasteningConfig(strategy=strategy.config), progress=False))
-        labels.append(f"{name} ({_seconds_per_trial(folder):.1f} s sim/trial)")
-    if args.paper_model is not None:
+        labels.append(f"{name} ({_seconds_per_trial(folder, args.trials):.1f} s sim/trial)")
+    if args.paper_eval is not None:
+        rows.append(summarise_first(args.paper_eval, args.task, args.trials))
+        labels.append(f"paper method ({_seconds_per_trial(args.paper_eval, args.trials):.1f} s sim/trial)")
+    elif args.paper_model is not None:
         folder = args.out / "paper-method"
         rows.append(evaluate(args.paper_model, args.task, folder, trials=args.trials, workers=args.workers, progress=False))
-        labels.append(f"paper method ({_seconds_per_trial(folder):.1f} s sim/trial)")
+        labels.append(f"paper method ({_seconds_per_trial(folder, args.trials):.1f} s sim/trial)")
     print(f"{args.task}, {args.trials} trials, seed 0")
     print(table_iii(rows, labels))
 
 
-def _seconds_per_trial(folder: Path) -> float:
-    results = list(read_results(folder).values())
+def _seconds_per_trial(folder: Path, trials: int) -> float:
+    results = [r for r in read_results(folder).values() if r.trial_id < trials]
     return sum(r.sim_time for r in results) / len(results)
 
 

@@ -9,7 +9,7 @@ from pathlib import Path
 from pydantic import ValidationError
 
 from forcealign.evaluate.errors import EvaluationError
-from forcealign.evaluate.folder import EvaluationFolder, new_manifest
+from forcealign.evaluate.folder import EvaluationFolder, new_manifest, read_results
 from forcealign.evaluate.summary import EvaluationSummary
 from forcealign.evaluate.workers import run_pool
 from forcealign.fasten.config import FasteningConfig
@@ -84,6 +84,18 @@ def evaluate(
     finally:
         folder.close()
     return summary
+
+
+def summarise_first(out_dir: str | Path, task: TaskSpec | str, trials: int) -> EvaluationSummary:
+    """The Table III row of an evaluation's first ``trials`` trials (all finished), read only:
+    the folder's own summary is left as it is."""
+    spec = load_task(task) if isinstance(task, str) else task
+    summary = read_summary(out_dir)
+    results = read_results(Path(out_dir))
+    missing = [i for i in range(trials) if i not in results]
+    if missing:
+        raise EvaluationError(f"{out_dir}: holds {len(results)} trials, not the first {trials} (trial {missing[0]} is missing)")
+    return EvaluationSummary.of(spec, summary.seed, [results[i] for i in range(trials)], summary.predictor)
 
 
 def read_summary(out_dir: str | Path) -> EvaluationSummary:

@@ -18,7 +18,6 @@ the same command after an interruption finishes the job without redoing it.
 
 from __future__ import annotations
 
-import json
 import math
 from collections.abc import Callable
 from pathlib import Path
@@ -26,7 +25,7 @@ from typing import Literal
 
 from forcealign.data import CollectReport, collect, preset
 from forcealign.data.info import read_info
-from forcealign.evaluate import EvaluationSummary, evaluate, read_results, training_scenario
+from forcealign.evaluate import EvaluationSummary, evaluate, read_results, summarise_first, training_scenario
 from forcealign.fasten import registry
 from forcealign.fasten.config import FasteningConfig, StrategyName
 from forcealign.fasten.episode import FasteningSimulator
@@ -279,8 +278,8 @@ def _ablation(stages, scale, scan: ScanTurnScale, out, methods, workers, progres
     task = load_task("xyt")
     trials = min(scan.ablation_trials, scale.trials)
     rows = {
-        "scan and turn": _first(out / "evaluations" / "xyt-scan-turn", task, trials),
-        "the paper's method": _first(out / "evaluations" / "xyt", task, trials),
+        "scan and turn": summarise_first(out / "evaluations" / "xyt-scan-turn", task, trials),
+        "the paper's method": summarise_first(out / "evaluations" / "xyt", task, trials),
     }
     scenario = training_scenario(out / "models" / "scan-coarse")
     for variant, (fine, overrides) in ABLATION_VARIANTS.items():
@@ -298,13 +297,6 @@ def _ablation(stages, scale, scan: ScanTurnScale, out, methods, workers, progres
 
         rows[variant] = stages.run(f"ablation {variant}", None, work)
     return rows
-
-
-def _first(folder: Path, task: TaskSpec, trials: int) -> EvaluationSummary:
-    """The summary of an evaluation's first ``trials`` trials, leaving its own summary as it is."""
-    results = read_results(folder)
-    predictor = json.loads((folder / "summary.json").read_text())["predictor"]
-    return EvaluationSummary.of(task, SEED, [results[i] for i in range(trials)], predictor)
 
 
 def _probe_figures(stages: StageLog, scenario: ScenarioConfig, figures: Path) -> bool:
