@@ -97,7 +97,10 @@ def test_custom_spec_from_yaml(tmp_path):
 def test_bad_yaml_and_bad_overrides_are_spec_errors(tmp_path):
     path = tmp_path / "spec.yaml"
     path.write_text("- just\n- a list\n")
-    with pytest.raises(SpecError, match="spec.yaml: a dataset spec must be a mapping"):
+    with pytest.raises(SpecError, match="spec.yaml: a dataset spec file must be a YAML mapping, got list"):
+        load_spec(path)
+    path.write_text("misalignments: {counts: [4, 1\n")
+    with pytest.raises(SpecError, match=r"spec.yaml: not valid YAML \(.* at line 2, column 1\)"):
         load_spec(path)
     spec = DatasetSpec().with_overrides(["simulation.time_step=-1"])
     assert spec.overrides == ("simulation.time_step=-1",)

@@ -17,8 +17,10 @@ scales:
   demo:
     description: >-
       A few hundred probes per task and 20 trials each, to see every stage work in a few minutes
-      (2 cores). The models are coarse: misalignment grids of 5-8 points per axis instead of 15-41, and
-      2 x 2 screw positions where the paper has 9 x 9, so only the fixed pose can be expected to fasten.
+      (2 cores), the paper's method and scan and turn side by side. The paper's models are coarse:
+      misalignment grids of 5-8 points per axis instead of 15-41, and 2 x 2 screw positions where
+      the paper has 9 x 9, so only the fixed pose can be expected to fasten with them; scan and turn
+      learns from 640 scans. The x-y study runs from the small scale up (or `forcealign xy-study`).
     datasets:
       fixed-xyt-l: 0.2         # 8^3 = 512 probes
       fixed-xyt-s: 0.45        # 5^3 = 125
@@ -26,17 +28,14 @@ scales:
       unfixed-xy-xyt-s: 0.5    # 2 x 2 x 3^3 = 108
       unfixed-xyt-xyt-l: 0.3   # 2 screw poses x 5^3 = 250
       unfixed-xyt-xyt-s: 0.5   # 2^3 x 2^3 = 64
-      wrench-map-xy: 0.2       # 12 x 12 = 144 (2.5 mm apart: too coarse for a ceiling, shows the stage)
       scan-coarse: 0.4         # 10 screw poses x 40 scans = 400
       scan-coarse-s: 0.3       # 3 x 12 = 36
       scan-fine: 0.4           # 6 x 40 = 240
       scan-fine-s: 0.3         # 3 x 9 = 27
+    epochs: {scan: 300}
     ensemble: 3
     trials: 20
-    scan_turn: {ablation_trials: 20}
-    xy_study:                  # on the x-y task's own training set (2 x 2 screw poses here)
-      dataset: unfixed-xy-xyt-l
-      study: {sizes: [100, 250, all], ablation_size: all, trials: 20}
+    scan_turn: {ablation_trials: 10}
 
   small:
     description: >-
