@@ -25,7 +25,7 @@ test: lint
 	$(PY) -m pytest -q
 
 test-slow: $(STAMP)
-	$(PY) -m pytest -q -m slow
+	$(PY) -m pytest -q -m "slow and not browser"
 
 # Headless Chromium and its WebDriver from the OS packages (Debian: chromium, chromium-driver),
 # for the report's browser test. Installs only what is missing; needs root or sudo.
