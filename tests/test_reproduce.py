@@ -46,6 +46,8 @@ def test_stage_log_keeps_the_time_of_the_run_that_did_the_work(tmp_path):
     assert stored["seconds"] == seconds and stored["reused"] is True
     with pytest.raises(ValueError, match="scale 'demo', not 'small'"):
         StageLog(tmp_path, {"name": "small"})
+    with pytest.raises(ValueError, match="an earlier definition of scale 'demo' \\(it differs in trials\\)"):
+        StageLog(tmp_path, {"name": "demo", "trials": 50})
 
 
 def test_the_scales_grow_from_demo_to_paper():

@@ -29,9 +29,16 @@ class StageLog:
         self.path = folder / file
         stored = json.loads(self.path.read_text()) if self.path.exists() else {}
         if stored and stored.get("scale") != _plain(scale):
+            old_name, new_name = stored.get("scale", {}).get("name"), scale.get("name")
+            if old_name == new_name:
+                changed = sorted(k for k in set(stored["scale"]) | set(_plain(scale))
+                                 if stored["scale"].get(k) != _plain(scale).get(k))
+                raise ValueError(
+                    f"{self.path}: this folder holds a reproduction at an earlier definition of scale {new_name!r} "
+                    f"(it differs in {', '.join(changed)}); use another --out folder, or delete this one to start over"
+                )
             raise ValueError(
-                f"{self.path}: this folder holds a reproduction at scale {stored.get('scale', {}).get('name')!r}, "
-                f"not {scale.get('name')!r}; use another --out folder"
+                f"{self.path}: this folder holds a reproduction at scale {old_name!r}, not {new_name!r}; use another --out folder"
             )
         self.scale = _plain(scale)
         self.stages: dict[str, dict[str, Any]] = stored.get("stages", {})
