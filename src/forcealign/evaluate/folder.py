@@ -126,8 +126,9 @@ def _recover(path: Path) -> dict[int, TrialResult]:
     return read_results(path.parent)
 
 
-def read_results(folder: Path) -> dict[int, TrialResult]:
+def read_results(folder: str | Path) -> dict[int, TrialResult]:
     """The finished trials of an evaluation folder, read only (no lock, nothing repaired)."""
+    folder = Path(folder)
     try:
         rows = read_journal(folder / JOURNAL_FILE)
         results = [trial_from_dict(row) for row in rows]
