@@ -75,28 +75,27 @@ def _reports_usage_errors(command: Callable) -> Callable:
     return wrapper
 
 
+def _no_file_above(path: Path, option: str) -> None:
+    """The nearest existing folder above ``path`` must be a folder, so ``path`` can be made."""
+    parent = next((p for p in path.parents if p.exists()), None)
+    if parent is not None and not parent.is_dir():
+        raise UsageError(f"{option} {path}: {parent} is a file, not a folder")
+
+
 def _output_file(path: Optional[Path], option: str) -> None:
     """An output file must be writable where it is named, checked before any work is done."""
     if path is None:
         return
     if path.is_dir():
         raise UsageError(f"{option} {path}: is a folder; give a file name")
-    for parent in path.parents:
-        if parent.exists():
-            if not parent.is_dir():
-                raise UsageError(f"{option} {path}: {parent} is a file, not a folder")
-            break
+    _no_file_above(path, option)
 
 
 def _output_folder(path: Path, option: str = "--out") -> None:
     """An output folder may exist (to resume) but must not be a file, nor lie under one."""
     if path.exists() and not path.is_dir():
         raise UsageError(f"{option} {path}: is a file; give a folder (it is created if missing)")
-    for parent in path.parents:
-        if parent.exists():
-            if not parent.is_dir():
-                raise UsageError(f"{option} {path}: {parent} is a file, not a folder")
-            break
+    _no_file_above(path, option)
 
 
 def _scenario(config: Optional[str], overrides: Optional[list[str]]) -> ScenarioConfig:
