@@ -85,9 +85,11 @@ def plot_scans(results: list[ProbeResult], fastener: FastenerConfig, path: str |
         ax.set_xlabel("x_E (mm)")
         ax.grid(alpha=0.3)
     axes[0][0].set_ylabel("y_E (mm)")
-    axes[0][0].legend(loc="lower left", fontsize=7)
+    handles, labels = axes[0][0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=3, fontsize=8)
     fig.suptitle("Tilt scan: where the contact sits under each tilt, over the head's outline", fontsize=10)
-    return _save(fig, path)
+    fig.tight_layout(rect=(0, 0.07, 1, 1))
+    return _save(fig, path, tight=False)
 
 
 def plot_offsets_by_descents(results: dict[str, dict[str, list]], path: str | Path, max_attempts: int = 10) -> Path:
@@ -96,7 +98,8 @@ def plot_offsets_by_descents(results: dict[str, dict[str, list]], path: str | Pa
     panels per method, one column per task."""
     methods = list(results)
     tasks = list(next(iter(results.values())))
-    fig, axes = plt.subplots(len(methods), len(tasks), figsize=(3.6 * len(tasks), 3.4 * len(methods)), squeeze=False)
+    fig, axes = plt.subplots(len(methods), len(tasks), figsize=(3.6 * len(tasks) + 1.0, 3.4 * len(methods)), squeeze=False,
+                             layout="constrained")
     scale = None
     for i, method in enumerate(methods):
         for j, task in enumerate(tasks):
@@ -110,6 +113,9 @@ def plot_offsets_by_descents(results: dict[str, dict[str, list]], path: str | Pa
                 ax.scatter(error[~ok, 0], error[~ok, 1], marker="x", color="k", s=14, label="failed")
                 ax.legend(loc="lower left", fontsize=7)
             ax.set_title(f"{method}, {task}: {int(ok.sum())}/{len(trials)} fastened", fontsize=9)
+            reach = max(16.0, float(np.abs(error).max()) + 1.0) if len(error) else 16.0
+            ax.set_xlim(-reach, reach)
+            ax.set_ylim(-reach, reach)
             ax.set_aspect("equal")
             ax.grid(alpha=0.3)
             ax.set_xlabel("estimate error x (mm)")
