@@ -119,7 +119,7 @@ def reproduce(
             say(f"[evaluate] {name}, scan and turn: {chosen.trials} trials")
             methods["scan-turn"][name] = _evaluate_scan_turn(stages, chosen, load_task(name), out, workers, progress, say)
         if scan.ablation_trials > 0:
-            ablation = _ablation(stages, chosen, scan, out, methods, workers, progress, say)
+            ablation = _ablation(stages, chosen, scan, out, workers, progress, say)
 
     study = None
     if chosen.xy_study is not None:
@@ -271,7 +271,7 @@ def _evaluate_scan_turn(stages, scale, task: TaskSpec, out, workers, progress, s
     return stages.run(f"evaluate {task.name} scan-turn", command, work)
 
 
-def _ablation(stages, scale, scan: ScanTurnScale, out, methods, workers, progress, say) -> dict[str, EvaluationSummary]:
+def _ablation(stages, scale, scan: ScanTurnScale, out, workers, progress, say) -> dict[str, EvaluationSummary]:
     """What each ingredient of scan and turn buys, on the first ``ablation_trials`` x-y-theta
     trials: the full strategy and the paper's method are those trials of the main
     evaluations; each variant leaves one ingredient out."""
