@@ -32,7 +32,7 @@ scales:
       scan-coarse-s: 0.3       # 3 x 12 = 36
       scan-fine: 0.4           # 6 x 40 = 240
       scan-fine-s: 0.3         # 3 x 9 = 27
-    epochs: {scan: 300}
+    epochs: {unfixed: 500, scan: 300}   # demo only: the paper trains unfixed models 1000 epochs
     ensemble: 3
     trials: 20
     scan_turn: {ablation_trials: 10}
