@@ -87,6 +87,7 @@ def test_each_meshcat_recording_opens_without_a_console_error(report, browser):
         "return Array.from(document.querySelectorAll('a')).map(a => a.getAttribute('href')).filter(h => h.endsWith('.html'));"
     )
     assert links, "the report links no recording"
+    browser.set_window_size(1280, 900)
     shots = report.parent / "screenshots"
     shots.mkdir(exist_ok=True)
     for link in links:

@@ -9,9 +9,9 @@
 # sets (scan-coarse, scan-fine and their held-out sets, at the factors under datasets), its
 # two models, the same trials on every task, and the ablation on x-y-theta's first trials.
 #
-# Costs were measured on a 2-core x86_64 machine shared with other work (load ~4), at
-# about 0.18 core-s per probe with the default protocol: demo 8.4 min of wall time
-# (collection 5.5 min, training 0.6 min, evaluation 2.1 min, figures and recordings 5 s).
+# Cost on an idle 2-core x86_64 machine: `make demo` from a fresh clone takes 13.4 min of
+# wall time, installation included (stages 711 s: collection 6.8 min, training 1.0 min,
+# evaluation and ablation 3.8 min, figures and recordings 15 s).
 
 scales:
   demo:

@@ -88,7 +88,7 @@ def table_i(r: Reproduction) -> Table:
             f"{ours.sample_count:,} ({full.sample_count:,})",
             str(report.failed),
             _seconds(r.stages[f"collect {name}"]["seconds"]),
-            f"{paper_hours.get(name) or '-'} h",
+            f"{paper_hours[name]} h" if paper_hours.get(name) else "-",
         ])
     return Table(
         ["Dataset", "Task", "Role", "Screw poses x, y, theta: ours (paper)", "Misalignments dx, dy, dtheta: ours (paper)",
