@@ -369,7 +369,7 @@ def evaluate(
     chosen = _strategy(strategy, fine_model)
     try:
         task_spec = load_task(task)
-        scenario = apply_overrides(training_scenario(model), set_) if set_ else training_scenario(model)
+        scenario = apply_overrides(training_scenario(model), set_ or [])
         fine = None if fine_model is None else str(fine_model.resolve())
         predictor = registry.predictor_for(chosen, str(model.resolve()), fine)
         fastening = FasteningConfig(strategy=chosen.config)

@@ -45,7 +45,7 @@ def measure_sample_cost(spec: DatasetSpec, samples: int = 3) -> SampleCost:
     plan = plan_samples(spec, scenario)
     runner = probe_runner(scenario)
     run_sample(runner, plan.request(0))
-    ids = [1 + k % max(len(plan) - 1, 1) for k in range(samples)] if len(plan) > 1 else [0] * samples
+    ids = [1 + k % (len(plan) - 1) for k in range(samples)] if len(plan) > 1 else [0] * samples
     cpu, wall = time.process_time(), time.perf_counter()
     for i in ids:
         run_sample(runner, plan.request(i))

@@ -105,8 +105,7 @@ def _check_manifest(folder: Path, manifest: dict[str, Any], trials: int = 0) -> 
     if isinstance(stored.get("fastening"), dict):
         stored = {**stored, "fastening": recorded_fastening(stored["fastening"])}
     diffs = [d for key in manifest for d in _differences(stored.get(key), manifest[key], key)]
-    finished = trials > 0 and set(range(trials)) <= set(read_results(folder))
-    if finished and all(d.startswith("code.") for d in diffs):
+    if diffs and trials > 0 and all(d.startswith("code.") for d in diffs) and set(range(trials)) <= set(read_results(folder)):
         return  # nothing left to simulate, so no trials from two versions of the code can mix
     if diffs:
         raise EvaluationMismatchError(

@@ -91,7 +91,7 @@ def summarise_first(out_dir: str | Path, task: TaskSpec | str, trials: int) -> E
     the folder's own summary is left as it is."""
     spec = load_task(task) if isinstance(task, str) else task
     summary = read_summary(out_dir)
-    results = read_results(Path(out_dir))
+    results = read_results(out_dir)
     missing = [i for i in range(trials) if i not in results]
     if missing:
         raise EvaluationError(f"{out_dir}: holds {len(results)} trials, not the first {trials} (trial {missing[0]} is missing)")

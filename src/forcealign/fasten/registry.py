@@ -34,10 +34,6 @@ def _lookup(name: str) -> type[PaperStrategy] | type[ScanTurnStrategy]:
     return STRATEGIES[name]  # type: ignore[index]
 
 
-def default_config(name: str) -> StrategyConfig:
-    return _lookup(name).Config()
-
-
 def load(name: str, config: StrategyConfig | None = None, overrides: list[str] | tuple[str, ...] = ()):
     """The strategy ``name`` with ``config`` (default: its own defaults) and dotted
     ``overrides`` applied, e.g. ``["turn=false", "axial.force=6.0"]``."""
@@ -46,17 +42,13 @@ def load(name: str, config: StrategyConfig | None = None, overrides: list[str] |
     if not isinstance(base, cls.Config):
         raise ValueError(f"strategy {name!r} takes a {cls.Config.__name__}, not a {type(base).__name__}")
     if overrides:
-        base = cls.Config.model_validate(apply_dotted(base.model_dump(), list(overrides), "turn=false"))
+        base = cls.Config.model_validate(apply_dotted(base.model_dump(), list(overrides), "field=value"))
     return cls(base)
 
 
 def of(config: StrategyConfig):
     """The strategy a (recorded) config names."""
     return load(config.name, config)
-
-
-def predictor_names() -> tuple[str, ...]:
-    return tuple(PREDICTORS)
 
 
 def predictor(name: PredictorName | str, **settings: Any) -> PredictorFactory:

@@ -45,7 +45,7 @@ from forcealign.reports.reproduction_report import Recording, Reproduction, buil
 from forcealign.scenario import PlanarPose, ScenarioConfig
 from forcealign.sim.episode import ProbeRequest, ProbeSimulator
 from forcealign.sim.sweep import sweep
-from forcealign.visualization import local_meshcat
+from forcealign.visualization import local_meshcat, write_recording
 
 TASKS = ("fixed", "xy", "xyt")
 SEED = 0
@@ -144,7 +144,8 @@ def reproduce(
             inputs=scan_scenario.model_dump(mode="json"),
         )
     say("[recordings] fastening trials of each method")
-    recordings = stages.run("recordings", None, lambda: (_record(out, methods, scan_scenario), True))
+    results = _trial_results(out, methods)
+    recordings = stages.run("recordings", None, lambda: (_record(out, results, scan_scenario), True))
 
     reproduction = Reproduction(
         scale=chosen,
@@ -155,6 +156,7 @@ def reproduce(
         collected=collected,
         trained=trained,
         methods=methods,
+        results=results,
         ablation=ablation,
         recordings=recordings,
         study=study,
@@ -227,20 +229,31 @@ def _identity(folder: Path) -> dict:
     return {"spec": info.spec.model_dump(mode="json"), "counts": info.counts.model_dump(mode="json")}
 
 
+def _evaluation_folder(out: Path, method: str, task: str) -> Path:
+    return out / "evaluations" / (task if method == "paper" else f"{task}-{method}")
+
+
+def _run_evaluation(stages, stage, command, factory, task: TaskSpec, folder, trials, workers, progress, say,
+                    scenario: ScenarioConfig | None = None, fastening: FasteningConfig | None = None) -> EvaluationSummary:
+    """One evaluation as a stage: it did work if the folder lacked some of the ``trials``."""
+
+    def work():
+        before = len(read_results(folder)) if folder.exists() else 0
+        summary = evaluate(factory, task, folder, trials=trials, workers=workers, seed=SEED, scenario=scenario,
+                           fastening=fastening, progress=progress, log=say)
+        return summary, before < trials
+
+    return stages.run(stage, command, work)
+
+
 def _evaluate(stages, scale, task: TaskSpec, out, workers, progress, say) -> EvaluationSummary:
-    model_dir, folder = out / "models" / task.name, out / "evaluations" / task.name
+    model_dir, folder = out / "models" / task.name, _evaluation_folder(out, "paper", task.name)
     command = (
         f"forcealign evaluate --model {model_dir} --task {task.name} --trials {scale.trials} "
         f"--workers {workers} --out {folder} --seed {SEED}"
     )
-
-    def work():
-        before = len(read_results(folder)) if folder.exists() else 0
-        summary = evaluate(model_dir, task, folder, trials=scale.trials, workers=workers, seed=SEED,
-                           progress=progress, log=say)
-        return summary, before < scale.trials
-
-    return stages.run(f"evaluate {task.name}", command, work)
+    return _run_evaluation(stages, f"evaluate {task.name}", command, model_dir, task, folder, scale.trials, workers,
+                           progress, say)
 
 
 def _scan_predictor(out: Path, strategy, fine: bool = True):
@@ -252,23 +265,15 @@ def _scan_predictor(out: Path, strategy, fine: bool = True):
 
 def _evaluate_scan_turn(stages, scale, task: TaskSpec, out, workers, progress, say) -> EvaluationSummary:
     """Scan and turn on the paper's method's trials (same seed and count) of ``task``."""
-    models, folder = out / "models", out / "evaluations" / f"{task.name}-scan-turn"
+    models, folder = out / "models", _evaluation_folder(out, "scan-turn", task.name)
     strategy = registry.load("scan-turn")
     command = (
         f"forcealign evaluate --strategy scan-turn --model {models / 'scan-coarse'} --fine-model {models / 'scan-fine'} "
         f"--task {task.name} --trials {scale.trials} --workers {workers} --out {folder} --seed {SEED}"
     )
-
-    def work():
-        before = len(read_results(folder)) if folder.exists() else 0
-        summary = evaluate(
-            _scan_predictor(out, strategy), task, folder, trials=scale.trials, workers=workers, seed=SEED,
-            scenario=training_scenario(models / "scan-coarse"), fastening=FasteningConfig(strategy=strategy.config),
-            progress=progress, log=say,
-        )
-        return summary, before < scale.trials
-
-    return stages.run(f"evaluate {task.name} scan-turn", command, work)
+    return _run_evaluation(stages, f"evaluate {task.name} scan-turn", command, _scan_predictor(out, strategy), task, folder,
+                           scale.trials, workers, progress, say, scenario=training_scenario(models / "scan-coarse"),
+                           fastening=FasteningConfig(strategy=strategy.config))
 
 
 def _ablation(stages, scale, scan: ScanTurnScale, out, workers, progress, say) -> dict[str, EvaluationSummary]:
@@ -278,24 +283,18 @@ def _ablation(stages, scale, scan: ScanTurnScale, out, workers, progress, say) -
     task = load_task("xyt")
     trials = min(scan.ablation_trials, scale.trials)
     rows = {
-        "scan and turn": summarise_first(out / "evaluations" / "xyt-scan-turn", task, trials),
-        "the paper's method": summarise_first(out / "evaluations" / "xyt", task, trials),
+        "scan and turn": summarise_first(_evaluation_folder(out, "scan-turn", "xyt"), task, trials),
+        "the paper's method": summarise_first(_evaluation_folder(out, "paper", "xyt"), task, trials),
     }
     scenario = training_scenario(out / "models" / "scan-coarse")
     for variant, (fine, overrides) in ABLATION_VARIANTS.items():
         strategy = registry.load("scan-turn", overrides=overrides)
-        folder = out / "evaluations" / "ablation" / variant
         say(f"[ablation] {variant}: {trials} x-y-theta trials")
-
-        def work(strategy=strategy, folder=folder, fine=fine):
-            before = len(read_results(folder)) if folder.exists() else 0
-            summary = evaluate(
-                _scan_predictor(out, strategy, fine), task, folder, trials=trials, workers=workers, seed=SEED,
-                scenario=scenario, fastening=FasteningConfig(strategy=strategy.config), progress=progress, log=say,
-            )
-            return summary, before < trials
-
-        rows[variant] = stages.run(f"ablation {variant}", None, work)
+        rows[variant] = _run_evaluation(
+            stages, f"ablation {variant}", None, _scan_predictor(out, strategy, fine), task,
+            out / "evaluations" / "ablation" / variant, trials, workers, progress, say, scenario=scenario,
+            fastening=FasteningConfig(strategy=strategy.config),
+        )
     return rows
 
 
@@ -321,18 +320,25 @@ def _model_dirs(out: Path) -> dict[str, Path]:
     return {name: out / "models" / name for name in TASKS}
 
 
-def _pick(out: Path, methods: dict[str, dict[str, EvaluationSummary]]) -> list[tuple[str, str, str, TrialResult]]:
+def _trial_results(out: Path, methods: dict[str, dict[str, EvaluationSummary]]) -> dict[str, dict[str, list[TrialResult]]]:
+    """method -> task -> the trials each summary counts, by trial id: read once, for the
+    recordings and the report's figures."""
+    return {
+        method: {
+            task: sorted((r for r in read_results(_evaluation_folder(out, method, task)).values() if r.trial_id < s.trials),
+                         key=lambda r: r.trial_id)
+            for task, s in summaries.items()
+        }
+        for method, summaries in methods.items()
+    }
+
+
+def _pick(results: dict[str, dict[str, list[TrialResult]]]) -> list[tuple[str, str, str, TrialResult]]:
     """(method, role, task, trial) to record: for each method a success that needed a
     re-alignment if there is one (it shows the whole loop), and a failure that is not a
     solver crash if there is one, searched from the hardest task down."""
     picked = []
-    for method, summaries in methods.items():
-        suffix = "" if method == "paper" else f"-{method}"
-        trials = {
-            name: sorted((r for r in read_results(out / "evaluations" / f"{name}{suffix}").values()
-                          if r.trial_id < summaries[name].trials), key=lambda r: r.trial_id)
-            for name in summaries
-        }
+    for method, trials in results.items():
         for role, wanted_in_order, order in (
             ("success", (lambda r: r.success and r.attempts > 1, lambda r: r.success), TASKS),
             ("failure", (lambda r: not r.success and r.status == "ok", lambda r: not r.success), tuple(reversed(TASKS))),
@@ -345,10 +351,10 @@ def _pick(out: Path, methods: dict[str, dict[str, EvaluationSummary]]) -> list[t
     return picked
 
 
-def _record(out: Path, methods, scan_scenario: ScenarioConfig | None) -> list[Recording]:
+def _record(out: Path, results, scan_scenario: ScenarioConfig | None) -> list[Recording]:
     """Replay the picked trials with a Meshcat recording attached (localhost only) and save each as static HTML."""
     recordings = []
-    for method, role, name, evaluated in _pick(out, methods):
+    for method, role, name, evaluated in _pick(results):
         strategy = registry.load(method)
         if method == "paper":
             model_dir = out / "models" / name
@@ -358,8 +364,6 @@ def _record(out: Path, methods, scan_scenario: ScenarioConfig | None) -> list[Re
         meshcat = local_meshcat()
         simulator = FasteningSimulator(scenario, FasteningConfig(strategy=strategy.config), factory(), meshcat=meshcat)
         replayed = simulator.run(make_trial(load_task(name), evaluated.trial_id, SEED, scenario.scene.screw_pose))
-        path = out / "recordings" / f"fastening_{method}_{role}.html"
-        path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(meshcat.StaticHtml())
+        path = write_recording(meshcat, out / "recordings" / f"fastening_{method}_{role}.html")
         recordings.append(Recording(role, name, path, evaluated, replayed, method))
     return recordings

@@ -31,8 +31,7 @@ from forcealign.data import load_dataset
 from forcealign.data.dataset import Dataset
 from forcealign.data.plan import ORDER_SEED
 from forcealign.data.spec import StrictModel
-from forcealign.evaluate import EvaluationSummary, evaluate, read_summary
-from forcealign.evaluate.run import SUMMARY_JSON
+from forcealign.evaluate import EvaluationSummary, evaluate
 from forcealign.fasten.config import FasteningConfig
 from forcealign.fasten.tasks import TaskSpec, load_task, on_training_grid
 from forcealign.learn import TrainingReport, load_training_config, train
@@ -236,10 +235,6 @@ def _evaluate(stages: StageLog, study: XyStudyConfig, task: TaskSpec, model_dir:
     stage = f"evaluate {name}"
 
     def work():
-        # A finished evaluation of the same model and trials is read, not reopened: reopening checks
-        # the code fingerprint, which any edit under learn/ or fasten/ changes.
-        if stages.unchanged(stage, inputs) and (folder / SUMMARY_JSON).is_file():
-            return read_summary(folder), False
         done = folder.exists()
         summary = evaluate(model_dir, task, folder, trials=study.trials, workers=workers, seed=study.seed,
                            fastening=study.fastening, progress=progress, log=say)

@@ -10,7 +10,7 @@ from pathlib import Path
 from typing import Any
 
 from forcealign.data import CollectReport, list_presets, preset
-from forcealign.evaluate import EvaluationSummary, read_results, table_iii
+from forcealign.evaluate import EvaluationSummary, table_iii
 from forcealign.evaluate.summary import INTERVAL_NOTE
 from forcealign.fasten.records import TrialResult
 from forcealign.fasten.tasks import load_task
@@ -47,6 +47,7 @@ class Reproduction:
     collected: dict[str, CollectReport]
     trained: dict[str, TrainingReport]  # by task (the paper's models), and scan-coarse, scan-fine
     methods: dict[str, dict[str, EvaluationSummary]]  # method -> task -> Table III row
+    results: dict[str, dict[str, list[TrialResult]]]  # method -> task -> the trials its row counts
     recordings: list[Recording]
     ablation: dict[str, EvaluationSummary] = field(default_factory=dict)  # variant -> x-y-theta row
     study: XyStudy | None = None
@@ -150,20 +151,8 @@ def _ablation_section(r: Reproduction) -> list[Block]:
     ]
 
 
-def _trial_results(r: Reproduction) -> dict[str, dict[str, list[TrialResult]]]:
-    found: dict[str, dict[str, list[TrialResult]]] = {}
-    for method, summaries in r.methods.items():
-        suffix = "" if method == "paper" else f"-{method}"
-        found[_METHOD_LABEL.get(method, method)] = {
-            task: sorted((t for t in read_results(r.out_dir / "evaluations" / f"{task}{suffix}").values()
-                          if t.trial_id < s.trials), key=lambda t: t.trial_id)
-            for task, s in summaries.items()
-        }
-    return found
-
-
 def _fastening_figures(r: Reproduction) -> list[Block]:
-    results = _trial_results(r)
+    results = {_METHOD_LABEL.get(method, method): by_task for method, by_task in r.results.items()}
     figures = r.out_dir / "figures"
     plot_offsets_by_descents(results, figures / "offsets_by_descents.png")
     plot_descent_histogram(results, figures / "descents.png")
