@@ -1,6 +1,13 @@
-"""Core-seconds per probe episode: the paper's protocol and our default, against the paper's cost.
+"""Core-seconds per probe episode: the paper's protocol beside ours, and the ratio between
+them measured in the same run (the figure that travels between machines).
 
     .venv/bin/python benchmarks/probe_cost.py [--samples N]
+
+Rows: the paper's protocol (TAMSI, 1 ms, 4 s descent + 2 s settle), the reference (the
+same protocol with SAP), the default probe (SAP, 20 ms, contact phase only) and the
+same probe at the scan preset's 10 ms step. The headline is the default's ratio to the
+paper's protocol against the goal of 100x (issue #13); benchmarks/scan_cost.py is the
+tilt scan's counterpart.
 """
 
 from __future__ import annotations
@@ -10,33 +17,41 @@ import argparse
 import numpy as np
 
 from _common import PAPER_CORE_SECONDS_PER_SAMPLE, core_seconds, machine
-from forcealign.scenario import PlanarPose, ScenarioConfig, load_scenario
+from forcealign.scenario import PlanarPose, ScenarioConfig, apply_overrides, load_scenario
+
+GOAL = 100.0
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__)
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--samples", type=int, default=4)
+    parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
-    rng = np.random.default_rng(0)
+    rng = np.random.default_rng(args.seed)
     misalignments = [
         PlanarPose(x=x, y=y, theta=t)
         for x, y, t in zip(rng.uniform(-0.015, 0.015, args.samples), rng.uniform(-0.015, 0.015, args.samples), rng.uniform(-0.5, 0.5, args.samples))
     ]
-    print(f"machine: {machine()}; {args.samples} misalignments; paper: {PAPER_CORE_SECONDS_PER_SAMPLE:.1f} core-s/sample")
+    print(f"machine: {machine()}; {args.samples} misalignments; the paper: {PAPER_CORE_SECONDS_PER_SAMPLE:.1f} core-s/sample")
+    default = ScenarioConfig()
     rows = [
         ("paper protocol (TAMSI, 1 ms, 4 s + 2 s)", load_scenario("paper")),
         ("reference (SAP, 1 ms, 4 s + 2 s)", load_scenario("reference")),
-        ("default (SAP, 10 ms, contact phase only)", ScenarioConfig()),
+        (f"default (SAP, {default.simulation.time_step * 1e3:.0f} ms, contact phase only)", default),
+        ("default at the scan preset's 10 ms", apply_overrides(default, ["simulation.time_step=0.01"])),
     ]
-    baseline = None
+    costs = {}
     for name, scenario in rows:
         cost, results = core_seconds(scenario, misalignments)
-        failed = sum(not r.ok for r in results)
-        baseline = baseline or cost
+        costs[name] = cost
+        baseline = costs[rows[0][0]]
         print(
-            f"{name:<42} {cost:6.2f} core-s/sample  x{cost / baseline:5.2f} of paper protocol here  "
-            f"x{cost / PAPER_CORE_SECONDS_PER_SAMPLE:6.3f} of the paper's cost  failed {failed}"
+            f"{name:<44} {cost:6.3f} core-s/sample  {baseline / cost:6.1f}x cheaper than the paper protocol here  "
+            f"{PAPER_CORE_SECONDS_PER_SAMPLE / cost:6.1f}x cheaper than the paper's  failed {sum(not r.ok for r in results)}"
         )
+    ratio = costs[rows[0][0]] / costs[rows[2][0]]
+    print(f"headline: the default probe costs {100.0 / ratio:.1f} % of the paper protocol ({ratio:.1f}x; goal {GOAL:.0f}x, "
+          f"{'met' if ratio >= GOAL else 'not met'})")
 
 
 if __name__ == "__main__":

@@ -1,11 +1,14 @@
-"""The fidelity guard: the cheap default protocol must record the reference's physics
-(the paper's protocol, SAP 1 ms, 4 s + 2 s), so speed work cannot silently change it."""
+"""The fidelity guards: the cheap default protocols must record the reference's physics
+(the paper's protocol, SAP 1 ms, 4 s + 2 s), so speed work cannot silently change it.
+One guards the plain probe (the default scenario), one the tilt scan (the scan preset)."""
+
+import math
 
 import pytest
 
 from forcealign.scenario import PlanarPose, ScenarioConfig, apply_overrides, load_scenario
 from forcealign.sim.episode import ProbeRequest, ProbeSimulator
-from forcealign.sim.fidelity import FidelityTolerance, compare
+from forcealign.sim.fidelity import FidelityTolerance, ScanFidelityTolerance, compare, compare_scans
 
 MISALIGNMENTS = [
     PlanarPose(),
@@ -13,26 +16,60 @@ MISALIGNMENTS = [
     PlanarPose(x=-0.011, y=0.009, theta=-0.35),
     PlanarPose(y=0.013, theta=0.1),
 ]
+# Scans: the aligned case, two within the fine model's 3 mm, one for the coarse model.
+SCAN_MISALIGNMENTS = [
+    PlanarPose(),
+    PlanarPose(x=0.0018, y=0.0018, theta=math.radians(1.0)),
+    PlanarPose(x=-0.0004, y=0.0028, theta=math.radians(24.0)),
+    PlanarPose(x=0.0103, y=-0.0032, theta=math.radians(-0.4)),
+]
+
+
+def _run(scenario, misalignments):
+    simulator = ProbeSimulator(scenario)
+    return [simulator.run(ProbeRequest(m)) for m in misalignments]
 
 
 @pytest.fixture(scope="module")
 def reference():
-    simulator = ProbeSimulator(load_scenario("reference"))
-    return [simulator.run(ProbeRequest(m)) for m in MISALIGNMENTS]
+    return _run(load_scenario("reference"), MISALIGNMENTS)
+
+
+@pytest.fixture(scope="module")
+def reference_scans():
+    return _run(load_scenario("reference", ["probe.scan={}"]), SCAN_MISALIGNMENTS)
 
 
 def test_default_protocol_matches_the_reference_within_tolerance(reference):
-    simulator = ProbeSimulator(ScenarioConfig())
-    default = [simulator.run(ProbeRequest(m)) for m in MISALIGNMENTS]
+    default = _run(ScenarioConfig(), MISALIGNMENTS)
     tolerance = FidelityTolerance()
     report = compare(default, reference, tolerance)
     assert report.passes(tolerance), "\n".join(report.lines(tolerance))
     # ...and it is the cheap protocol the guard is for, not the reference itself.
     assert max(r.sim_time for r in default) < 0.6 * min(r.sim_time for r in reference)
+    assert ScenarioConfig().simulation.time_step >= 10 * load_scenario("reference").simulation.time_step
 
 
 def test_a_protocol_that_changes_the_contact_phase_fails_the_guard(reference):
     # Halving the contact phase changes the settled force by about 0.7 N.
-    simulator = ProbeSimulator(apply_overrides(ScenarioConfig(), ["probe.descent_duration=1.4"]))
-    fast = [simulator.run(ProbeRequest(m)) for m in MISALIGNMENTS]
+    fast = _run(apply_overrides(ScenarioConfig(), ["probe.descent_duration=1.4"]), MISALIGNMENTS)
     assert not compare(fast, reference, FidelityTolerance()).passes(FidelityTolerance())
+
+
+def test_the_scan_preset_matches_the_reference_scan_within_tolerance(reference_scans):
+    scans = _run(load_scenario("scan"), SCAN_MISALIGNMENTS)
+    tolerance = ScanFidelityTolerance()
+    report = compare_scans(scans, reference_scans, tolerance)
+    assert report.passes(tolerance), "\n".join(report.lines(tolerance))
+    assert load_scenario("scan").simulation.time_step >= 10 * load_scenario("reference").simulation.time_step
+
+
+def test_a_scan_whose_tilts_move_faster_fails_the_scan_guard(reference_scans):
+    # Tilting in 0.1 s instead of 0.15 s moves the median contact offset 0.14 mm and the axial force 0.4 N.
+    hurried = _run(load_scenario("scan", ["probe.scan.move_duration=0.1"]), SCAN_MISALIGNMENTS)
+    assert not compare_scans(hurried, reference_scans, ScanFidelityTolerance()).passes(ScanFidelityTolerance())
+
+
+def test_a_scan_refuses_a_step_longer_than_the_guard_holds():
+    with pytest.raises(ValueError, match=r"simulation.time_step = 0.02 s is too long for a tilt scan"):
+        apply_overrides(ScenarioConfig(), ["probe.scan={}"])

@@ -13,7 +13,7 @@ from forcealign.fasten.predictors import OraclePredictor
 from forcealign.fasten.records import FasteningTrial
 from forcealign.fasten.registry import predictor
 from forcealign.fasten.tasks import load_task, make_trials
-from forcealign.scenario import PlanarPose, ScenarioConfig, apply_overrides
+from forcealign.scenario import PlanarPose, ScenarioConfig, apply_overrides, load_scenario
 from forcealign.sim.episode import ProbeRequest, ProbeSimulator
 from forcealign.sim.world import draw_world
 
@@ -65,7 +65,8 @@ def test_a_delayed_sensor_reads_the_contact_late():
     exact, late = ProbeSimulator(ScenarioConfig()), ProbeSimulator(scenario)
     first = exact.run(ProbeRequest(PlanarPose())).first_contact_time
     delayed = late.run(ProbeRequest(PlanarPose())).first_contact_time
-    assert delayed - first == pytest.approx(0.03, abs=0.011)
+    step = scenario.simulation.time_step
+    assert delayed - first == pytest.approx(3 * step, abs=1.1 * step)
 
 
 def test_the_plant_is_built_from_the_drawn_world_and_the_controller_keeps_its_belief():
@@ -106,7 +107,7 @@ def test_a_heavy_tail_moves_the_stated_share_of_estimates_beyond_the_range_and_l
 
 
 def test_averaging_the_scan_readings_beats_the_noise_down():
-    base = apply_overrides(ScenarioConfig(), ["probe.scan={}", *NOISE])
+    base = load_scenario("scan", list(NOISE))
     averaged = apply_overrides(base, ["probe.scan.read_samples=10"])
     spread = {}
     for name, scenario in (("single", base), ("averaged", averaged)):
@@ -188,7 +189,7 @@ def test_touching_off_the_surface_finds_its_real_height_and_fastens_where_the_co
 
 
 def test_a_tare_at_the_standoff_takes_a_moved_bias_out_of_the_scan():
-    base = apply_overrides(ScenarioConfig(), ["probe.scan={}"])
+    base = load_scenario("scan")
     biased = apply_overrides(base, ["perturbation.sensor.force_bias=0.3", "perturbation.sensor.torque_bias=0.01"])
     true = base.scene.screw_pose
     estimate = true + PlanarPose(x=0.002, y=-0.001)

@@ -113,10 +113,13 @@ class SimulationConfig(_Config):
     """
 
     time_step: float = Field(
-        0.01,
+        0.02,
         gt=0.0,
         le=0.02,
-        description="s; the paper's 1 ms is the reference preset, 10 ms stays within the fidelity tolerance",
+        description=(
+            "s; the paper's 1 ms is the reference preset. A probe at 20 ms stays within the fidelity "
+            "tolerance of it; a tilt scan needs 10 ms (the scan preset)"
+        ),
     )
     solver: SolverName = "sap"
     # Table IV: hydroelastic. Strict by default: every pair has a compliant side, and
@@ -370,6 +373,13 @@ class PerturbationConfig(_Config):
         return self.sensor.nominal and self.world.nominal
 
 
+# The longest time step a tilt scan is simulated at. The scan fidelity guard
+# (tests/test_fidelity.py) holds 10 ms scans to the 1 ms reference scan; at 20 ms the
+# tilts' 0.15 s moves are 7.5 steps and the contact offsets miss it by ten times as much
+# (benchmarks/README.md, "Scan cost and fidelity").
+SCAN_MAX_TIME_STEP = 0.01
+
+
 class ScenarioConfig(_Config):
     """Everything one probe episode depends on. The seed is part of the scenario."""
 
@@ -381,6 +391,16 @@ class ScenarioConfig(_Config):
     probe: ProbeConfig = ProbeConfig()
     scene: SceneConfig = SceneConfig()
     perturbation: PerturbationConfig = PerturbationConfig()
+
+    @model_validator(mode="after")
+    def _scan_time_step(self) -> ScenarioConfig:
+        if self.probe.scan is not None and self.simulation.time_step > SCAN_MAX_TIME_STEP + 1e-12:
+            raise ValueError(
+                f"simulation.time_step = {self.simulation.time_step} s is too long for a tilt scan (probe.scan is set): "
+                f"scans are simulated at {SCAN_MAX_TIME_STEP} s or less, where they match the 1 ms reference scan "
+                "(the scan scenario preset)"
+            )
+        return self
 
 
 SCENARIO_PRESET_DIR = Path(__file__).parent / "presets" / "scenarios"

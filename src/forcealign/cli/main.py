@@ -333,7 +333,7 @@ def fasten(
     """One fastening trial: probe, predict, raise, re-align and retry until engaged.
 
     With --strategy scan-turn the scenario is the scan model's training scenario (or,
-    for a reference, the defaults with a tilt scan) unless --config says otherwise."""
+    for a reference, the `scan` scenario preset) unless --config says otherwise."""
     from forcealign.cli.fasten import run_fasten, run_on_robot
     from forcealign.fasten.config import FasteningConfig
     from forcealign.learn import LearnError
@@ -358,7 +358,7 @@ def fasten(
         from forcealign.evaluate import EvaluationError, training_scenario
 
         try:
-            base = training_scenario(model) if model is not None else apply_overrides(ScenarioConfig(), ["probe.scan={}"])
+            base = training_scenario(model) if model is not None else load_scenario("scan")
             scenario = apply_overrides(base, set_ or [])
         except ValidationError as exc:
             raise UsageError(describe_validation_error(exc, ScenarioConfig)) from None

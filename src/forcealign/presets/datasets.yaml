@@ -110,9 +110,9 @@ presets:
   # Not in the paper: tilt-scan datasets for the scan-and-turn fastening strategy (README
   # "Unknown rotation"). Screw poses over the whole x-y-theta envelope, so one pair of
   # models serves every task; the scan and the target are in the estimate's frame E.
-  # They run in the default protocol. Models trained on the earlier scans, which pinned
-  # simulation.sap_near_rigid_threshold=1.0, keep that value through their recorded
-  # scenario (scenario.recorded_scenario).
+  # They run in the `scan` scenario preset: the default protocol with the scan, at the
+  # 10 ms step a scan needs. Models trained on earlier scans keep what those recorded
+  # (provenance.recorded_scenario).
   scan-coarse:
     spec:
       description: Tilt scans over the full misalignment range (coarse model, first descent).
@@ -120,7 +120,7 @@ presets:
       seed: 11
       screw_poses: {kind: xyt, counts: [25, 1, 1]}
       misalignments: {counts: [100, 1, 1]}
-      overrides: ["probe.scan={}"]
+      scenario: scan
 
   scan-fine:
     spec:
@@ -129,7 +129,7 @@ presets:
       seed: 12
       screw_poses: {kind: xyt, counts: [15, 1, 1]}
       misalignments: {counts: [100, 1, 1], dx_range: [-0.003, 0.003], dy_range: [-0.003, 0.003]}
-      overrides: ["probe.scan={}"]
+      scenario: scan
 
   scan-coarse-s:
     spec:
@@ -138,7 +138,7 @@ presets:
       seed: 13
       screw_poses: {kind: xyt, counts: [10, 1, 1]}
       misalignments: {counts: [40, 1, 1]}
-      overrides: ["probe.scan={}"]
+      scenario: scan
 
   scan-fine-s:
     spec:
@@ -147,7 +147,7 @@ presets:
       seed: 14
       screw_poses: {kind: xyt, counts: [10, 1, 1]}
       misalignments: {counts: [30, 1, 1], dx_range: [-0.003, 0.003], dy_range: [-0.003, 0.003]}
-      overrides: ["probe.scan={}"]
+      scenario: scan
 
   # The paper's method on x-y-theta under the same data budget (4,000 samples, random
   # over the same envelope as scan-coarse): the baseline beside scan-and-turn.

@@ -25,7 +25,7 @@ perturbations:
     twice:
       scenario: [perturbation.sensor.force_bias=0.6, perturbation.sensor.torque_bias=0.02]
   sensor-delay:
-    description: the sensor's filter and transport lag, in readings of the 10 ms step
+    description: the sensor's filter and transport lag, in readings of the simulation step (10 ms in the scan models' scenario)
     source: >-
       FT 300-S streams at 100 Hz (one 10 ms sample behind at best); ATI Mini45 with an 8-frame
       running average at 2.5 kHz lags 1.4 ms; drake-iiwa-driver filters velocities at 40 Hz

@@ -54,7 +54,8 @@ class WristForceTorqueSensor(LeafSystem):
 
     def _calc(self, context: Context, output: BasicVector) -> None:
         F_S_S = self._reactions.Eval(context)[self._joint_index]
-        R_WS = self._poses.Eval(context)[self._body_index].rotation()
+        # As a plain matrix: RotationMatrix @ vector costs twice numpy's product, three times a step.
+        R_WS = self._poses.Eval(context)[self._body_index].rotation().matrix()
         flange_W = np.concatenate([R_WS @ F_S_S.translational(), R_WS @ F_S_S.rotational()])
         output.SetFromVector(-flange_W - weight_wrench(self._weight_W, R_WS @ self._p_SoScm_S))
 

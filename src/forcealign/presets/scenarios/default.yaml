@@ -2,7 +2,7 @@
 # one the fidelity guard holds to the `reference` preset (README "Probe cost and fidelity").
 simulation:
   solver: sap
-  time_step: 0.01
+  time_step: 0.02
   sap_near_rigid_threshold: 0.0
 probe:
   descent_duration: 2.8

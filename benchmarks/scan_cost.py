@@ -1,0 +1,64 @@
+"""Core-seconds per scan probe (descent, settle and six tilts) against the paper's
+protocol for a plain probe, measured in the same run, and the scan's fidelity to the
+1 ms reference scan on the same misalignments.
+
+    .venv/bin/python benchmarks/scan_cost.py [--samples N]
+
+Rows: the paper's protocol (a plain probe: TAMSI, 1 ms, 4 s + 2 s; the baseline of the
+ratio), the reference scan (the same protocol with SAP and the scan, 1 ms) and the
+`scan` preset (10 ms). The headline is the scan's ratio to the paper's protocol against
+the goal of 33x (issue #13). Half the misalignments lie within the fine scan model's
+3 mm, half over the whole +-15 mm.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+import numpy as np
+
+from _common import core_seconds, machine
+from forcealign.scenario import PlanarPose, load_scenario
+from forcealign.sim.fidelity import ScanFidelityTolerance, compare_scans
+
+GOAL = 33.0
+
+
+def scan_misalignments(count: int, seed: int) -> list[PlanarPose]:
+    rng = np.random.default_rng(seed)
+    samples = [PlanarPose()]
+    for k in range(count - 1):
+        reach = 0.003 if k % 2 == 0 else 0.015
+        samples.append(PlanarPose(x=rng.uniform(-reach, reach), y=rng.uniform(-reach, reach), theta=rng.uniform(-np.pi / 6, np.pi / 6)))
+    return samples
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--samples", type=int, default=4)
+    parser.add_argument("--seed", type=int, default=5)
+    args = parser.parse_args()
+    misalignments = scan_misalignments(args.samples, args.seed)
+    print(f"machine: {machine()}; {args.samples} misalignments")
+    paper_cost, _ = core_seconds(load_scenario("paper"), misalignments)
+    print(f"{'paper protocol, plain probe (TAMSI, 1 ms)':<44} {paper_cost:6.3f} core-s/sample")
+    reference_cost, reference = core_seconds(load_scenario("reference", ["probe.scan={}"]), misalignments)
+    print(f"{'reference scan (SAP, 1 ms, 4 s + 2 s + scan)':<44} {reference_cost:6.3f} core-s/sample  "
+          f"{paper_cost / reference_cost:5.2f}x cheaper than the paper protocol")
+    scenario = load_scenario("scan")
+    cost, scans = core_seconds(scenario, misalignments)
+    ratio = paper_cost / cost
+    print(f"{f'scan preset (SAP, {scenario.simulation.time_step * 1e3:.0f} ms)':<44} {cost:6.3f} core-s/sample  "
+          f"{ratio:5.1f}x cheaper than the paper protocol, {reference_cost / cost:.1f}x than the reference scan")
+    print(f"headline: a scan probe costs {100.0 / ratio:.1f} % of the paper protocol ({ratio:.1f}x; goal {GOAL:.0f}x, "
+          f"{'met' if ratio >= GOAL else 'not met'})")
+    tolerance = ScanFidelityTolerance()
+    report = compare_scans(scans, reference, tolerance)
+    print("scan fidelity, scan preset vs reference scan:")
+    for line in report.lines(tolerance):
+        print("  " + line)
+    print(f"  verdict: {'within tolerance' if report.passes(tolerance) else 'OUTSIDE tolerance'}")
+
+
+if __name__ == "__main__":
+    main()
