@@ -41,6 +41,7 @@ test-browser: $(STAMP) browser
 
 bench: $(STAMP)
 	$(PY) benchmarks/probe_cost.py
+	$(PY) benchmarks/scan_cost.py
 
 clean:
 	rm -rf $(VENV) out build src/*.egg-info

@@ -4,6 +4,7 @@ One guards the plain probe (the default scenario), one the tilt scan (the scan p
 
 import math
 
+import numpy as np
 import pytest
 
 from forcealign.scenario import PlanarPose, ScenarioConfig, apply_overrides, load_scenario
@@ -73,3 +74,38 @@ def test_a_scan_whose_tilts_move_faster_fails_the_scan_guard(reference_scans):
 def test_a_scan_refuses_a_step_longer_than_the_guard_holds():
     with pytest.raises(ValueError, match=r"simulation.time_step = 0.02 s is too long for a tilt scan"):
         apply_overrides(ScenarioConfig(), ["probe.scan={}"])
+
+
+def _scan_result(scan, status="ok"):
+    from forcealign.control.record import ProbeResult
+
+    return ProbeResult(status=status, error="", screw_pose=(0, 0, 0), estimated_pose=(0, 0, 0), misalignment=(0, 0, 0), scan=tuple(scan))
+
+
+def test_compare_scans_reads_offsets_forces_heights_and_lost_contacts():
+    base = np.array([0.006] + [0.001, -0.002, 5.0] * 6)
+    tolerance = ScanFidelityTolerance()
+    same = compare_scans([_scan_result(base)], [_scan_result(base)], tolerance)
+    assert same.passes(tolerance) and same.offset_max == 0.0
+
+    one_jump = base.copy()
+    one_jump[1] += 0.002  # one offset of twelve 2 mm off: the median and the 90th percentile hold
+    report = compare_scans([_scan_result(one_jump), _scan_result(base)], [_scan_result(base)] * 2, tolerance)
+    assert report.offset_max == pytest.approx(0.002) and report.offset_median == 0.0 and report.passes(tolerance)
+
+    shifted = base.copy()
+    shifted[1::3] += 0.0002  # every offset 0.2 mm off
+    assert not compare_scans([_scan_result(shifted)], [_scan_result(base)], tolerance).passes(tolerance)
+
+    pressed = base.copy()
+    pressed[3::3] += 0.3  # 0.3 N more axial force in every tilt
+    report = compare_scans([_scan_result(pressed)], [_scan_result(base)], tolerance)
+    assert report.worst_force_margin == pytest.approx(1.5) and not report.passes(tolerance)
+
+    lost = base.copy()
+    lost[4:7] = np.nan  # the second tilt located no contact
+    report = compare_scans([_scan_result(lost)], [_scan_result(base)], tolerance)
+    assert report.located_mismatches == 1 and not report.passes(tolerance)
+
+    failed = compare_scans([_scan_result(base, status="failed")], [_scan_result(base)], tolerance)
+    assert failed.failures == 1 and not failed.passes(tolerance)

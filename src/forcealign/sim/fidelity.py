@@ -55,11 +55,16 @@ class FidelityReport:
         ]
 
 
-def compare(candidate: list[ProbeResult], reference: list[ProbeResult], tolerance: FidelityTolerance) -> FidelityReport:
+def _ok_pairs(candidate: list[ProbeResult], reference: list[ProbeResult]) -> tuple[list[tuple[ProbeResult, ProbeResult]], int]:
+    """The (candidate, reference) pairs where both ran, and how many did not."""
     if len(candidate) != len(reference):
         raise ValueError(f"{len(candidate)} candidate results against {len(reference)} reference results")
     pairs = [(c, r) for c, r in zip(candidate, reference) if c.ok and r.ok]
-    failures = len(candidate) - len(pairs)
+    return pairs, len(candidate) - len(pairs)
+
+
+def compare(candidate: list[ProbeResult], reference: list[ProbeResult], tolerance: FidelityTolerance) -> FidelityReport:
+    pairs, failures = _ok_pairs(candidate, reference)
     if not pairs:
         return FidelityReport(np.inf, np.inf, np.inf, np.inf, 0, failures, np.inf)
     c_w = np.array([c.wrench for c, _ in pairs])
@@ -130,10 +135,7 @@ class ScanFidelityReport:
 
 def compare_scans(candidate: list[ProbeResult], reference: list[ProbeResult], tolerance: ScanFidelityTolerance) -> ScanFidelityReport:
     """Scan by scan, tilt by tilt (:data:`forcealign.scenario.SCAN_COLUMNS`)."""
-    if len(candidate) != len(reference):
-        raise ValueError(f"{len(candidate)} candidate scans against {len(reference)} reference scans")
-    pairs = [(c, r) for c, r in zip(candidate, reference) if c.ok and r.ok]
-    failures = len(candidate) - len(pairs)
+    pairs, failures = _ok_pairs(candidate, reference)
     if not pairs:
         return ScanFidelityReport(np.inf, np.inf, np.inf, np.inf, np.inf, 0, failures, np.inf)
     c_scan = np.array([c.scan for c, _ in pairs])
