@@ -21,6 +21,14 @@ def machine() -> str:
     return f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}"
 
 
+def print_report(title: str, report, tolerance) -> None:
+    """A fidelity report (``forcealign.sim.fidelity``): its lines under ``title``, then the verdict."""
+    print(title)
+    for line in report.lines(tolerance):
+        print("  " + line)
+    print(f"  verdict: {'within tolerance' if report.passes(tolerance) else 'OUTSIDE tolerance'}")
+
+
 def core_seconds(scenario: ScenarioConfig, misalignments: list[PlanarPose]) -> tuple[float, list[ProbeResult]]:
     """Mean single-core CPU seconds per probe (process time, so other load does not count)."""
     simulator = ProbeSimulator(scenario)

@@ -40,16 +40,16 @@ def main() -> None:
         (f"default (SAP, {default.simulation.time_step * 1e3:.0f} ms, contact phase only)", default),
         ("default at the scan preset's 10 ms", apply_overrides(default, ["simulation.time_step=0.01"])),
     ]
-    costs = {}
+    costs = []
     for name, scenario in rows:
         cost, results = core_seconds(scenario, misalignments)
-        costs[name] = cost
-        baseline = costs[rows[0][0]]
+        costs.append(cost)
+        baseline = costs[0]  # the paper protocol, the first row
         print(
             f"{name:<44} {cost:6.3f} core-s/sample  {baseline / cost:6.1f}x cheaper than the paper protocol here  "
             f"{PAPER_CORE_SECONDS_PER_SAMPLE / cost:6.1f}x cheaper than the paper's  failed {sum(not r.ok for r in results)}"
         )
-    ratio = costs[rows[0][0]] / costs[rows[2][0]]
+    ratio = costs[0] / costs[2]  # the paper protocol over the default
     print(f"headline: the default probe costs {100.0 / ratio:.1f} % of the paper protocol ({ratio:.1f}x; goal {GOAL:.0f}x, "
           f"{'met' if ratio >= GOAL else 'not met'})")
 

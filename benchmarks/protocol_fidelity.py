@@ -11,7 +11,7 @@ import argparse
 
 import numpy as np
 
-from _common import PAPER_CORE_SECONDS_PER_SAMPLE, core_seconds, machine
+from _common import PAPER_CORE_SECONDS_PER_SAMPLE, core_seconds, machine, print_report
 from forcealign.scenario import PlanarPose, ScenarioConfig, apply_overrides, load_scenario
 from forcealign.sim.fidelity import FidelityTolerance, compare
 
@@ -49,10 +49,7 @@ def main() -> None:
             dp = np.abs(np.subtract(c.tip_position, r.tip_position)).max()
             print(f"  d=({m.x * 1e3:6.2f} mm, {m.y * 1e3:6.2f} mm, {np.degrees(m.theta):6.1f} deg)  F {np.round(c.wrench[:3], 3)} "
                   f"ref {np.round(r.wrench[:3], 3)}  |dF| {dF:.3f} N  dp {dp * 1e3:.3f} mm  engaged {c.engaged}/{r.engaged}")
-    print("fidelity, default vs reference:")
-    for line in report.lines(tolerance):
-        print("  " + line)
-    print(f"  verdict: {'within tolerance' if report.passes(tolerance) else 'OUTSIDE tolerance'}")
+    print_report("fidelity, default vs reference:", report, tolerance)
 
 
 if __name__ == "__main__":

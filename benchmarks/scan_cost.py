@@ -17,7 +17,7 @@ import argparse
 
 import numpy as np
 
-from _common import core_seconds, machine
+from _common import core_seconds, machine, print_report
 from forcealign.scenario import PlanarPose, load_scenario
 from forcealign.sim.fidelity import ScanFidelityTolerance, compare_scans
 
@@ -54,10 +54,7 @@ def main() -> None:
           f"{'met' if ratio >= GOAL else 'not met'})")
     tolerance = ScanFidelityTolerance()
     report = compare_scans(scans, reference, tolerance)
-    print("scan fidelity, scan preset vs reference scan:")
-    for line in report.lines(tolerance):
-        print("  " + line)
-    print(f"  verdict: {'within tolerance' if report.passes(tolerance) else 'OUTSIDE tolerance'}")
+    print_report("scan fidelity, scan preset vs reference scan:", report, tolerance)
 
 
 if __name__ == "__main__":
