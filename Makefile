@@ -5,7 +5,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed-stamp
 
-.PHONY: demo test test-slow test-browser browser lint bench clean
+.PHONY: demo test test-slow test-browser browser lint typecheck bench clean
 
 $(STAMP): requirements.lock pyproject.toml
 	@command -v $(PYTHON) >/dev/null || { echo "error: $(PYTHON) not found; forcealign needs Python 3.11 (set PYTHON=...)"; exit 2; }
@@ -21,11 +21,16 @@ demo: $(STAMP)
 lint: $(STAMP)
 	$(VENV)/bin/ruff check src tests benchmarks
 
-test: lint
-	$(PY) -m pytest -q
+# mypy on src/ (pyproject.toml [tool.mypy]): interfaces and Literal sets are checked, not just written.
+typecheck: $(STAMP)
+	$(VENV)/bin/mypy
+
+# The suite runs on every core (pytest-xdist), a test file per worker so module fixtures are built once.
+test: lint typecheck
+	$(PY) -m pytest -q -n auto --dist loadfile
 
 test-slow: $(STAMP)
-	$(PY) -m pytest -q -m "slow and not browser"
+	$(PY) -m pytest -q -n auto --dist loadfile -m "slow and not browser"
 
 # Headless Chromium and its WebDriver from the OS packages (Debian: chromium, chromium-driver),
 # for the report's browser test. Installs only what is missing; needs root or sudo.

@@ -22,7 +22,7 @@ def machine() -> str:
 
 
 def print_report(title: str, report, tolerance) -> None:
-    """A fidelity report (``forcealign.sim.fidelity``): its lines under ``title``, then the verdict."""
+    """A fidelity report (``forcealign.analysis.fidelity``): its lines under ``title``, then the verdict."""
     print(title)
     for line in report.lines(tolerance):
         print("  " + line)

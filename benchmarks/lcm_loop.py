@@ -20,13 +20,14 @@ from pydrake.lcm import DrakeLcm
 from _common import machine
 from forcealign.data import preset
 from forcealign.fasten.config import FasteningConfig, ScanTurnConfig
-from forcealign.fasten.episode import FasteningLoop, FasteningSimulator
+from forcealign.fasten.loop import FasteningLoop
 from forcealign.fasten.predictors import OraclePredictor
+from forcealign.fasten.simulation import FasteningSimulator
 from forcealign.fasten.tasks import make_trials
 from forcealign.robot.config import RobotConfig
 from forcealign.robot.lcm import LcmRobot
-from forcealign.robot.station import SimulatedStation, StationBus
 from forcealign.scenario import ScenarioConfig
+from forcealign.sim.station import SimulatedStation, StationBus
 
 
 def main() -> None:
@@ -54,7 +55,7 @@ def main() -> None:
         robot = LcmRobot(scenario, config, StationBus(station))
         robot.connect()
         start = time.perf_counter()
-        through = FasteningLoop(robot, fastening, OraclePredictor(trial.true_pose, target)).run(trial)
+        through = FasteningLoop(robot, scenario, fastening, OraclePredictor(trial.true_pose, target)).run(trial)
         wall = time.perf_counter() - start
         s = robot.stats.summary()
         latencies += robot.stats.latencies

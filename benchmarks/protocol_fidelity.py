@@ -12,8 +12,8 @@ import argparse
 import numpy as np
 
 from _common import PAPER_CORE_SECONDS_PER_SAMPLE, core_seconds, machine, print_report
+from forcealign.analysis.fidelity import FidelityTolerance, compare
 from forcealign.scenario import PlanarPose, ScenarioConfig, apply_overrides, load_scenario
-from forcealign.sim.fidelity import FidelityTolerance, compare
 
 
 def spread_misalignments(count: int, seed: int = 0) -> list[PlanarPose]:

@@ -18,8 +18,8 @@ import argparse
 import numpy as np
 
 from _common import core_seconds, machine, print_report
+from forcealign.analysis.fidelity import ScanFidelityTolerance, compare_scans
 from forcealign.scenario import PlanarPose, load_scenario
-from forcealign.sim.fidelity import ScanFidelityTolerance, compare_scans
 
 GOAL = 33.0
 

@@ -19,10 +19,10 @@ import math
 import numpy as np
 
 from _common import machine
+from forcealign.analysis.inspect import scan_by_tilt
 from forcealign.data import preset
 from forcealign.scenario import SCAN_DIRECTIONS, PlanarPose, apply_overrides
 from forcealign.sim.episode import ProbeSimulator
-from forcealign.sim.inspect import scan_by_tilt
 
 CASES = {
     "centred, turned +25 deg": PlanarPose(theta=math.radians(25.0)),

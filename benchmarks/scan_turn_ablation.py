@@ -16,9 +16,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from forcealign.evaluate import evaluate, read_results, summarise_first, table_iii, training_scenario
+from forcealign.evaluate import evaluate, read_results, summarise_first, table_iii
 from forcealign.fasten import registry
-from forcealign.fasten.config import FasteningConfig
 
 
 def main() -> None:
@@ -34,30 +33,29 @@ def main() -> None:
     parser.add_argument("--out", type=Path, default=Path("eval/ablation"))
     args = parser.parse_args()
 
-    scenario = training_scenario(args.coarse)
-    coarse, fine = str(args.coarse.resolve()), str(args.fine.resolve())
-    full, no_turn = registry.load("scan-turn"), registry.load("scan-turn", overrides=["turn=false"])
     variants = {
-        "full": (registry.predictor_for(full, coarse, fine), full),
-        "coarse-only": (registry.predictor_for(full, coarse), full),
-        "no-turn": (registry.predictor_for(no_turn, coarse, fine), no_turn),
+        "full": registry.method("scan-turn", args.coarse, args.fine),
+        "coarse-only": registry.method("scan-turn", args.coarse),
+        "no-turn": registry.method("scan-turn", args.coarse, args.fine, strategy_overrides=["turn=false"]),
     }
     rows, labels = [], []
-    for name, (predictor, strategy) in variants.items():
+    for name, method in variants.items():
         folder = args.out / name
         if name == "full" and args.full_eval is not None:
             rows.append(summarise_first(args.full_eval, args.task, args.trials))
             labels.append(f"{name} ({_seconds_per_trial(args.full_eval, args.trials):.1f} s sim/trial)")
             continue
-        rows.append(evaluate(predictor, args.task, folder, trials=args.trials, workers=args.workers,
-                             scenario=scenario, fastening=FasteningConfig(strategy=strategy.config), progress=False))
+        rows.append(evaluate(method.predictor, args.task, folder, trials=args.trials, workers=args.workers,
+                             scenario=method.scenario, fastening=method.fastening, progress=False))
         labels.append(f"{name} ({_seconds_per_trial(folder, args.trials):.1f} s sim/trial)")
     if args.paper_eval is not None:
         rows.append(summarise_first(args.paper_eval, args.task, args.trials))
         labels.append(f"paper method ({_seconds_per_trial(args.paper_eval, args.trials):.1f} s sim/trial)")
     elif args.paper_model is not None:
         folder = args.out / "paper-method"
-        rows.append(evaluate(args.paper_model, args.task, folder, trials=args.trials, workers=args.workers, progress=False))
+        paper = registry.method("paper", args.paper_model)
+        rows.append(evaluate(paper.predictor, args.task, folder, trials=args.trials, workers=args.workers,
+                             scenario=paper.scenario, fastening=paper.fastening, progress=False))
         labels.append(f"paper method ({_seconds_per_trial(folder, args.trials):.1f} s sim/trial)")
     print(f"{args.task}, {args.trials} trials, seed 0")
     print(table_iii(rows, labels))

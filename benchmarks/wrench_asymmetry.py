@@ -31,10 +31,10 @@ import math
 import numpy as np
 
 from _common import machine
+from forcealign.analysis.inspect import centre_of_pressure
 from forcealign.control.search import contact_offset
 from forcealign.scenario import PlanarPose, ScenarioConfig, apply_overrides
 from forcealign.sim.episode import ProbeRequest, ProbeSimulator
-from forcealign.sim.inspect import centre_of_pressure
 
 
 def predicted_tilt(simulator: ProbeSimulator, q: np.ndarray, wrench_So_W: np.ndarray) -> np.ndarray:

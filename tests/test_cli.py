@@ -7,10 +7,11 @@ import re
 import pytest
 from typer.testing import CliRunner
 
+from figure_checks import assert_figure
 from forcealign.cli.main import app
 
 runner = CliRunner()
-FAST = ["--set", "simulation.time_step=0.01"]
+FAST = ["--set", "probe.descent_duration=1.0", "--set", "probe.settle_duration=0.5"]
 
 
 @pytest.mark.parametrize(
@@ -76,7 +77,9 @@ def test_simulate_writes_json_plot_and_a_static_meshcat_recording(tmp_path):
     paths = {k: tmp_path / f"probe.{k}" for k in ("json", "png", "html")}
     result = runner.invoke(
         app,
-        ["simulate", "--dx", "0.003", *FAST, "--json", str(paths["json"]), "--plot", str(paths["png"]), "--record", str(paths["html"])],
+        # At 10 ms a step, so that the series can be recorded at its 100 Hz.
+        ["simulate", "--dx", "0.003", *FAST, "--set", "simulation.time_step=0.01", "--json", str(paths["json"]), "--plot", str(paths["png"]),
+         "--record", str(paths["html"])],
     )
     assert result.exit_code == 0, result.output
     assert "settled force F_So_W" in result.output
@@ -85,7 +88,7 @@ def test_simulate_writes_json_plot_and_a_static_meshcat_recording(tmp_path):
     assert len(record["series_wrench"]) == len(record["series_time"])
     simulated = record["sim_time"] - record["series_time"][0]  # the free fall before pickup is not simulated
     assert abs(len(record["series_time"]) - 100.0 * simulated) <= 2  # 100 Hz series
-    assert paths["png"].read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert_figure(paths["png"])
     html = paths["html"].read_text()
     commands = b"".join(base64.b64decode(chunk) for chunk in re.findall(r"base64,([A-Za-z0-9+/=]+)", html))
     assert b"socket_bit" in commands and b"screw_head" in commands
@@ -98,7 +101,7 @@ def test_sweep_prints_a_row_per_offset_and_plots(tmp_path):
     assert result.exit_code == 0, result.output
     rows = [line for line in result.output.splitlines() if line.strip().startswith(("-0.0060", "0.0000", "0.0060"))]
     assert len(rows) == 3
-    assert plot.exists()
+    assert_figure(plot)
 
 
 @pytest.mark.parametrize(
@@ -200,11 +203,13 @@ def test_fasten_on_a_robot_dry_run_prints_the_status_and_commands_nothing():
 
 def test_fasten_on_a_rehearsal_station_fastens_through_lcm(tmp_path):
     result = runner.invoke(
-        app, ["fasten", "--robot", "memq://", "--station", "--reference", "oracle", "--dx", "0.004", "--screw-x", "0.002",
+        # The estimate (nominal + dx) 0.4 mm off the station's screw (nominal + screw-x): one descent engages
+        # (re-aligning through LCM is test_robot_lcm's).
+        app, ["fasten", "--robot", "memq://", "--station", "--reference", "oracle", "--dx", "0.0024", "--screw-x", "0.002",
               "--json", str(tmp_path / "t.json")]
     )
     assert result.exit_code == 0, result.output
-    assert "success after 2 attempt(s)" in result.output and "control cycles of 5 ms" in result.output
+    assert "success after 1 attempt(s)" in result.output and "control cycles of 5 ms" in result.output
     assert json.loads((tmp_path / "t.json").read_text())["success"] is True
 
 
@@ -247,6 +252,23 @@ def test_robustness_problems_are_one_line_and_exit_2(tmp_path, args, expected):
     assert result.exit_code == 2, result.output
     lines = [line for line in result.stderr.splitlines() if line.strip()]
     assert len(lines) == 1 and expected in lines[0], result.stderr
+
+
+@pytest.mark.parametrize(
+    "command, expected",
+    [
+        (["fasten", "--reference", "zero", "--max-attempts", "0"],
+         "max_attempts: Input should be greater than or equal to 1 (got 0); valid range: >= 1 and <= 100"),
+        (["evaluate", "--model", "{tmp}/m", "--task", "{tmp}/task.yaml", "--out", "{tmp}/e"], "noise.tail_fraction: Input should be less than or equal to 0.5"),
+    ],
+)
+def test_a_validation_error_is_described_against_the_config_that_raised_it(tmp_path, command, expected):
+    """A FasteningConfig's or a TaskSpec's field, with its own valid range (not a ScenarioConfig's)."""
+    (tmp_path / "task.yaml").write_text("noise: {tail_fraction: 0.9}\n")
+    result = runner.invoke(app, [a.format(tmp=tmp_path) for a in command])
+    assert result.exit_code == 2, result.output
+    lines = [line for line in result.stderr.splitlines() if line.strip()]
+    assert len(lines) == 1 and expected in lines[0] and "valid range" in lines[0], result.stderr
 
 
 def test_a_bad_strategy_override_is_one_line_naming_the_fields():

@@ -11,10 +11,9 @@ from pydrake.systems.primitives import ConstantVectorSource
 
 from forcealign.control.accommodation import AccommodationController
 from forcealign.control.ik import IkFailure, joint_velocity_for_tip, solve_tip_pose
-from forcealign.control.record import tip_pose_over
-from forcealign.control.trajectory import PoseTrajectory, minimum_jerk, rotation_error
+from forcealign.control.trajectory import PoseTrajectory, minimum_jerk, rotation_error, tip_pose_over
+from forcealign.models.arm import build_control_plant
 from forcealign.scenario import PlanarPose, ScenarioConfig
-from forcealign.sim.scene import build_control_plant
 
 PERIOD = 0.001
 
@@ -74,7 +73,7 @@ def test_minimum_jerk_starts_and_ends_at_rest():
 
 def test_ik_reaches_a_probe_start_pose_and_is_deterministic():
     scenario = ScenarioConfig()
-    plant, arm = build_control_plant(scenario)
+    plant, arm = build_control_plant(scenario.fastener)
     target = tip_pose_over(PlanarPose(x=0.57, y=-0.03, theta=0.4), 0.04)
     q1 = solve_tip_pose(plant, arm.tip_frame, target, np.array(scenario.scene.arm_home))
     q2 = solve_tip_pose(plant, arm.tip_frame, target, np.array(scenario.scene.arm_home))
@@ -88,7 +87,7 @@ def test_ik_reaches_a_probe_start_pose_and_is_deterministic():
 
 def test_ik_outside_workspace_fails_with_a_clear_error():
     scenario = ScenarioConfig()
-    plant, arm = build_control_plant(scenario)
+    plant, arm = build_control_plant(scenario.fastener)
     with pytest.raises(IkFailure, match="outside the arm's workspace"):
         solve_tip_pose(plant, arm.tip_frame, RigidTransform([2.0, 0.0, 0.0]), np.array(scenario.scene.arm_home))
 
@@ -128,7 +127,7 @@ def test_time_at_height_finds_the_crossing_and_rejects_heights_never_reached():
 
 def test_joint_velocity_for_tip_moves_the_tip_at_the_requested_velocity():
     scenario = ScenarioConfig()
-    plant, arm = build_control_plant(scenario)
+    plant, arm = build_control_plant(scenario.fastener)
     q = solve_tip_pose(plant, arm.tip_frame, tip_pose_over(PlanarPose(x=0.55), 0.01), np.array(scenario.scene.arm_home))
     V = np.array([0.0, 0.0, 0.2, 0.003, -0.002, -0.01])
     v = joint_velocity_for_tip(plant, arm.tip_frame, q, V)

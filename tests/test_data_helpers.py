@@ -17,8 +17,8 @@ from forcealign.data import DETERMINISTIC_COLUMNS, DatasetSpec, MisalignmentSetS
 from forcealign.data.runner import probe_runner, run_sample
 from forcealign.data.writer import DatasetWriter
 
-# ~0.3 s per episode instead of ~4 s: coarse step, short descent and settle.
-CHEAP = ("simulation.time_step=0.005", "probe.descent_duration=1.0", "probe.settle_duration=0.5")
+# A short descent and settle at the default 20 ms step: about 0.09 core-s a probe.
+CHEAP = ("probe.descent_duration=1.0", "probe.settle_duration=0.5")
 
 # Random sampling over screw x and misalignments: 3 poses x 9 misalignments = 27 samples.
 SMALL_SPEC = DatasetSpec(

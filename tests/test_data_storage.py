@@ -149,8 +149,8 @@ def test_resume_refuses_a_different_spec(folder):
     other = SPEC.model_copy(update={"misalignments": MisalignmentSetSpec(counts=(3, 2, 3))})
     with pytest.raises(ResumeMismatchError, match=r"cannot be resumed:\n  spec.misalignments.counts: \[3, 2, 2\]"):
         write_fake_dataset(folder, other)
-    finer = SPEC.model_copy(update={"overrides": (*CHEAP[1:], "simulation.time_step=0.002")})
-    with pytest.raises(ResumeMismatchError, match=r"scenario.simulation.time_step: 0.005 in the folder, 0.002 now"):
+    finer = SPEC.model_copy(update={"overrides": (*CHEAP, "simulation.time_step=0.002")})
+    with pytest.raises(ResumeMismatchError, match=r"scenario.simulation.time_step: 0.02 in the folder, 0.002 now"):
         write_fake_dataset(folder, finer)
     # Only the description may change.
     write_fake_dataset(folder, SPEC.model_copy(update={"description": "renamed"}), ids=[])

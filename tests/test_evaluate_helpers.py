@@ -10,10 +10,8 @@ from forcealign.fasten.predictors import ZeroPredictor
 from forcealign.fasten.tasks import NoiseDistribution, TaskSpec
 from forcealign.scenario import ScenarioConfig, apply_overrides
 
-# ~0.1 s per attempt instead of ~0.3 s: coarse step, short descent and settle.
-CHEAP = apply_overrides(
-    ScenarioConfig(), ["simulation.time_step=0.005", "probe.descent_duration=1.0", "probe.settle_duration=0.5"]
-)
+# About 0.09 core-s per attempt instead of 0.14: the default 20 ms step, a short descent and settle.
+CHEAP = apply_overrides(ScenarioConfig(), ["probe.descent_duration=1.0", "probe.settle_duration=0.5"])
 NOMINAL_X = CHEAP.scene.screw_pose.x
 # Errors of +-2 mm: with no correction some trials engage at once (0.75 mm play per side) and the
 # rest never do, so a run has both outcomes.

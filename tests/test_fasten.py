@@ -8,9 +8,9 @@ import pytest
 
 from forcealign.control.trajectory import move_duration
 from forcealign.fasten.config import FasteningConfig
-from forcealign.fasten.episode import FasteningSimulator
 from forcealign.fasten.predictors import OraclePredictor, ZeroPredictor
 from forcealign.fasten.records import FasteningTrial
+from forcealign.fasten.simulation import FasteningSimulator
 from forcealign.geometry.hexagon import head_fits_socket
 from forcealign.scenario import PlanarPose, ScenarioConfig
 

@@ -7,9 +7,9 @@ import math
 import numpy as np
 import pytest
 
+from forcealign.analysis.fidelity import FidelityTolerance, ScanFidelityTolerance, compare, compare_scans
 from forcealign.scenario import PlanarPose, ScenarioConfig, apply_overrides, load_scenario
 from forcealign.sim.episode import ProbeRequest, ProbeSimulator
-from forcealign.sim.fidelity import FidelityTolerance, ScanFidelityTolerance, compare, compare_scans
 
 MISALIGNMENTS = [
     PlanarPose(),
@@ -41,6 +41,9 @@ def reference_scans():
     return _run(load_scenario("reference", ["probe.scan={}"]), SCAN_MISALIGNMENTS)
 
 
+# The probe guard simulates its misalignments at 1 ms (about 20 core-s): make test-slow runs it,
+# and so should anyone who changes the protocol, the solver or the controller.
+@pytest.mark.slow
 def test_default_protocol_matches_the_reference_within_tolerance(reference):
     default = _run(ScenarioConfig(), MISALIGNMENTS)
     tolerance = FidelityTolerance()
@@ -51,12 +54,15 @@ def test_default_protocol_matches_the_reference_within_tolerance(reference):
     assert ScenarioConfig().simulation.time_step >= 10 * load_scenario("reference").simulation.time_step
 
 
+@pytest.mark.slow
 def test_a_protocol_that_changes_the_contact_phase_fails_the_guard(reference):
     # Halving the contact phase changes the settled force by about 0.7 N.
     fast = _run(apply_overrides(ScenarioConfig(), ["probe.descent_duration=1.4"]), MISALIGNMENTS)
     assert not compare(fast, reference, FidelityTolerance()).passes(FidelityTolerance())
 
 
+# The scan guard simulates four scans at 1 ms (about 30 core-s): make test-slow runs it.
+@pytest.mark.slow
 def test_the_scan_preset_matches_the_reference_scan_within_tolerance(reference_scans):
     scans = _run(load_scenario("scan"), SCAN_MISALIGNMENTS)
     tolerance = ScanFidelityTolerance()
@@ -65,6 +71,7 @@ def test_the_scan_preset_matches_the_reference_scan_within_tolerance(reference_s
     assert load_scenario("scan").simulation.time_step >= 10 * load_scenario("reference").simulation.time_step
 
 
+@pytest.mark.slow
 def test_a_scan_whose_tilts_move_faster_fails_the_scan_guard(reference_scans):
     # Tilting in 0.1 s instead of 0.15 s moves the median contact offset 0.14 mm and the axial force 0.4 N.
     hurried = _run(load_scenario("scan", ["probe.scan.move_duration=0.1"]), SCAN_MISALIGNMENTS)

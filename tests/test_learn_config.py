@@ -10,8 +10,8 @@ import torch
 from pydantic import ValidationError
 
 from forcealign.learn.config import TrainingConfig, load_training_config
-from forcealign.learn.fit import Split, deterministic_torch, fit_network
-from forcealign.learn.loss import baseline_loss, misalignment_loss, misalignment_loss_np
+from forcealign.learn.fit import Split, deterministic_torch, fit_network, misalignment_loss
+from forcealign.learn.loss import baseline_loss, misalignment_loss_np
 from forcealign.learn.model import MisalignmentMLP
 
 

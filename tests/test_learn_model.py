@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 import forcealign.data
+from figure_checks import assert_figure
 from forcealign.learn import (
     FEATURES,
     ModelFileError,
@@ -21,9 +22,9 @@ from forcealign.learn import (
     load_model,
     load_training_config,
     save_model,
-    train,
 )
 from forcealign.learn.card import CARD_FILE, WEIGHTS_FILE
+from forcealign.learn.train import train
 
 FEATURE_NAMES = ("wrench", "q", "tip_position", "tip_quaternion")
 
@@ -77,7 +78,7 @@ def test_training_beats_the_mean_and_writes_table_ii_and_curves(trained):
     names = ("card.json", "model.safetensors", "loss_curves.png", "loss_curves.csv", "loss_curves.json")
     for name in names + ("table2.md", "report.json"):
         assert (out / name).stat().st_size > 0, name
-    assert (out / "loss_curves.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert_figure(out / "loss_curves.png")
     curves = json.loads((out / "loss_curves.json").read_text())["members"]
     assert len(curves) == 3 and all(len(c["train"]) == len(c["val"]) == 40 for c in curves)
     assert len((out / "loss_curves.csv").read_text().splitlines()) == 1 + 3 * 40

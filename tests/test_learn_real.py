@@ -10,12 +10,13 @@ import numpy as np
 import pytest
 
 from forcealign.data import DatasetSpec, MisalignmentSetSpec, collect, load_dataset
-from forcealign.learn import load_model, load_training_config, save_model, train
+from forcealign.learn import load_model, load_training_config, save_model
+from forcealign.learn.train import train
 from forcealign.scenario import PlanarPose, ScenarioConfig, apply_overrides
 from forcealign.sim.episode import ProbeRequest, ProbeSimulator
 
 FIELDS = ("wrench", "q", "tip_position", "tip_quaternion", "misalignment")
-FAST_PROBE = ["simulation.time_step=0.005", "probe.descent_duration=1.5", "probe.settle_duration=0.5"]
+FAST_PROBE = ["probe.descent_duration=1.5", "probe.settle_duration=0.5"]
 
 
 def probe_dataset(simulator: ProbeSimulator, n: int, seed: int) -> dict[str, np.ndarray]:

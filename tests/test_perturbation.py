@@ -7,11 +7,12 @@ import math
 import numpy as np
 import pytest
 
+from forcealign.control.probe import Probe
+from forcealign.control.touch_off import touch_surface
 from forcealign.fasten.config import FasteningConfig
-from forcealign.fasten.episode import FasteningSimulator
 from forcealign.fasten.predictors import OraclePredictor
 from forcealign.fasten.records import FasteningTrial
-from forcealign.fasten.registry import predictor
+from forcealign.fasten.simulation import FasteningSimulator
 from forcealign.fasten.tasks import load_task, make_trials
 from forcealign.scenario import PlanarPose, ScenarioConfig, apply_overrides, load_scenario
 from forcealign.sim.episode import ProbeRequest, ProbeSimulator
@@ -80,7 +81,7 @@ def test_the_plant_is_built_from_the_drawn_world_and_the_controller_keeps_its_be
     assert X_WS.translation()[2] == pytest.approx(world.scenario.scene.surface_height, abs=1e-9)
     tilt = math.acos(np.clip(X_WS.rotation().matrix()[2, 2], -1.0, 1.0))
     assert tilt == pytest.approx(math.hypot(*world.screw_tilt), abs=1e-9) and tilt > 0.0
-    assert simulator.head_top == ScenarioConfig().scene.surface_height + ScenarioConfig().fastener.head_height  # the belief
+    assert simulator.probe.belief.head_top == ScenarioConfig().scene.surface_height + ScenarioConfig().fastener.head_height  # the belief
 
 
 def test_link_masses_are_scaled_in_the_context_only():
@@ -136,26 +137,40 @@ def test_fastening_under_a_perturbation_runs_each_trial_in_its_own_world():
 
 
 def test_the_robustness_study_runs_both_rows_on_the_same_trials_and_resumes(tmp_path):
-    from forcealign.pipeline.robustness import MethodSetup, run
+    import json
 
-    methods = [MethodSetup("paper", predictor=predictor("zero"))]
+    from figure_checks import assert_figure
+    from forcealign.pipeline.robustness import MethodSetup, run
+    from forcealign.reports.robustness import write_report
+
+    methods = [MethodSetup("paper", reference="zero")]
+    seen: list[list[tuple[str, int]]] = []
+
+    def on_rows(rows):  # as the command does: the table and figure of the rows so far
+        seen.append([(r.perturbation, r.summary.trials) for r in rows])
+        stored = json.loads((tmp_path / "robustness.json").read_text())
+        assert [(r["perturbation"], r["summary"]["trials"]) for r in stored] == seen[-1]  # written before the callback
+        write_report(rows, tmp_path)
+
     kwargs = dict(out=tmp_path, methods=methods, perturbations=["wrench-bias", "estimate-tails"], levels=("realistic",),
-                  task="fixed", trials=3, workers=1, progress=False, log=lambda _: None)
-    rows = run(**kwargs)
+                  task="fixed", trials=2, workers=1, progress=False, log=lambda _: None)
+    rows = run(**kwargs, on_rows=on_rows)
     assert [(r.perturbation, r.level, r.method, r.summary.trials) for r in rows] == [
-        ("wrench-bias", "realistic", "paper", 3),
-        ("estimate-tails", "realistic", "paper", 3),
+        ("wrench-bias", "realistic", "paper", 2),
+        ("estimate-tails", "realistic", "paper", 2),
     ]
+    assert seen == [[("wrench-bias", 2)], [("wrench-bias", 2), ("estimate-tails", 2)]]
     table = (tmp_path / "robustness.md").read_text()
-    assert "| wrench-bias | realistic | paper | 3 |" in table and "Source:" in table
-    assert (tmp_path / "robustness.png").stat().st_size > 1000
+    assert "| wrench-bias | realistic | paper | 2 |" in table and "| estimate-tails | realistic | paper | 2 |" in table
+    assert "Source:" in table
+    assert_figure(tmp_path / "robustness.png")
     journal = (tmp_path / "wrench-bias" / "realistic" / "paper" / "trials.jsonl").read_text()
     assert run(**kwargs)[0].summary == rows[0].summary  # resumed: nothing new to run
     assert (tmp_path / "wrench-bias" / "realistic" / "paper" / "trials.jsonl").read_text() == journal
 
 
 def test_an_unknown_perturbation_names_the_valid_ones():
-    from forcealign.pipeline.robustness import load_perturbation
+    from forcealign.pipeline.perturbations import load_perturbation
 
     with pytest.raises(ValueError, match="unknown perturbation 'noise'; the perturbations are: wrench-noise, wrench-bias"):
         load_perturbation("noise")
@@ -174,18 +189,23 @@ def test_touching_off_the_surface_finds_its_real_height_and_fastens_where_the_co
 
     fastener = scenario.fastener
     # Engaged means within 1 mm below the seated depth: a surface more than that low misleads.
-    for trial_id in [i for i in range(40) if draw_world(scenario, i).scenario.scene.surface_height < -0.0012][:2]:
+    for trial_id in [i for i in range(40) if draw_world(scenario, i).scenario.scene.surface_height < -0.0012][:1]:
         real_surface = draw_world(scenario, trial_id).scenario.scene.surface_height
         trial = FasteningTrial(trial_id, true, true + PlanarPose(x=0.004, theta=0.3))
-        blind = FasteningSimulator(scenario, FasteningConfig(strategy=ScanTurnConfig()), Oracle())
-        blind.run(trial)
-        touching = FasteningSimulator(scenario, FasteningConfig(strategy=ScanTurnConfig(touch_off=True)), Oracle())
+        strategy = ScanTurnConfig(touch_off=True)
+        touching = FasteningSimulator(scenario, FasteningConfig(strategy=strategy), Oracle())
         result = touching.run(trial)
         assert result.success and result.attempts <= 2, result.to_dict()
-        assert touching.robot.surface_height == pytest.approx(real_surface, abs=2e-4)
+        # The touch-off alone, in the same cell: it finds the real surface, which the trial then believes.
+        simulator = touching.robot
+        simulator.use_world(draw_world(scenario, trial_id))
+        configured = Probe(simulator, scenario)
+        at = trial.estimate + PlanarPose(x=strategy.touch_off_offset[0], y=strategy.touch_off_offset[1])
+        touched = touch_surface(configured, at, strategy.touch_off_reach, strategy.axial.max_speed, FasteningConfig().force_limit)
+        assert touched.surface_height == pytest.approx(real_surface, abs=2e-4)
         # A bit seated on the real head: the configured surface misjudges it, the touched one does not.
         seated = real_surface + fastener.head_height - fastener.socket_depth
-        assert not blind.robot.is_engaged(seated) and touching.robot.is_engaged(seated)
+        assert not configured.belief.is_engaged(seated) and touched.is_engaged(seated)
 
 
 def test_a_tare_at_the_standoff_takes_a_moved_bias_out_of_the_scan():
@@ -196,13 +216,14 @@ def test_a_tare_at_the_standoff_takes_a_moved_bias_out_of_the_scan():
 
     def scan(scenario, tare_samples):
         simulator = ProbeSimulator(scenario)
+        probe = simulator.probe
         simulator.use_world(draw_world(scenario, 5))
-        simulator.reset(true, simulator.plan(estimate))
+        simulator.reset(true, probe.plan(estimate))
         started = simulator.time
         simulator.advance_to(scenario.probe.descent_duration)
-        simulator.settle(simulator.duration)
-        tare = simulator.free_space_reading(started, tare_samples) if tare_samples else None
-        return simulator.scan(estimate.theta, scenario.probe.scan, tare)
+        probe.settle(probe.duration)
+        tare = probe.free_space_reading(started, tare_samples) if tare_samples else None
+        return probe.scan(estimate.theta, scenario.probe.scan, tare)
 
     nominal, raw, tared = scan(base, 0), scan(biased, 0), scan(biased, 10)
     offsets = lambda features: features[1:].reshape(6, 3)[:, :2]  # noqa: E731

@@ -43,7 +43,7 @@ def test_lateral_force_sign_follows_offset_and_fz_dominates(results, axis, offse
 def test_aligned_bit_slides_over_head_to_seated_depth(simulator, results):
     aligned = results[("aligned", 0.0)]
     assert aligned.engaged
-    seated = simulator.seated_tip_z
+    seated = simulator.probe.belief.seated_tip_z
     assert abs(aligned.tip_position[2] - seated) < 0.5e-3, (aligned.tip_position, seated)
     assert np.allclose(aligned.tip_position[:2], (0.55, 0.0), atol=1e-3)
 
@@ -53,7 +53,7 @@ def test_aligned_bit_slides_over_head_to_seated_depth(simulator, results):
 def test_misaligned_bit_rests_on_the_head(simulator, results, axis, offset):
     result = results[(axis, offset)]
     assert not result.engaged
-    assert result.tip_position[2] == pytest.approx(simulator.head_top, abs=0.5e-3)
+    assert result.tip_position[2] == pytest.approx(simulator.probe.belief.head_top, abs=0.5e-3)
 
 
 def test_contact_force_stays_below_40_newtons(results):

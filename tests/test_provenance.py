@@ -2,12 +2,24 @@
 
 from __future__ import annotations
 
+import hashlib
 import json
 
+import pytest
+
+from forcealign.data import DatasetSpec, MisalignmentSetSpec, ResumeMismatchError, load_dataset
 from forcealign.evaluate import evaluate, read_results
 from forcealign.fasten.config import FasteningConfig, PaperConfig, ScanTurnConfig
-from forcealign.provenance import FORMATS, recorded_fastening, recorded_scenario, simulation_code_hash, trial_code_hash
+from forcealign.provenance import (
+    FORMATS,
+    package_root,
+    recorded_fastening,
+    recorded_scenario,
+    simulation_code_hash,
+    trial_code_hash,
+)
 from forcealign.scenario import ScenarioConfig
+from test_data_helpers import write_fake_dataset
 from test_evaluate_helpers import CHEAP, SHORT, ZeroFactory
 
 
@@ -51,5 +63,42 @@ def test_an_evaluation_recorded_before_named_strategies_resumes(tmp_path):
 
 def test_formats_and_fingerprints_are_stable_names():
     assert FORMATS["dataset"].name == "forcealign-dataset" and FORMATS["dataset"].version == 2
-    assert len(simulation_code_hash()) == 64 and simulation_code_hash() == simulation_code_hash()
+    assert len(simulation_code_hash()) == 64 and simulation_code_hash() == simulation_code_hash(package_root())
     assert trial_code_hash() != simulation_code_hash()
+
+
+def _folder_hash() -> str:
+    """versions.simulation_code as forcealign computed it before fingerprints by role:
+    whole folders, byte for byte."""
+    root, digest = package_root(), hashlib.sha256()
+    for name in ("sim", "control", "geometry", "models", "scenario.py", "data/runner.py", "data/plan.py"):
+        target = root / name
+        for path in sorted(target.rglob("*")) if target.is_dir() else [target]:
+            if path.is_file() and "__pycache__" not in path.parts:
+                digest.update(path.relative_to(root).as_posix().encode() + b"\0" + path.read_bytes())
+    return digest.hexdigest()
+
+
+FAKE = DatasetSpec(name="fake", misalignments=MisalignmentSetSpec(counts=(2, 2, 1)))
+
+
+def _as_made_by_folder_hashes(folder):
+    info = json.loads((folder / "info.json").read_text())
+    info["versions"]["simulation_code"] = _folder_hash()
+    (folder / "info.json").write_text(json.dumps(info))
+
+
+def test_an_incomplete_dataset_fingerprinted_by_folders_is_refused_on_resume(tmp_path):
+    """No rule reads an old fingerprint as a new one: the rows made so far were made by
+    code the new fingerprint cannot vouch for."""
+    write_fake_dataset(tmp_path / "ds", FAKE, ids=range(2))
+    _as_made_by_folder_hashes(tmp_path / "ds")
+    with pytest.raises(ResumeMismatchError, match=r"versions\.simulation_code: [0-9a-f]{64} in the folder.*\n.*role_files"):
+        write_fake_dataset(tmp_path / "ds", FAKE)
+
+
+def test_a_complete_dataset_fingerprinted_by_folders_still_opens(tmp_path):
+    write_fake_dataset(tmp_path / "ds", FAKE)
+    _as_made_by_folder_hashes(tmp_path / "ds")
+    write_fake_dataset(tmp_path / "ds", FAKE, ids=[])  # what collect does with a complete folder
+    assert len(load_dataset(tmp_path / "ds")) == FAKE.sample_count

@@ -13,7 +13,7 @@ from forcealign.fasten.strategies import PaperStrategy, ScanTurnStrategy
 
 
 def test_every_strategy_name_loads_its_class_with_its_default_config():
-    assert set(registry.strategy_names()) == set(typing.get_args(StrategyName))
+    assert set(registry.STRATEGIES) == set(typing.get_args(StrategyName))
     paper, scan = registry.load("paper"), registry.load("scan-turn")
     assert isinstance(paper, PaperStrategy) and not paper.needs_scan and paper.target == "misalignment"
     assert isinstance(scan, ScanTurnStrategy) and scan.needs_scan and scan.config == ScanTurnConfig()

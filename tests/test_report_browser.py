@@ -29,12 +29,13 @@ def report(tmp_path_factory) -> Path:
         return path
     if DEMO_REPORT.is_file():
         return DEMO_REPORT
-    from forcealign.pipeline.reproduce import reproduce
+    from forcealign.pipeline.reproduce import run
+    from forcealign.reports.reproduction_report import write_report
     from test_reproduce import MICRO
 
     out = tmp_path_factory.mktemp("report")
-    reproduce(MICRO, out, workers=2, progress=False, log=None)
-    return out / "report.html"
+    _, page = write_report(run(scale=MICRO, out=out, workers=2, progress=False, log=None))
+    return page
 
 
 @pytest.fixture(scope="module")

@@ -1,13 +1,20 @@
-"""The reproduction: report rendering, the stage log, and (slow) a micro-scale run end to end."""
+"""The reproduction: report rendering, the stage log, the figures' stored probes, the layering
+of pipeline/ under reports/ and cli/, and (slow) a micro-scale run end to end."""
 
 from __future__ import annotations
 
+import ast
 import base64
 import json
+import math
+from pathlib import Path
 
 import pytest
 
+from figure_checks import assert_figure
+from forcealign.control.record import ProbeResult
 from forcealign.fasten.config import FasteningConfig
+from forcealign.pipeline.records import read_probes, write_probes
 from forcealign.pipeline.scales import ReproduceScale, ScanTurnScale, XyStudyScale, load_scale, scale_names
 from forcealign.pipeline.stages import STATE_FILE, StageLog
 from forcealign.pipeline.xy_study import XyStudyConfig
@@ -50,6 +57,44 @@ def test_stage_log_keeps_the_time_of_the_run_that_did_the_work(tmp_path):
         StageLog(tmp_path, {"name": "demo", "trials": 50})
 
 
+def test_the_figures_probes_read_back_as_they_were_written(tmp_path):
+    probe = ProbeResult(status="ok", error="", screw_pose=(0.6, 0.0, 0.1), estimated_pose=(0.603, 0.0, 0.1),
+                        misalignment=(0.003, 0.0, 0.0), wrench=(1.0, -2.0, 30.0, 0.1, 0.2, 0.0),
+                        series_time=[0.0, 0.02], series_wrench=[[0.0] * 6, [1.0] * 6])
+    failed = ProbeResult(status="failed", error="RuntimeError: no contact", screw_pose=(0.6, 0.0, 0.1),
+                         estimated_pose=(0.6, 0.0, 0.1), misalignment=(0.0, 0.0, 0.0))
+    back = read_probes(write_probes(tmp_path / "figures" / "probes.json", [probe, failed]))
+    assert [json.dumps(p.to_dict()) for p in back] == [json.dumps(p.to_dict()) for p in (probe, failed)]  # NaN == NaN here
+    assert all(isinstance(getattr(back[0], name), tuple) for name in ("misalignment", "wrench", "scan"))
+    assert back[0].series_wrench == probe.series_wrench and all(map(math.isnan, back[0].scan))
+    assert not back[1].ok and math.isnan(back[1].peak_force) and back[1].error == failed.error
+
+
+def _imported(tree: ast.AST, package: str) -> list[str]:
+    """Every module an ``import`` or ``from ... import`` anywhere in ``tree`` names, resolved from ``package``."""
+    names = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            names += [a.name for a in node.names]
+        elif isinstance(node, ast.ImportFrom):
+            parts = package.split(".")[: len(package.split(".")) - node.level + 1] if node.level else []
+            base = ".".join([*parts, *([node.module] if node.module else [])])
+            names += [base, *(f"{base}.{a.name}" for a in node.names)]
+    return names
+
+
+def test_pipeline_imports_neither_reports_nor_the_cli():
+    """Layers import downward: pipeline/ sits under reports/ and cli/, inside functions too."""
+    folder = Path(__file__).parents[1] / "src" / "forcealign" / "pipeline"
+    modules = sorted(folder.glob("*.py"))
+    upward = [
+        f"{path.name}: {name}" for path in modules for name in _imported(ast.parse(path.read_text()), "forcealign.pipeline")
+        if name.split(".")[:2] in (["forcealign", "reports"], ["forcealign", "cli"])
+    ]
+    assert len(modules) >= 6 and not upward
+    assert "forcealign.reports.plots" in _imported(ast.parse("def f():\n    from ..reports import plots"), "forcealign.pipeline")
+
+
 def test_the_scales_grow_from_demo_to_paper():
     from forcealign.data import preset
 
@@ -78,18 +123,27 @@ MICRO = ReproduceScale(
         sizes=(10, "all"), ablation_size="all", ablations={"wrench only": ("wrench",)}, trials=2, ceiling_ks=(1, 2),
         fastening=FasteningConfig(max_attempts=2))),
     scan_turn=ScanTurnScale(ablation_trials=1),
-    overrides=("simulation.time_step=0.005", "probe.descent_duration=1.0", "probe.settle_duration=0.5"),
+    overrides=("probe.descent_duration=1.0", "probe.settle_duration=0.5"),
 )
 
 
 @pytest.mark.slow
 def test_micro_reproduction_writes_the_report_and_resumes(tmp_path):
-    from forcealign.pipeline.reproduce import reproduce
+    from forcealign.pipeline.reproduce import run
+    from forcealign.reports.reproduction_report import write_report
 
     out = tmp_path / "report"
-    first = reproduce(MICRO, out, workers=2, progress=False, log=None)
-    for name in ("report.md", "report.html", "figures/figure2.png", "figures/figure3.png", "figures/figure4.png"):
-        assert (out / name).is_file(), name
+    first = run(scale=MICRO, out=out, workers=2, progress=False, log=None)
+    assert not (out / "report.md").exists()  # the pipeline writes data; the report is drawn from its record
+    for name in ("figure2.json", "figure3.json", "scans.json"):
+        assert (out / "figures" / name).is_file(), name
+    assert len(first.figures.sweep) == 11 and len(first.figures.scans) == 4 and set(first.figures.loss_curves) == {"fixed", "xy", "xyt"}
+    assert first.study_wrench_map is not None and len(first.study_wrench_map.wrench) == first.study.ceiling.samples
+    assert write_report(first) == (out / "report.md", out / "report.html")
+    figures = ("figure2", "figure3", "figure4", "scans", "offsets_by_descents", "descents", "learning_curve", "wrench_map",
+               "wrench_sweeps")
+    for name in figures:
+        assert_figure(out / "figures" / f"{name}.png")
     markdown = (out / "report.md").read_text()
     for text in ("Table I", "Table II", "Table III", "97.5 %", "1.02", "2.64e-06", "drake", "torch",
                  "forcealign evaluate --model", "The x-y row, taken apart", "Input ablation", "one settled wrench",
@@ -102,12 +156,16 @@ def test_micro_reproduction_writes_the_report_and_resumes(tmp_path):
         "the paper's", "scan and turn", "scan and turn", "the paper's method", "coarse-only", "no-turn"]
     page = (out / "report.html").read_text()
     # Figures 2-4, the scan, offsets and descents figures, the learning curve, the wrench map and sweeps
-    assert page.count("data:image/png;base64,") == 9
+    assert page.count("data:image/png;base64,") == len(figures) == markdown.count("![")
     assert {r.method for r in first.recordings} == {"paper", "scan-turn"}
     assert all(r.path.is_file() and "<html" in r.path.read_text()[:2000].lower() for r in first.recordings)
     assert all(r.replayed.success == r.evaluated.success for r in first.recordings)
 
-    second = reproduce(MICRO, out, workers=2, progress=False, log=None)
+    second = run(scale=MICRO, out=out, workers=2, progress=False, log=None)
     stages = json.loads((out / STATE_FILE).read_text())["stages"]
     assert all(stages[name]["reused"] for name in stages if name.split()[0] in ("collect", "train", "evaluate"))
+    assert stages["figures 2-3"]["reused"] and stages["scan figure"]["reused"]  # the figures' probes, read back
     assert second.methods == first.methods and second.ablation == first.ablation
+    assert second.figures.probe.wrench == first.figures.probe.wrench
+    write_report(second)
+    assert (out / "report.md").read_text().split("## Compute time per stage")[0] == markdown.split("## Compute time per stage")[0]

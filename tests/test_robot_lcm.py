@@ -10,15 +10,17 @@ import pytest
 from drake import lcmt_iiwa_command, lcmt_iiwa_status
 from pydrake.lcm import DrakeLcm
 
+from forcealign.control.probe import Probe
 from forcealign.data import preset
 from forcealign.fasten.config import FasteningConfig, ScanTurnConfig
-from forcealign.fasten.episode import FasteningLoop, FasteningSimulator
+from forcealign.fasten.loop import FasteningLoop
 from forcealign.fasten.predictors import OraclePredictor
 from forcealign.fasten.records import FasteningTrial
+from forcealign.fasten.simulation import FasteningSimulator
 from forcealign.robot.config import RobotConfig
 from forcealign.robot.lcm import LcmBus, LcmRobot, RobotFault, RobotSetupError
-from forcealign.robot.station import SimulatedStation, StationBus
 from forcealign.scenario import PlanarPose, ScenarioConfig
+from forcealign.sim.station import SimulatedStation, StationBus
 
 SCENARIO = ScenarioConfig()
 CONFIG = RobotConfig()
@@ -51,28 +53,32 @@ def _through_lcm(trial, scenario, fastening, target):
     station.place_screw(trial.true_pose)
     robot = LcmRobot(scenario, CONFIG, bus)
     robot.connect()
-    return FasteningLoop(robot, fastening, OraclePredictor(trial.true_pose, target)).run(trial), robot
+    return FasteningLoop(robot, scenario, fastening, OraclePredictor(trial.true_pose, target)).run(trial), robot
 
 
-HIL_CASES = {
-    "paper, centred": (SCENARIO, FasteningConfig(), "misalignment", _trial(0, (0, 0, 0), (0.5, -0.5, 3.0))),
-    "paper, 6 mm off": (SCENARIO, FasteningConfig(), "misalignment", _trial(1, (3, -2, 5), (6.0, 2.0, 8.0))),
-    "scan-turn, 20 deg": (
+HIL_CASES = [
+    pytest.param(SCENARIO, FasteningConfig(), "misalignment", _trial(0, (0, 0, 0), (0.5, -0.5, 3.0)), id="paper, centred"),
+    pytest.param(SCENARIO, FasteningConfig(), "misalignment", _trial(1, (3, -2, 5), (6.0, 2.0, 8.0)), id="paper, 6 mm off",
+                 marks=pytest.mark.slow),
+    # Scan and turn through LCM takes about 25 core-s (the station steps a 5 ms plant): make test-slow runs it.
+    pytest.param(
         preset("scan-coarse").scenario_config(),
         FasteningConfig(strategy=ScanTurnConfig()),
         "misalignment_E",
         _trial(2, (-4, 3, 0), (3.0, -2.0, 20.0), preset("scan-coarse").scenario_config()),
+        id="scan-turn, 20 deg",
+        marks=pytest.mark.slow,
     ),
-}
+]
 
 
-@pytest.mark.parametrize("case", HIL_CASES, ids=list(HIL_CASES))
-def test_hardware_in_the_loop_fastens_as_the_direct_simulation_does(case):
-    scenario, fastening, target, trial = HIL_CASES[case]
+@pytest.mark.parametrize("scenario, fastening, target, trial", HIL_CASES)
+def test_hardware_in_the_loop_fastens_as_the_direct_simulation_does(scenario, fastening, target, trial):
     through_lcm, robot = _through_lcm(trial, scenario, fastening, target)
     direct = FasteningSimulator(scenario, fastening, OraclePredictor(trial.true_pose, target)).run(trial)
     assert through_lcm.status == "ok", through_lcm.error
-    assert through_lcm.success == direct.success
+    # Both fasten (an oracle re-aligns onto the true pose), in about as many descents.
+    assert through_lcm.success and direct.success, (through_lcm.to_dict(), direct.to_dict())
     assert abs(through_lcm.attempts - direct.attempts) <= 1
     assert through_lcm.peak_force < 40.0
     # Every command answered a valid status, and none was dropped or refused.
@@ -107,8 +113,25 @@ def _started(scenario=SCENARIO, bus_class=StationBus, config=CONFIG):
     station, bus = _station(scenario, config, bus_class)
     robot = LcmRobot(scenario, config, bus)
     robot.connect()
-    robot.start(robot.plan(scenario.scene.screw_pose + PlanarPose(x=0.004)), 40.0)
+    probe = Probe(robot, scenario)
+    probe.start(probe.plan(scenario.scene.screw_pose + PlanarPose(x=0.004)), 40.0)
     return station, bus, robot
+
+
+def test_a_disconnected_robot_sends_nothing_and_ignores_what_arrives():
+    station, bus, robot = _started()
+    robot.advance_to(robot.time + 0.02)
+    bus.wait(CONFIG.status_period)  # the last command reaches the station
+    sent, heard = robot.health["command"].valid, robot.health["status"].valid
+    assert sent > 0
+    commands = _CommandLog(bus.lcm)  # from here on
+    robot.disconnect()
+    for _ in range(10):
+        bus.wait(CONFIG.status_period)  # the driver keeps publishing
+    assert robot.health["status"].valid == heard  # nothing is handled any more
+    with pytest.raises(RobotFault, match="robot stopped: disconnected"):
+        robot.advance_to(robot.time + 0.02)
+    assert len(commands.messages) == robot.health["command"].valid - sent == 0
 
 
 def test_the_watchdog_stops_commanding_on_a_stale_status():
@@ -173,7 +196,7 @@ def test_malformed_and_out_of_range_messages_are_dropped_and_never_become_comman
     robot.connect()
     trial = _trial(3, (0, 0, 0), (4.0, 0.0, 0.0))
     station.place_screw(trial.true_pose)
-    result = FasteningLoop(robot, FasteningConfig(), OraclePredictor(trial.true_pose)).run(trial)
+    result = FasteningLoop(robot, SCENARIO, FasteningConfig(), OraclePredictor(trial.true_pose)).run(trial)
     assert result.success and result.status == "ok"
     health = robot.health["status"]
     assert health.dropped >= bus.sent - 1 and health.last_problem
@@ -222,7 +245,8 @@ def test_a_target_outside_the_workspace_is_refused_before_any_command():
     robot = LcmRobot(SCENARIO, RobotConfig(workspace={"x_range": (0.3, 0.5)}), bus)
     robot.connect()
     with pytest.raises(RobotSetupError, match=r"target tip position \(0.5\d+, .* is outside the workspace x \(0.3, 0.5\)"):
-        robot.start(robot.plan(SCENARIO.scene.screw_pose), 40.0)
+        probe = Probe(robot, SCENARIO)
+        probe.start(probe.plan(SCENARIO.scene.screw_pose), 40.0)
     assert commands.messages == []
 
 

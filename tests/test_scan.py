@@ -6,11 +6,11 @@ import math
 import numpy as np
 import pytest
 
+from forcealign.analysis.inspect import scan_by_tilt
 from forcealign.control.record import in_frame_of
 from forcealign.data import preset
 from forcealign.scenario import SCAN_COLUMNS, SCAN_DIRECTIONS, PlanarPose, ScenarioConfig, apply_overrides
 from forcealign.sim.episode import ProbeRequest, ProbeSimulator
-from forcealign.sim.inspect import scan_by_tilt
 
 SCENARIO = preset("scan-coarse").scenario_config()  # the protocol the scan models learned
 
@@ -31,7 +31,7 @@ def test_the_contact_sits_on_the_head_side_of_the_bit(simulator, offset):
     """Bit off by d: the head is at -d from the bit axis, and so is every tilt's contact."""
     result = simulator.run(ProbeRequest(PlanarPose(x=offset[0], y=offset[1])))
     tip_z, tilts = _tilts(result)
-    assert tip_z == pytest.approx(simulator.head_top, abs=5e-4)  # resting on the head
+    assert tip_z == pytest.approx(simulator.probe.belief.head_top, abs=5e-4)  # resting on the head
     towards_head = -np.array(offset) / np.linalg.norm(offset)
     assert np.all(tilts[:, :2] @ towards_head > 0.002)
     np.testing.assert_allclose(tilts[:, 2], SCENARIO.probe.scan.axial.force, atol=1.5)

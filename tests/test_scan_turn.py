@@ -8,11 +8,11 @@ import numpy as np
 import pytest
 
 from forcealign.data import preset
-from forcealign.fasten import episode as fasten_episode
+from forcealign.fasten import loop as fasten_loop
 from forcealign.fasten.config import FasteningConfig, ScanTurnConfig
-from forcealign.fasten.episode import FasteningSimulator
 from forcealign.fasten.predictors import CoarseToFine, OraclePredictor
 from forcealign.fasten.records import FasteningTrial
+from forcealign.fasten.simulation import FasteningSimulator
 from forcealign.learn import Estimate
 from forcealign.scenario import PlanarPose, ScenarioConfig
 from forcealign.sim import episode as probe_episode
@@ -84,7 +84,7 @@ def test_the_controller_never_reads_the_true_pose(fastening, monkeypatch):
         place_screw(self, *args, **kwargs)
         armed[0] = True
 
-    fasten = fasten_episode.FasteningSimulator._fasten
+    fasten = fasten_loop.FasteningLoop._fasten
 
     def fasten_then_disarm(self, *args, **kwargs):
         try:
@@ -93,7 +93,7 @@ def test_the_controller_never_reads_the_true_pose(fastening, monkeypatch):
             armed[0] = False
 
     monkeypatch.setattr(probe_episode.ProbeSimulator, "reset", reset_then_arm)
-    monkeypatch.setattr(fasten_episode.FasteningSimulator, "_fasten", fasten_then_disarm)
+    monkeypatch.setattr(fasten_loop.FasteningLoop, "_fasten", fasten_then_disarm)
     guarded = GuardedPose(**SCREW.model_dump())
     result = _run(fastening, (3.0, -2.0, 29.0), true_pose=guarded, trial_id=7)
     assert result.success and result.attempts == 2  # scanned, re-aligned, turned: every step ran armed

@@ -7,16 +7,18 @@ import json
 import numpy as np
 import pytest
 
+from figure_checks import assert_figure
 from forcealign.data import DatasetSpec, MisalignmentSetSpec, PoseSetSpec, collect, load_dataset
 from forcealign.data.plan import random_order
 from forcealign.evaluate import read_results
 from forcealign.fasten.config import FasteningConfig
 from forcealign.fasten.tasks import load_task, make_trials, on_training_grid
-from forcealign.pipeline.xy_study import STAGES_FILE, XyStudyConfig, read_study, run
+from forcealign.pipeline.xy_study import STAGES_FILE, STUDY_FILE, XyStudy, XyStudyConfig, load_wrench_map, run
 from forcealign.reports.xy_study import write_study_report
 from forcealign.scenario import ScenarioConfig
+from test_data_helpers import write_fake_dataset
 
-QUICK = ["simulation.time_step=0.005", "probe.descent_duration=1.0", "probe.settle_duration=0.5"]
+QUICK = ["probe.descent_duration=1.0", "probe.settle_duration=0.5"]
 GRID = DatasetSpec(
     name="tiny-xy-grid", sampling="grid", overrides=QUICK,
     screw_poses=PoseSetSpec(kind="xy", counts=(2, 2, 1)),
@@ -28,16 +30,9 @@ MAP = DatasetSpec(
 )
 
 
-@pytest.fixture(scope="module")
-def folders(tmp_path_factory):
-    root = tmp_path_factory.mktemp("xy")
-    assert collect(GRID, root / "grid", workers=2, progress=False).complete
-    assert collect(MAP, root / "map", workers=2, progress=False).complete
-    return root
-
-
-def test_subsets_are_nested_and_follow_the_collection_order(folders):
-    dataset = load_dataset(folders / "grid")
+def test_subsets_are_nested_and_follow_the_collection_order(tmp_path):
+    write_fake_dataset(tmp_path / "grid", GRID)  # the subsets depend on the plan's order, not on the physics
+    dataset = load_dataset(tmp_path / "grid")
     small, large = dataset.subset_of(10), dataset.subset_of(25)
     assert len(small) == 10 and len(large) == 25
     assert set(small.sample_ids) <= set(large.sample_ids)
@@ -67,15 +62,20 @@ def test_grid_task_puts_each_screw_on_a_training_pose_with_the_same_noise():
         on_training_grid(uniform, GRID.model_copy(update={"sampling": "random"}))
 
 
-def test_study_runs_resumes_and_reports(folders, tmp_path):
+# Three models trained and six evaluations (about 40 s on 2 cores): make test-slow runs it.
+@pytest.mark.slow
+def test_study_runs_resumes_and_reports(tmp_path):
+    grid = tmp_path / "grid"
+    assert collect(GRID, grid, workers=2, progress=False).complete
+    assert collect(MAP, tmp_path / "map", workers=2, progress=False).complete
     config = XyStudyConfig(
         sizes=(12, "all", 400), ablation_size="all", ablations={"wrench only": ("wrench",)},
         training_overrides=("epochs=3",), trials=2, ceiling_ks=(1, 2),
         fastening=FasteningConfig(max_attempts=2),
     )
     messages: list[str] = []
-    study = run(data=folders / "grid", out=tmp_path, study=config, unseen=folders / "map",
-                wrench_map=folders / "map", progress=False, log=messages.append)
+    study = run(data=grid, out=tmp_path, study=config, unseen=tmp_path / "map",
+                wrench_map=tmp_path / "map", progress=False, log=messages.append)
     assert [r.samples for r in study.curve] == [12, 72]
     assert any("400 skipped" in m for m in messages)  # more than the set holds
     assert [r.inputs for r in study.ablations] == [("wrench",)]
@@ -85,21 +85,24 @@ def test_study_runs_resumes_and_reports(folders, tmp_path):
         assert row.uniform.task == "xy" and row.grid.task == "xy-grid"
     # The grid evaluation's screws stand on the training set's poses.
     results = read_results(tmp_path / "models" / "n72" / "eval-xy-grid")
-    trained_on = {tuple(np.round(p[:2], 9)) for p in load_dataset(folders / "grid").arrays(["screw_pose"])["screw_pose"]}
+    trained_on = {tuple(np.round(p[:2], 9)) for p in load_dataset(grid).arrays(["screw_pose"])["screw_pose"]}
     assert {(round(r.true_pose[0], 9), round(r.true_pose[1], 9)) for r in results.values()} <= trained_on
     assert study.ceiling is not None and study.ceiling.samples == 25 and len(study.ceiling.rows) == 2
-    assert read_study(tmp_path) == study
+    assert XyStudy.model_validate_json((tmp_path / STUDY_FILE).read_text()) == study
 
-    again = run(data=folders / "grid", out=tmp_path, study=config, unseen=folders / "map",
-                wrench_map=folders / "map", progress=False, log=None)
+    again = run(data=grid, out=tmp_path, study=config, unseen=tmp_path / "map",
+                wrench_map=tmp_path / "map", progress=False, log=None)
     stages = json.loads((tmp_path / STAGES_FILE).read_text())["stages"]
     assert all(stage["reused"] for stage in stages.values())
     assert again.curve == study.curve
-    markdown, page = write_study_report(study, tmp_path)
+    wrench_map = load_wrench_map(study)
+    assert wrench_map.wrench.shape == (25, 6) and wrench_map.misalignment.shape == (25, 3)
+    with pytest.raises(ValueError, match="load_wrench_map"):  # the report reads no dataset: it is given the map
+        write_study_report(study, tmp_path, None)
+    markdown, page = write_study_report(study, tmp_path, wrench_map)
     text = markdown.read_text()
     assert "Learning curve" in text and "Input ablation" in text
     assert "single-wrench" in text.lower() or "one settled wrench" in text
-    assert (tmp_path / "figures" / "learning_curve.png").stat().st_size > 1000
-    assert (tmp_path / "figures" / "wrench_map.png").stat().st_size > 1000
-    assert (tmp_path / "figures" / "wrench_sweeps.png").stat().st_size > 1000
-    assert "data:image/png;base64" in page.read_text()
+    for name in ("learning_curve", "wrench_map", "wrench_sweeps"):
+        assert_figure(tmp_path / "figures" / f"{name}.png")
+    assert page.read_text().count("data:image/png;base64") == 3

@@ -74,3 +74,10 @@ def _lookup(data: dict[str, Any], parts: list[str]) -> Any:
             return None
         node = node[part]
     return node
+
+
+def split_prefixed(overrides: list[str], prefix: str) -> tuple[list[str], list[str]]:
+    """The overrides that start with ``prefix`` (with it removed) and the others, each in order:
+    ``--set robot.max_force=15 --set probe.standoff=0.004`` holds a robot's and a scenario's."""
+    prefixed = [item.removeprefix(prefix) for item in overrides if item.startswith(prefix)]
+    return prefixed, [item for item in overrides if not item.startswith(prefix)]

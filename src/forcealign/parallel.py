@@ -10,9 +10,11 @@ from __future__ import annotations
 import multiprocessing
 from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
-from typing import Any, TypeVar
+from typing import Any, Literal, TypeVar
 
 T = TypeVar("T")
+# Where a collection's probes run: a local process pool (this module), or a Ray cluster.
+Backend = Literal["process", "ray"]
 
 # Items queued per worker: enough to hide the hand-over, few enough that a kill loses little.
 QUEUE_PER_WORKER = 2

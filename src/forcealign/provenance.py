@@ -2,9 +2,14 @@
 
 - **Formats**: the name and version each kind of folder or file carries (``FORMATS``).
 - **Versions**: the packages a result depends on (``package_versions``).
-- **Code fingerprints**: sha256 over the sources that decide a probe's numbers
-  (``simulation_code_hash``) and, beyond those, a fastening trial's (``trial_code_hash``).
-  A dataset or evaluation that is resumed must have been made by the same code.
+- **Code fingerprints**: sha256 over what a role's results depend on, by role, not by
+  folder (``role_files``): the static import closure of the role's root modules, each
+  hashed as its normalised syntax tree (comments, docstrings and pydantic ``description=``
+  texts do not count), and the non-Python files the physics reads. ``simulation_code_hash``
+  is the probe role (a dataset's rows), ``trial_code_hash`` the trial role (a fastening
+  trial's). A dataset or evaluation that is resumed must have been made by the same code.
+  History: fingerprints first hashed whole folders byte for byte; an incomplete dataset or
+  evaluation fingerprinted so is refused once on resume (a complete one still opens).
 - **Backward compatibility**: every rule that reads an older record as it was meant, each
   with its test in ``tests/test_provenance.py``:
   ``recorded_scenario`` (scenario fields added later) and ``recorded_fastening``
@@ -13,11 +18,13 @@
 
 from __future__ import annotations
 
+import ast
 import hashlib
 import platform
+from functools import lru_cache
 from importlib import metadata
 from pathlib import Path
-from typing import Any, NamedTuple
+from typing import Any, Literal, NamedTuple
 
 import forcealign
 from forcealign.scenario import ScenarioConfig
@@ -50,31 +57,172 @@ def package_versions() -> dict[str, str]:
     return found | {package: package_version(package) for package in PACKAGES}
 
 
-# What a sample's numbers depend on. The package version alone misses edits between
-# releases, and a resumed dataset must not mix rows from two simulators.
-SIMULATION_SOURCES = ("sim", "control", "geometry", "models", "scenario.py", "data/runner.py", "data/plan.py")
-# Beyond the probe's own sources: the loop, the tasks and the inference code decide a trial too.
-TRIAL_SOURCES = ("fasten", "learn")
+# What a result depends on, by role, not by folder. A role's fingerprint covers the
+# static import closure of its root modules (followed with ``ast``: nothing is imported)
+# and the non-Python files its physics reads. The package version alone misses edits
+# between releases, and a resumed dataset must not mix rows from two simulators; an edit
+# outside the closure (a report, a CLI, a fidelity tolerance, the robot) changes no row.
+PACKAGE = "forcealign"
+
+PROBE_ROOTS = (
+    # The worker function that turns a sample request into a dataset row: the simulator,
+    # the controllers, the scene and the world draw all come in through its imports.
+    "forcealign.data.runner",
+    # Decides which screw poses and misalignments become rows, and each row's id.
+    "forcealign.data.plan",
+)
+# Folders whose non-Python files the physics loads (the iiwa 7 SDF and its package.xml),
+# hashed by bytes. The scenario presets are not here: a dataset stores its resolved
+# scenario, and a resume compares it field by field.
+PROBE_DATA = ("models",)
+TRIAL_ROOTS = PROBE_ROOTS + (
+    # Runs one fastening trial in a worker: the fastening loop, its strategies, the predictor.
+    "forcealign.evaluate.workers",
+    # Draws a task's trials (the screw poses and the initial estimates).
+    "forcealign.fasten.tasks",
+)
+
+Role = Literal["probe", "trial"]
+ROLES: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
+    "probe": (PROBE_ROOTS, PROBE_DATA),
+    "trial": (TRIAL_ROOTS, PROBE_DATA),
+}
 
 
-def _digest(sources: tuple[str, ...], pattern: str) -> str:
-    root = Path(forcealign.__file__).parent
+def package_root() -> Path:
+    """The folder of the installed ``forcealign`` package (the default root of every fingerprint)."""
+    return Path(forcealign.__file__).parent
+
+
+def _module_path(module: str, root: Path) -> Path | None:
+    """The file of ``module`` (``forcealign.a.b``) under ``root`` (the package folder), or None."""
+    parts = module.split(".")[1:]
+    base = root.joinpath(*parts)
+    if (base / "__init__.py").is_file():
+        return base / "__init__.py"
+    return base.with_suffix(".py") if parts and base.with_suffix(".py").is_file() else None
+
+
+_Imports = tuple[tuple[int, str, tuple[str, ...]], ...]  # (level, module, names); names () for ``import module``
+
+
+class _Documentation(ast.NodeTransformer):
+    """Removes what documents code without running: docstrings and ``description=`` texts."""
+
+    def _undocumented(self, node: ast.AST) -> ast.AST:
+        body = node.body  # type: ignore[attr-defined]
+        if body and isinstance(body[0], ast.Expr) and isinstance(body[0].value, ast.Constant) and isinstance(body[0].value.value, str):
+            node.body = body[1:]  # type: ignore[attr-defined]
+        return self.generic_visit(node)
+
+    visit_Module = visit_ClassDef = visit_FunctionDef = visit_AsyncFunctionDef = _undocumented
+
+    def visit_Call(self, node: ast.Call) -> ast.AST:
+        node.keywords = [k for k in node.keywords if not (k.arg == "description" and _is_text(k.value))]
+        return self.generic_visit(node)
+
+
+def _is_text(node: ast.expr) -> bool:
+    return (isinstance(node, ast.Constant) and isinstance(node.value, str)) or isinstance(node, ast.JoinedStr)
+
+
+@lru_cache(maxsize=512)
+def _parsed(source: bytes) -> tuple[_Imports, str]:
+    """A module's imports (anywhere in it: module level, in functions, under ``if
+    TYPE_CHECKING``) and its normalised syntax tree. Keyed by content, so an edit is
+    always seen."""
+    tree = ast.parse(source)
+    imports: list[tuple[int, str, tuple[str, ...]]] = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            imports += [(0, alias.name, ()) for alias in node.names]
+        elif isinstance(node, ast.ImportFrom):
+            imports.append((node.level, node.module or "", tuple(alias.name for alias in node.names)))
+    return tuple(imports), ast.dump(_Documentation().visit(tree), include_attributes=False)
+
+
+def normalised_source(source: str | bytes) -> str:
+    """What a module's fingerprint hashes: its syntax tree without comments, docstrings or
+    ``description=`` texts (pydantic Field descriptions are documentation), so that only
+    code edits change it. Depends on the Python version's ast (forcealign pins 3.11)."""
+    return _parsed(source.encode() if isinstance(source, str) else source)[1]
+
+
+def _imported(module: str, path: Path, root: Path) -> set[str]:
+    """The forcealign modules ``module`` imports: ``import a.b`` names ``a.b``; ``from a
+    import b`` names ``a.b`` when that is a module, else ``a`` itself (its ``__init__``)."""
+    package = module if path.name == "__init__.py" else module.rpartition(".")[0]
+    found: set[str] = set()
+    try:
+        imports = _parsed(path.read_bytes())[0]
+    except SyntaxError as exc:
+        raise SyntaxError(f"{path}: {exc}") from exc
+    for level, name, names in imports:
+        if level:
+            parent = package.split(".")[: len(package.split(".")) - level + 1]
+            name = ".".join(parent + ([name] if name else []))
+        if name.split(".")[0] != PACKAGE:
+            continue
+        if not names:
+            found.add(name)
+        for alias in names:
+            found.add(f"{name}.{alias}" if alias != "*" and _module_path(f"{name}.{alias}", root) else name)
+    return found
+
+
+def role_modules(role: Role, root: Path | None = None) -> list[str]:
+    """The modules of ``role``'s fingerprint: the import closure of its root modules, sorted.
+    ``root``: the package folder to read (default: the installed package)."""
+    root = package_root() if root is None else Path(root)
+    todo, seen = list(ROLES[role][0]), dict[str, set[str]]()
+    while todo:
+        module = todo.pop()
+        if module in seen:
+            continue
+        path = _module_path(module, root)
+        if path is None:
+            importer = next((m for m, imports in seen.items() if module in imports), "a root of the role")
+            raise FileNotFoundError(f"{module} (imported by {importer}) is not in {root}")
+        seen[module] = imports = _imported(module, path, root)
+        todo += sorted(imports - seen.keys())
+    return sorted(seen)
+
+
+def role_files(role: Role, root: Path | None = None) -> list[str]:
+    """Every file ``role``'s fingerprint covers, relative to the package folder, sorted:
+    the sources of its modules and the data files of its folders."""
+    root = package_root() if root is None else Path(root)
+    files = {_module_path(m, root).relative_to(root).as_posix() for m in role_modules(role, root)}  # type: ignore[union-attr]
+    for folder in ROLES[role][1]:
+        files |= {
+            path.relative_to(root).as_posix()
+            for path in (root / folder).rglob("*")
+            if path.is_file() and path.suffix not in (".py", ".pyc") and "__pycache__" not in path.parts
+        }
+    return sorted(files)
+
+
+def code_hash(role: Role, root: Path | None = None) -> str:
+    """sha256 over ``role_files(role, root)``: each file's path relative to the package
+    folder, then a module's normalised syntax tree or a data file's bytes."""
+    root = package_root() if root is None else Path(root)
     digest = hashlib.sha256()
-    for name in sources:
-        target = root / name
-        files = sorted(target.rglob(pattern)) if target.is_dir() else [target]
-        for path in files:
-            if path.is_file() and "__pycache__" not in path.parts:
-                digest.update(path.relative_to(root).as_posix().encode() + b"\0" + path.read_bytes())
+    for name in role_files(role, root):
+        content = (root / name).read_bytes()
+        if name.endswith(".py"):
+            content = normalised_source(content).encode()
+        digest.update(b"%s\0%d\0" % (name.encode(), len(content)) + content)
     return digest.hexdigest()
 
 
-def simulation_code_hash() -> str:
-    return _digest(SIMULATION_SOURCES, "*")
+def simulation_code_hash(root: Path | None = None) -> str:
+    """The probe role's fingerprint: what a dataset's rows depend on (``versions.simulation_code``)."""
+    return code_hash("probe", root)
 
 
-def trial_code_hash() -> str:
-    return _digest(TRIAL_SOURCES, "*.py")
+def trial_code_hash(root: Path | None = None) -> str:
+    """The trial role's fingerprint: what a fastening trial depends on (``code.trial_code``)."""
+    return code_hash("trial", root)
 
 
 # Scenario fields added after scenarios were first recorded, with the value that

@@ -126,9 +126,9 @@ class SimulationConfig(_Config):
     # a silent fallback to point contact would change the physics unannounced.
     contact_model: Literal["hydroelastic", "hydroelastic_with_fallback", "point"] = "hydroelastic"
     # SAP softens constraints it deems near-rigid (Drake's default threshold 1) for
-    # conditioning. Our contacts all qualify, and at 10 ms the softening, not the step,
-    # sets the settled torque 10 N mm off the 1 ms reference; off (0), the 10 ms step
-    # matches it to 1.7 N mm and costs a fifth less (README "Probe cost").
+    # conditioning. Every contact here qualifies, and then the softening, not the time step,
+    # decides how far the settled torque lies from the 1 ms reference; off (0), the default
+    # step stays within the fidelity tolerance, and it is cheaper (docs/speed-and-fidelity.md).
     sap_near_rigid_threshold: float = Field(
         0.0, ge=0.0, le=10.0, description="SAP's near-rigid regularisation; 0 turns it off, Drake's default is 1"
     )
@@ -274,6 +274,9 @@ class ProbeConfig(_Config):
                 f"{self.standoff} m when probe.approach_fraction > 0"
             )
         return self
+
+
+PlanarAxis = Literal["x", "y", "theta"]  # the fields of a PlanarPose, as a sweep or an option names them
 
 
 class PlanarPose(_Config):

@@ -1,11 +1,24 @@
-"""One-line, actionable messages for bad input, instead of tracebacks."""
+"""One-line, actionable messages for bad input, instead of tracebacks.
+
+Every command is wrapped in :func:`one_line_errors`: a pydantic ``ValidationError`` is
+described against the config class that raised it (its field path, the bad value and
+the valid range), a :class:`forcealign.errors.ForcealignError` (any package's error a
+user can act on) and a ``ValueError`` or missing file are printed as they are, each as
+one ``error:`` line with the exit status the error carries (2 for bad input).
+"""
 
 from __future__ import annotations
 
 import re
+from collections.abc import Callable
+from functools import wraps
+from typing import Any, ParamSpec, TypeVar
 
 import annotated_types
+import typer
 from pydantic import BaseModel, ValidationError
+
+from forcealign.errors import ForcealignError, RunError
 
 _BOUNDS = (
     (annotated_types.Gt, "> {}"),
@@ -13,13 +26,16 @@ _BOUNDS = (
     (annotated_types.Lt, "< {}"),
     (annotated_types.Le, "<= {}"),
 )
+# How a config's fields are spelled on the command line, where it is not the field path
+# itself (--set robot.FIELD=VALUE, --strategy-set FIELD=VALUE).
+PREFIXES = {"RobotConfig": "robot", "PaperConfig": "strategy", "ScanTurnConfig": "strategy"}
 
 
-class UsageError(Exception):
+class UsageError(ForcealignError):
     """Bad input from the user: printed as one line, exit status 2."""
 
 
-class RunFailed(Exception):
+class RunFailed(RunError):
     """Good input whose run broke (a solver failure): printed as one line, exit status 1."""
 
 
@@ -32,8 +48,35 @@ def check_probe(ok: bool, error: str, what: str) -> None:
     raise RunFailed(f"{what}: the simulation failed ({error})")
 
 
-def describe_validation_error(exc: ValidationError, model: type[BaseModel], prefix: str = "") -> str:
-    """The first problem, with its dotted field path, the bad value and what is valid."""
+P = ParamSpec("P")
+R = TypeVar("R")
+
+
+def one_line_errors(command: Callable[P, R]) -> Callable[P, R]:
+    """Bad input ends in one 'error:' line and exit status 2 (a broken run: 1), never a traceback."""
+
+    @wraps(command)
+    def wrapper(*args: P.args, **kwargs: P.kwargs) -> R:
+        try:
+            return command(*args, **kwargs)
+        except ValidationError as exc:
+            message, status = describe_validation_error(exc), 2
+        except ForcealignError as exc:
+            message, status = str(exc), exc.exit_status
+        except (ValueError, FileNotFoundError) as exc:
+            message, status = str(exc), 2
+        # One line whatever the message: a list of problems is joined, not broken over lines.
+        typer.echo(f"error: {'; '.join(part.strip() for part in message.splitlines() if part.strip())}", err=True)
+        raise typer.Exit(status)
+
+    return wrapper
+
+
+def describe_validation_error(exc: ValidationError, model: type[BaseModel] | None = None, prefix: str | None = None) -> str:
+    """The first problem, with its dotted field path, the bad value and what is valid,
+    against ``model`` (default: the config class that raised it, by the error's title)."""
+    model = model or _config_class(exc.title)
+    prefix = PREFIXES.get(exc.title, "") if prefix is None else prefix
     error = exc.errors()[0]
     loc = [str(part) for part in error["loc"]]
     path = ".".join(([prefix] if prefix else []) + loc) or prefix or "config"
@@ -48,8 +91,19 @@ def describe_validation_error(exc: ValidationError, model: type[BaseModel], pref
     return f"{text}{got}" + (f"; valid range: {valid}" if valid else "")
 
 
-def _model_at(model: type[BaseModel], loc: list[str]) -> type[BaseModel] | None:
-    current: type[BaseModel] | None = model
+def _config_class(name: str) -> type[BaseModel] | None:
+    """forcealign's pydantic model called ``name``: it raised the error, so it is imported."""
+    pending: list[type[Any]] = [BaseModel]
+    while pending:
+        cls = pending.pop()
+        if cls.__name__ == name and cls.__module__.startswith("forcealign."):
+            return cls
+        pending.extend(cls.__subclasses__())
+    return None
+
+
+def _model_at(model: type[BaseModel] | None, loc: list[str]) -> type[BaseModel] | None:
+    current = model
     for part in loc:
         if current is None or part not in current.model_fields:
             return None
@@ -58,7 +112,7 @@ def _model_at(model: type[BaseModel], loc: list[str]) -> type[BaseModel] | None:
     return current
 
 
-def _valid_range(model: type[BaseModel], loc: list[str]) -> str:
+def _valid_range(model: type[BaseModel] | None, loc: list[str]) -> str:
     parent = _model_at(model, loc[:-1])
     if parent is None or not loc or loc[-1] not in parent.model_fields:
         return ""

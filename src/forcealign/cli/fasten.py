@@ -1,38 +1,165 @@
-"""``forcealign fasten``: one trial, printed attempt by attempt, in the simulation or on a robot over LCM."""
+"""``forcealign fasten``: one trial, printed attempt by attempt, in the simulation or on a robot over LCM.
+
+:class:`FastenRequest` is the command's typed scenario (what to fasten, with which
+method, where); :func:`check` refuses a contradictory one before anything heavy loads,
+and :func:`run` runs it. Drake, torch and the robot's LCM stack load only in :func:`run`,
+so a bad option is refused in well under a second.
+"""
 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
-from pydrake.lcm import DrakeLcm
 
-from forcealign.cli.errors import RunFailed, UsageError, check_probe
-from forcealign.cli.probe import write_json
-from forcealign.fasten import registry
-from forcealign.fasten.config import FasteningConfig
-from forcealign.fasten.episode import FasteningLoop, FasteningSimulator
-from forcealign.fasten.records import FasteningTrial, TrialResult
+from forcealign.cli.errors import UsageError, check_probe
+from forcealign.fasten.config import FasteningConfig, ReferenceName, StrategyName, strategy_config
+from forcealign.fasten.records import TrialResult
+from forcealign.overrides import split_prefixed
 from forcealign.robot.config import RobotConfig
-from forcealign.robot.lcm import LcmBus, LcmRobot, RobotFault, RobotSetupError
-from forcealign.robot.station import SimulatedStation, StationBus
-from forcealign.scenario import PlanarPose, ScenarioConfig
-from forcealign.visualization import local_meshcat, write_recording
+from forcealign.scenario import PlanarPose, ScenarioConfig, load_scenario
+
+if TYPE_CHECKING:
+    from forcealign.fasten.registry import Method
 
 
-def make_predictor(
-    model: Path | None, reference: str | None, true_pose: PlanarPose, config: FasteningConfig, fine_model: Path | None = None
-):
-    """The predictor the strategy reads: its trained models (``registry.predictor_for``),
-    or one of the references that check the loop: 'oracle' (told the true pose) or 'zero'."""
-    strategy = registry.of(config.strategy)
-    if model is not None:
-        fine = None if fine_model is None else str(fine_model)
-        return registry.predictor_for(strategy, str(model), fine)()
-    if reference == "oracle":
-        return registry.predictor("oracle", true_pose=true_pose.as_tuple(), target=strategy.target)()
-    return registry.predictor("zero")()
+
+@dataclass(frozen=True)
+class FastenRequest:
+    """One fastening trial as the command line describes it."""
+
+    strategy: StrategyName
+    model: Path | None
+    fine_model: Path | None
+    reference: ReferenceName | None
+    strategy_overrides: tuple[str, ...]
+    config: str | None  # a scenario file or preset; None: the method's own (registry.method)
+    overrides: tuple[str, ...]  # --set items, robot.FIELD=VALUE ones included
+    estimate_error: PlanarPose  # --dx/--dy/--dtheta
+    screw_offset: PlanarPose  # --screw-x/--screw-y/--screw-theta: the simulated screw from the nominal pose
+    max_attempts: int
+    json_path: Path | None
+    record: Path | None
+    robot: str | None  # an LCM URL
+    dry_run: bool
+    station: bool
+
+
+def check(request: FastenRequest) -> None:
+    """Refuse options that contradict each other (one line, before anything heavy loads)."""
+    robot = request.robot
+    if robot is None and (request.dry_run or request.station):
+        raise UsageError("--dry-run and --station go with --robot URL")
+    if robot is not None and request.record is not None:
+        raise UsageError("--record records the simulation; with --robot there is nothing to record")
+    if robot is not None and not request.station and request.screw_offset != PlanarPose():
+        raise UsageError("--screw-x/--screw-y/--screw-theta place the simulated screw: with a robot, only a --station has one")
+    if robot is not None and request.station and not robot.startswith("memq://"):
+        raise UsageError(f"--station runs the simulated station in this process: it needs --robot memq://, not {robot!r}")
+    if not request.dry_run and (request.model is None) == (request.reference is None):
+        raise UsageError("give exactly one of --model DIR or --reference oracle|zero")
+    if request.fine_model is not None and request.model is None:
+        raise UsageError("--fine-model goes with --model: a reference needs no scan models")
+    if request.fine_model is not None and request.strategy != "scan-turn":
+        raise UsageError(f"--fine-model is for a scan strategy (scan-turn), not --strategy {request.strategy}")
+    if robot is not None and request.reference == "oracle" and not (request.station or request.dry_run):
+        raise UsageError("--reference oracle needs the true screw pose, which only a --station rehearsal has")
+    strategy_config(request.strategy, request.strategy_overrides)  # a bad --strategy-set value
+
+
+def run(request: FastenRequest) -> str:
+    """Fasten in the simulation, or with ``request.robot`` on the robot (a dry run only reports it)."""
+    from forcealign.fasten.scenarios import method_scenario
+
+    check(request)
+    robot_overrides, scenario_overrides = split_prefixed(list(request.overrides), "robot.")
+    if request.robot is None and robot_overrides:
+        raise UsageError(f"--set {robot_overrides[0]}: robot.* settings go with --robot URL")
+    # A bad robot.* or scenario value is refused here, before Drake loads.
+    robot_config = None if request.robot is None else RobotConfig.from_overrides(request.robot, robot_overrides)
+    given = None if request.config is None else load_scenario(request.config)
+    scenario = method_scenario(request.strategy, request.model, scenario=given, scenario_overrides=scenario_overrides)
+    from forcealign.fasten import registry  # Drake, from here on
+
+    # In the simulation the true pose is the nominal one moved; on a robot only a station has one.
+    true_pose = scenario.scene.screw_pose + request.screw_offset if request.robot is None or request.station else None
+    method = None
+    if request.model is not None or request.reference is not None:  # a dry run needs neither
+        method = registry.method(
+            request.strategy, request.model, request.fine_model, reference=request.reference, true_pose=true_pose,
+            strategy_overrides=request.strategy_overrides, scenario=scenario,
+            fastening=FasteningConfig(max_attempts=request.max_attempts),
+        )
+    if robot_config is not None:
+        return _on_robot(request, scenario, method, robot_config, true_pose)
+    assert method is not None and true_pose is not None
+    return _in_simulation(request, method, true_pose)
+
+
+def _in_simulation(request: FastenRequest, method: Method, true_pose: PlanarPose) -> str:
+    from forcealign.cli.probe import write_json
+    from forcealign.fasten.records import FasteningTrial
+    from forcealign.fasten.simulation import FasteningSimulator
+    from forcealign.visualization import local_meshcat, write_recording
+
+    meshcat = local_meshcat() if request.record is not None else None
+    simulator = FasteningSimulator(method.scenario, method.fastening, method.predictor(), meshcat=meshcat)
+    result = simulator.run(FasteningTrial(0, true_pose, true_pose + request.estimate_error))
+    check_probe(result.status == "ok", result.error, "the screw pose and estimate")
+    lines = [summarize_trial(result)]
+    if request.json_path is not None:
+        lines.append(f"wrote {write_json(request.json_path, result.to_dict())}")
+    if meshcat is not None and request.record is not None:
+        lines.append(f"wrote {write_recording(meshcat, request.record)}")
+    return "\n".join(lines)
+
+
+def _on_robot(
+    request: FastenRequest, scenario: ScenarioConfig, method: Method | None, robot_config: RobotConfig, station_screw: PlanarPose | None
+) -> str:
+    """Connect to the iiwa and F/T sensor at ``--robot`` and fasten the screw the vision
+    system put at ``scene.screw_pose + estimate error`` (or, with ``--dry-run``, only print
+    the robot's and sensor's status). With ``--station`` a simulated station runs on the
+    same in-process bus with the screw at ``station_screw``: a rehearsal."""
+    from pydrake.lcm import DrakeLcm
+
+    from forcealign.cli.probe import write_json
+    from forcealign.fasten.loop import FasteningLoop
+    from forcealign.fasten.records import FasteningTrial
+    from forcealign.robot.lcm import LcmBus, LcmRobot
+    from forcealign.sim.station import SimulatedStation, StationBus
+
+    if not scenario.perturbation.nominal:
+        raise UsageError("scenario.perturbation perturbs the simulated cell; on a robot (or its station) the cell is what it is")
+    # Loaded before connecting: once the robot is being commanded, nothing may stall the loop.
+    predictor = None if request.dry_run or method is None else method.predictor()
+    if request.station:
+        assert station_screw is not None
+        station = SimulatedStation(scenario, robot_config, DrakeLcm(robot_config.url))
+        station.place_screw(station_screw)
+        bus: StationBus | LcmBus = StationBus(station)
+    else:
+        bus = LcmBus(robot_config.url)
+    with LcmRobot(scenario, robot_config, bus) as robot:
+        robot.connect()
+        if request.dry_run or method is None or predictor is None:
+            return describe_robot(robot)
+        estimate = scenario.scene.screw_pose + request.estimate_error
+        result = FasteningLoop(robot, scenario, method.fastening, predictor).run(FasteningTrial(0, station_screw, estimate))
+    check_probe(result.status == "ok", result.error, "the estimate")
+    stats = robot.stats.summary()
+    lines = [
+        summarize_trial(result),
+        f"{stats['cycles']} control cycles of {robot_config.status_period * 1e3:g} ms: status to command "
+        f"{stats['latency_median_s'] * 1e3:.2f} ms median, {stats['latency_p99_s'] * 1e3:.2f} ms p99; computing between "
+        f"commands {stats['compute_between_p99_s'] * 1e3:.2f} ms p99, {stats['compute_between_max_s'] * 1e3:.1f} ms at most",
+    ]
+    if request.json_path is not None:
+        lines.append(f"wrote {write_json(request.json_path, result.to_dict())}")
+    return "\n".join(lines)
 
 
 def summarize_trial(result: TrialResult) -> str:
@@ -56,91 +183,7 @@ def summarize_trial(result: TrialResult) -> str:
     return "\n".join(lines)
 
 
-def run_fasten(
-    scenario: ScenarioConfig,
-    config: FasteningConfig,
-    screw_offset: PlanarPose,
-    estimate_error: PlanarPose,
-    *,
-    model: Path | None = None,
-    reference: str | None = None,
-    fine_model: Path | None = None,
-    json_path: Path | None = None,
-    record: Path | None = None,
-) -> str:
-    true_pose = scenario.scene.screw_pose + screw_offset
-    meshcat = local_meshcat() if record is not None else None
-    predictor = make_predictor(model, reference, true_pose, config, fine_model)
-    simulator = FasteningSimulator(scenario, config, predictor, meshcat=meshcat)
-    result = simulator.run(FasteningTrial(0, true_pose, true_pose + estimate_error))
-    check_probe(result.status == "ok", result.error, "the screw pose and estimate")
-    lines = [summarize_trial(result)]
-    if json_path is not None:
-        lines.append(f"wrote {write_json(json_path, result.to_dict())}")
-    if meshcat is not None:
-        lines.append(f"wrote {write_recording(meshcat, record)}")
-    return "\n".join(lines)
-
-
-def run_on_robot(
-    scenario: ScenarioConfig,
-    config: FasteningConfig,
-    robot_config: RobotConfig,
-    estimate_error: PlanarPose,
-    *,
-    dry_run: bool,
-    station_screw: PlanarPose | None = None,
-    model: Path | None = None,
-    reference: str | None = None,
-    fine_model: Path | None = None,
-    json_path: Path | None = None,
-) -> str:
-    """Connect to the iiwa and F/T sensor at ``robot_config.url`` and fasten the screw the
-    vision system put at ``scene.screw_pose + estimate_error`` (or, with ``dry_run``,
-    only print the robot's and sensor's status). ``station_screw`` runs a simulated
-    station on the same in-process bus with the screw there: a rehearsal."""
-    if reference == "oracle" and station_screw is None and not dry_run:
-        raise UsageError("--reference oracle needs the true screw pose, which only a --station rehearsal has")
-    if not scenario.perturbation.nominal:
-        raise UsageError("scenario.perturbation perturbs the simulated cell; on a robot (or its station) the cell is what it is")
-    # Loaded before connecting: once the robot is being commanded, nothing may stall the loop.
-    predictor = None if dry_run else make_predictor(model, reference, station_screw or scenario.scene.screw_pose, config, fine_model)
-    if station_screw is not None:
-        if not robot_config.url.startswith("memq://"):
-            raise UsageError(f"--station runs the simulated station in this process: it needs --robot memq://, not {robot_config.url!r}")
-        station = SimulatedStation(scenario, robot_config, DrakeLcm(robot_config.url))
-        station.place_screw(station_screw)
-        bus = StationBus(station)
-    else:
-        try:
-            bus = LcmBus(robot_config.url)
-        except RobotSetupError as exc:
-            raise UsageError(str(exc)) from None
-    try:
-        robot = LcmRobot(scenario, robot_config, bus)
-        robot.connect()
-        if dry_run:
-            return describe_robot(robot)
-        estimate = scenario.scene.screw_pose + estimate_error
-        result = FasteningLoop(robot, config, predictor).run(FasteningTrial(0, station_screw, estimate))
-    except RobotSetupError as exc:
-        raise UsageError(str(exc)) from None
-    except RobotFault as exc:
-        raise RunFailed(str(exc)) from None
-    check_probe(result.status == "ok", result.error, "the estimate")
-    stats = robot.stats.summary()
-    lines = [
-        summarize_trial(result),
-        f"{stats['cycles']} control cycles of {robot_config.status_period * 1e3:g} ms: status to command "
-        f"{stats['latency_median_s'] * 1e3:.2f} ms median, {stats['latency_p99_s'] * 1e3:.2f} ms p99; computing between "
-        f"commands {stats['compute_between_p99_s'] * 1e3:.2f} ms p99, {stats['compute_between_max_s'] * 1e3:.1f} ms at most",
-    ]
-    if json_path is not None:
-        lines.append(f"wrote {write_json(json_path, result.to_dict())}")
-    return "\n".join(lines)
-
-
-def describe_robot(robot: LcmRobot) -> str:
+def describe_robot(robot) -> str:
     """What a dry run prints: the streams, the arm, the tare; it commands nothing."""
     state = robot.describe()
     config = robot.config

@@ -11,7 +11,7 @@ import numpy as np
 from forcealign.cli.errors import check_probe
 from forcealign.control.record import ProbeResult
 from forcealign.reports.plots import plot_sweep, plot_wrench_series
-from forcealign.scenario import PlanarPose, ScenarioConfig
+from forcealign.scenario import PlanarAxis, PlanarPose, ScenarioConfig
 from forcealign.sim.episode import ProbeRequest, ProbeSimulator
 from forcealign.sim.sweep import sweep
 from forcealign.visualization import local_meshcat, write_recording
@@ -53,14 +53,14 @@ def run_simulate(
         lines.append(f"wrote {write_json(json_path, {'scenario': scenario.model_dump(), 'result': result.to_dict()})}")
     if plot is not None and result.ok:
         lines.append(f"wrote {plot_wrench_series(result, plot)}")
-    if meshcat is not None:
+    if meshcat is not None and record is not None:
         lines.append(f"wrote {write_recording(meshcat, record)}")
     return "\n".join(lines)
 
 
 def run_sweep(
     scenario: ScenarioConfig,
-    axis: str,
+    axis: PlanarAxis,
     start: float,
     stop: float,
     steps: int,

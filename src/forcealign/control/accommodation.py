@@ -22,7 +22,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.framework import BasicVector, Context, DiscreteValues, LeafSystem
 
-from forcealign.control.trajectory import PoseTrajectory
+from forcealign.control.trajectory import PoseTrajectory, Reference
 
 
 class AccommodationController(LeafSystem):
@@ -63,7 +63,7 @@ class AccommodationController(LeafSystem):
         x0 = np.concatenate([X0.translation(), X0.rotation().ToQuaternion().wxyz(), trajectory.velocity(t), [1.0, 0.0]])
         context.SetDiscreteState(self._state, x0)
 
-    def set_trajectory(self, context: Context, trajectory: PoseTrajectory) -> None:
+    def set_trajectory(self, context: Context, trajectory: Reference) -> None:
         """Follow a new reference from the current command on (its displacements, not
         its absolute poses, move the command), and clear a force-limit abort."""
         context.get_mutable_abstract_parameter(self._trajectory_index).set_value(trajectory)
@@ -79,7 +79,7 @@ class AccommodationController(LeafSystem):
         return RigidTransform(Quaternion(x[3:7]), x[:3])
 
     def _update(self, context: Context, discrete_state: DiscreteValues) -> None:
-        trajectory: PoseTrajectory = context.get_abstract_parameter(self._trajectory_index).get_value()
+        trajectory: Reference = context.get_abstract_parameter(self._trajectory_index).get_value()
         t = context.get_time()
         x = context.get_discrete_state(self._state).get_value()
         wrench = self._wrench.Eval(context)

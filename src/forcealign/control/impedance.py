@@ -32,7 +32,9 @@ class CartesianImpedanceController(LeafSystem):
     ``plant`` is the controller's own model of the arm and tool (no world), with as
     many positions as the arm has joints. ``compensate_gravity`` False leaves out the
     -tau_g term, for a robot whose own controller compensates gravity under the
-    commanded torque (the iiwa in FRI torque mode, Drake's ``SimIiwaDriver``).
+    commanded torque (the iiwa in FRI torque mode, Drake's ``SimIiwaDriver``). The
+    torque is clipped to ``torque_limit_fraction`` of the actuators' effort limits (a
+    real robot's margin below them).
     """
 
     def __init__(
@@ -42,6 +44,7 @@ class CartesianImpedanceController(LeafSystem):
         config: ControllerConfig,
         q_posture: np.ndarray,
         compensate_gravity: bool = True,
+        torque_limit_fraction: float = 1.0,
     ):
         super().__init__()
         self._plant = plant
@@ -57,7 +60,7 @@ class CartesianImpedanceController(LeafSystem):
         self._d_posture = config.nullspace_damping
         self._q_posture = np.asarray(q_posture, dtype=float)
         self._compensate_gravity = compensate_gravity
-        self._torque_limit = np.array([a.effort_limit() for a in _actuators(plant)])
+        self._torque_limit = torque_limit_fraction * np.array([a.effort_limit() for a in _actuators(plant)])
         self._state = self.DeclareVectorInputPort("arm_state", 2 * self._n)
         self._X_WC = self.DeclareAbstractInputPort("X_WC", AbstractValue.Make(RigidTransform()))
         self._V_WC = self.DeclareVectorInputPort("V_WC", 6)

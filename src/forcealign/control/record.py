@@ -12,11 +12,11 @@ import math
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
-from pydrake.math import RigidTransform, RotationMatrix
 
 from forcealign.scenario import SCAN_WIDTH, PlanarPose
 
 NAN6 = (math.nan,) * 6
+WRENCH_NAMES = ("fx", "fy", "fz", "tx", "ty", "tz")  # the order of a wrench F_So_W
 
 
 @dataclass
@@ -63,9 +63,3 @@ def in_frame_of(pose: PlanarPose, vector_W: np.ndarray) -> np.ndarray:
     """A planar vector of W re-expressed in the frame of ``pose`` (rotated by -theta)."""
     c, s = math.cos(pose.theta), math.sin(pose.theta)
     return np.array([c * vector_W[0] + s * vector_W[1], -s * vector_W[0] + c * vector_W[1]])
-
-
-def tip_pose_over(pose: PlanarPose, z: float) -> RigidTransform:
-    """Socket tip at height z over a planar pose, bit pointing down, flats at pose.theta."""
-    R = RotationMatrix.MakeZRotation(pose.theta).multiply(RotationMatrix.MakeXRotation(math.pi))
-    return RigidTransform(R, [pose.x, pose.y, z])

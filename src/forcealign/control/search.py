@@ -19,6 +19,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from pydrake.math import RigidTransform
 
 from forcealign.control.trajectory import PoseTrajectory
 from forcealign.scenario import AxialForceConfig
@@ -36,6 +37,9 @@ class ForceRegulated:
     @property
     def end_time(self) -> float:
         return self.trajectory.end_time
+
+    def waypoints(self) -> list[RigidTransform]:
+        return self.trajectory.waypoints()
 
     def displacement(self, t0: float, t1: float, wrench: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         dw, dp = self.trajectory.displacement(t0, t1)

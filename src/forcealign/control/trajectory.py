@@ -17,6 +17,8 @@ import numpy as np
 from pydrake.common.eigen_geometry import AngleAxis
 from pydrake.math import RigidTransform, RotationMatrix
 
+from forcealign.scenario import PlanarPose
+
 
 def minimum_jerk(s: float) -> float:
     s = min(max(s, 0.0), 1.0)
@@ -145,13 +147,39 @@ def move_duration(distance: float, max_speed: float, max_acceleration: float) ->
     return max(1.875 * distance / max_speed, math.sqrt(5.774 * distance / max_acceleration))
 
 
+class Reference(Protocol):
+    """What the accommodation controller follows: a :class:`PoseTrajectory` or a
+    :class:`forcealign.control.search.ForceRegulated` one."""
+
+    @property
+    def accommodated(self) -> bool:
+        """Whether Eq. 1 scales the reference's steps by the contact force."""
+        ...
+
+    @property
+    def end_time(self) -> float: ...
+
+    def displacement(self, t0: float, t1: float, wrench: np.ndarray) -> tuple[np.ndarray, np.ndarray]: ...
+
+    def waypoints(self) -> list[RigidTransform]:
+        """The poses it moves between, its first pose first (the z a force regulation servoes aside)."""
+        ...
+
+
 class MoveLimits(Protocol):
     """Speed and acceleration limits of a move: the fastening config's, or a robot's."""
 
-    max_speed: float  # m/s
-    max_acceleration: float  # m/s^2
-    max_angular_speed: float  # rad/s
-    max_angular_acceleration: float  # rad/s^2
+    @property
+    def max_speed(self) -> float: ...  # m/s
+
+    @property
+    def max_acceleration(self) -> float: ...  # m/s^2
+
+    @property
+    def max_angular_speed(self) -> float: ...  # rad/s
+
+    @property
+    def max_angular_acceleration(self) -> float: ...  # rad/s^2
 
 
 def move_time(X_from: RigidTransform, X_to: RigidTransform, limits: MoveLimits) -> float:
@@ -171,3 +199,9 @@ def rotation_error(R_desired: RotationMatrix, R: RotationMatrix) -> np.ndarray:
     """
     angle_axis = R_desired.multiply(R.inverse()).ToAngleAxis()
     return angle_axis.angle() * angle_axis.axis()
+
+
+def tip_pose_over(pose: PlanarPose, z: float) -> RigidTransform:
+    """Socket tip at height z over a planar pose, bit pointing down, flats at pose.theta."""
+    R = RotationMatrix.MakeZRotation(pose.theta).multiply(RotationMatrix.MakeXRotation(math.pi))
+    return RigidTransform(R, [pose.x, pose.y, z])

@@ -3,10 +3,9 @@
 from __future__ import annotations
 
 import time
-from collections.abc import Iterator
+from collections.abc import Generator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Literal
 
 from forcealign.data.backend_process import run_process_pool
 from forcealign.data.errors import SpecError
@@ -14,10 +13,9 @@ from forcealign.data.plan import SampleRequest, plan_samples, random_order
 from forcealign.data.runner import RunnerFactory, probe_runner
 from forcealign.data.spec import DatasetSpec
 from forcealign.data.writer import DatasetWriter
+from forcealign.parallel import Backend
 from forcealign.progress import progress_bar
 from forcealign.scenario import ScenarioConfig
-
-Backend = Literal["process", "ray"]
 
 
 @dataclass(frozen=True)
@@ -90,7 +88,7 @@ def collect(
 
 
 def _rows(scenario: ScenarioConfig, todo: list[SampleRequest], workers: int, backend: Backend, address: str | None,
-          factory: RunnerFactory) -> Iterator[dict]:
+          factory: RunnerFactory) -> Generator[dict, None, None]:
     if not todo:
         return
     workers = min(workers, len(todo))

@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+from forcealign.errors import ForcealignError
 
-class DatasetError(Exception):
+
+class DatasetError(ForcealignError):
     """Base class: anything wrong with a dataset spec, folder or collection run."""
 
 

@@ -37,7 +37,9 @@ class Versions(StrictModel):
     python: str
     numpy: str
     pyarrow: str
-    simulation_code: str = Field(description="sha256 of the source that decides a sample's numbers")
+    simulation_code: str = Field(
+        description="sha256 of the code a row depends on: the probe role, forcealign.provenance.role_files('probe')"
+    )
 
 
 class Counts(StrictModel):

@@ -14,8 +14,6 @@ from collections.abc import Callable
 from forcealign.control.record import ProbeResult, describe_failure
 from forcealign.data.plan import SampleRequest
 from forcealign.scenario import PlanarPose, ScenarioConfig
-from forcealign.sim.episode import ProbeRequest, ProbeSimulator
-from forcealign.sim.world import draw_world
 
 Runner = Callable[[SampleRequest], dict]
 RunnerFactory = Callable[[ScenarioConfig], Runner]
@@ -24,6 +22,10 @@ RunnerFactory = Callable[[ScenarioConfig], Runner]
 def probe_runner(scenario: ScenarioConfig) -> Runner:
     """The default: one Drake diagram per worker, built here once and reset per sample
     (in the sample's own cell when the scenario is perturbed: ``forcealign.sim.world``)."""
+    # Drake loads in the worker that simulates, not in the process that plans a collection.
+    from forcealign.sim.episode import ProbeRequest, ProbeSimulator
+    from forcealign.sim.world import draw_world
+
     simulator = ProbeSimulator(scenario)
 
     def run(request: SampleRequest) -> dict:

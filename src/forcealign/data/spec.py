@@ -56,7 +56,7 @@ class RangedModel(StrictModel):
     @field_validator("*")
     @classmethod
     def _bounded_ranges(cls, value, info: ValidationInfo):
-        bound = cls._range_limits.get(info.field_name)
+        bound = cls._range_limits.get(info.field_name or "")
         return value if bound is None else check_range(f"{cls._section}.{info.field_name}", value, *bound)
 
 

@@ -114,9 +114,17 @@ class DatasetWriter:
         if not (complete and not diffs):
             diffs += versions
         if diffs:
+            code = ""
+            if any(d.startswith("versions.simulation_code") for d in diffs):
+                code = (
+                    "\nversions.simulation_code fingerprints the code a row depends on (the probe's physics and control: "
+                    f"forcealign.provenance.role_files('probe')); it changed since git commit {stored.git_commit} began "
+                    "this dataset: resume it with that code"
+                )
             raise ResumeMismatchError(
                 f"{folder / INFO_FILE}: this folder holds a different dataset, so it cannot be resumed:\n  "
                 + "\n  ".join(diffs[:10])
+                + code
                 + "\nuse another --out folder, or the spec that made this one"
             )
         return stored

@@ -6,7 +6,7 @@
 
 from forcealign.evaluate.errors import EvaluationError, EvaluationMismatchError
 from forcealign.evaluate.folder import read_results
-from forcealign.evaluate.run import SUMMARY_JSON, SUMMARY_MD, evaluate, read_summary, summarise_first, training_scenario
+from forcealign.evaluate.run import SUMMARY_JSON, SUMMARY_MD, evaluate, read_summary, summarise_first
 from forcealign.evaluate.stats import bootstrap_mean_interval, wilson_interval
 from forcealign.evaluate.summary import EvaluationSummary, table_iii
 from forcealign.evaluate.workers import run_trial
@@ -24,6 +24,5 @@ __all__ = [
     "run_trial",
     "summarise_first",
     "table_iii",
-    "training_scenario",
     "wilson_interval",
 ]

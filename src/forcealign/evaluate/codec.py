@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+from typing import Any
 
 from forcealign.fasten.records import AttemptRecord, TrialResult
 
@@ -15,9 +16,9 @@ def trial_from_dict(row: dict) -> TrialResult:
     known = {f.name for f in dataclasses.fields(TrialResult)}
     if set(row) - known:
         raise ValueError(f"unknown trial result fields {sorted(set(row) - known)}")
-    values = {k: (tuple(v) if k in _TUPLES else v) for k, v in row.items() if k != "attempt_log"}
-    attempts = [
-        AttemptRecord(**{k: (tuple(v) if k in _ATTEMPT_TUPLES else v) for k, v in attempt.items()})
-        for attempt in row.get("attempt_log", [])
-    ]
+    values: dict[str, Any] = {k: (tuple(v) if k in _TUPLES else v) for k, v in row.items() if k != "attempt_log"}
+    attempts = []
+    for attempt in row.get("attempt_log", []):
+        fields: dict[str, Any] = {k: (tuple(v) if k in _ATTEMPT_TUPLES else v) for k, v in attempt.items()}
+        attempts.append(AttemptRecord(**fields))
     return TrialResult(**values, attempt_log=attempts)

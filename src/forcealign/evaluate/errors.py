@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+from forcealign.errors import ForcealignError
 
-class EvaluationError(Exception):
+
+class EvaluationError(ForcealignError):
     """Base class: the evaluation run itself broke (not one trial, which is recorded instead)."""
 
 

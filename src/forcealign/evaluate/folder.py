@@ -29,6 +29,7 @@ MANIFEST_FILE, JOURNAL_FILE = "evaluation.json", "trials.jsonl"
 
 
 def code_fingerprint() -> dict[str, str]:
+    # The trial role's closure holds the probe role's; both stay, as stored manifests name both.
     return {"drake": package_version("drake"), "simulation_code": simulation_code_hash(), "trial_code": trial_code_hash()}
 
 
@@ -108,9 +109,15 @@ def _check_manifest(folder: Path, manifest: dict[str, Any], trials: int = 0) -> 
     if diffs and trials > 0 and all(d.startswith("code.") for d in diffs) and set(range(trials)) <= set(read_results(folder)):
         return  # nothing left to simulate, so no trials from two versions of the code can mix
     if diffs:
+        code = ""
+        if any(d.startswith(("code.simulation_code", "code.trial_code")) for d in diffs):
+            code = (
+                "\ncode.simulation_code and code.trial_code fingerprint the code a trial depends on "
+                "(forcealign.provenance.role_files('probe') and role_files('trial')): resume it with the code that began it"
+            )
         raise EvaluationMismatchError(
             f"{path}: this folder holds an evaluation of a different task, seed, model, scenario or code, so it "
-            "cannot be resumed:\n  " + "\n  ".join(diffs[:10]) + "\nuse another --out folder, or the settings that made this one"
+            "cannot be resumed:\n  " + "\n  ".join(diffs[:10]) + code + "\nuse another --out folder, or the settings that made this one"
         )
 
 

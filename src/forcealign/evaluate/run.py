@@ -12,12 +12,12 @@ from forcealign.evaluate.errors import EvaluationError
 from forcealign.evaluate.folder import EvaluationFolder, new_manifest, read_results
 from forcealign.evaluate.summary import EvaluationSummary
 from forcealign.evaluate.workers import run_pool
+from forcealign.fasten import registry
 from forcealign.fasten.config import FasteningConfig
-from forcealign.fasten.predictors import ModelPredictor, PredictorFactory
+from forcealign.fasten.predictors import PredictorFactory
 from forcealign.fasten.tasks import TaskSpec, load_task, make_trials
-from forcealign.learn import LearnError, load_model
+from forcealign.learn import LearnError
 from forcealign.progress import progress_bar
-from forcealign.provenance import recorded_scenario
 from forcealign.scenario import ScenarioConfig
 
 SUMMARY_JSON, SUMMARY_MD = "summary.json", "summary.md"
@@ -50,9 +50,14 @@ def evaluate(
         raise EvaluationError(f"workers = {workers} must be >= 1")
     spec = load_task(task) if isinstance(task, str) else task
     if isinstance(model, (str, Path)):
-        factory = ModelPredictor(str(Path(model).resolve()))
-        # Loaded here once as well, so a bad folder is one clear error, not a dead worker pool.
-        trained_in = training_scenario(model)
+        # The paper's method with this model, as registry.method decides it (in its training
+        # scenario). The model is loaded here once as well, so a bad folder is one clear error,
+        # not a dead worker pool.
+        try:
+            chosen = registry.method("paper", model)
+        except LearnError as exc:
+            raise EvaluationError(str(exc)) from exc
+        factory, trained_in = chosen.predictor, chosen.scenario
     else:
         factory, trained_in = model, ScenarioConfig()
     scenario = scenario or trained_in
@@ -104,15 +109,3 @@ def read_summary(out_dir: str | Path) -> EvaluationSummary:
         return EvaluationSummary.model_validate(json.loads(path.read_text()))
     except (OSError, json.JSONDecodeError, ValidationError) as exc:
         raise EvaluationError(f"{path}: no readable evaluation summary ({exc})") from exc
-
-
-def training_scenario(model_dir: str | Path) -> ScenarioConfig:
-    """The scenario the model's training dataset was collected in, as its card records it; else the defaults."""
-    try:
-        card = load_model(model_dir).card
-    except LearnError as exc:
-        raise EvaluationError(str(exc)) from exc
-    info = card.dataset.source_info
-    if isinstance(info, dict) and isinstance(info.get("scenario"), dict):
-        return recorded_scenario(info["scenario"])
-    return ScenarioConfig()

@@ -7,15 +7,15 @@ pickling, so it is a small picklable object (a model folder's path, not the load
 from __future__ import annotations
 
 import time
-from collections.abc import Iterable, Iterator
+from collections.abc import Generator, Iterable
 from concurrent.futures.process import BrokenProcessPool
 
 from forcealign.control.record import describe_failure
 from forcealign.evaluate.errors import EvaluationError
 from forcealign.fasten.config import FasteningConfig
-from forcealign.fasten.episode import FasteningSimulator
 from forcealign.fasten.predictors import PredictorFactory
-from forcealign.fasten.records import FasteningTrial, TrialResult
+from forcealign.fasten.records import NAN3, FasteningTrial, TrialResult
+from forcealign.fasten.simulation import FasteningSimulator
 from forcealign.parallel import imap_unordered
 from forcealign.scenario import ScenarioConfig
 
@@ -32,7 +32,7 @@ def failed_result(trial: FasteningTrial, exc: BaseException, compute_time: float
         peak_force=float("nan"),
         failure_cause="simulation_failure",
         ood_attempts=0,
-        true_pose=trial.true_pose.as_tuple(),
+        true_pose=NAN3 if trial.true_pose is None else trial.true_pose.as_tuple(),
         initial_estimate=estimate,
         final_estimate=estimate,
         compute_time=compute_time,
@@ -66,7 +66,7 @@ def run_pool(
     scenario: ScenarioConfig,
     config: FasteningConfig,
     factory: PredictorFactory,
-) -> Iterator[dict]:
+) -> Generator[dict, None, None]:
     """Yield each trial's ``TrialResult.to_dict()``, in completion order."""
     try:
         yield from imap_unordered(_run, trials, workers, _init_worker, (scenario, config, factory))

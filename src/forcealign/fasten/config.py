@@ -3,13 +3,17 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from typing import Annotated, Literal, Union
 
 from pydantic import BaseModel, ConfigDict, Field
 
+from forcealign.overrides import apply_dotted
 from forcealign.scenario import AxialForceConfig
 
 StrategyName = Literal["paper", "scan-turn"]
+# Predictors that check the loop without learning: told the true pose, or always zero.
+ReferenceName = Literal["oracle", "zero"]
 
 
 class PaperConfig(BaseModel):
@@ -85,6 +89,19 @@ class ScanTurnConfig(BaseModel):
 
 
 StrategyConfig = Annotated[Union[PaperConfig, ScanTurnConfig], Field(discriminator="name")]
+STRATEGY_CONFIGS: dict[StrategyName, type[PaperConfig] | type[ScanTurnConfig]] = {"paper": PaperConfig, "scan-turn": ScanTurnConfig}
+
+
+def strategy_config(name: str, overrides: Sequence[str] = (), base: PaperConfig | ScanTurnConfig | None = None) -> PaperConfig | ScanTurnConfig:
+    """Strategy ``name``'s config: ``base`` (default: its defaults) with dotted ``overrides``
+    applied, e.g. ``["turn=false", "axial.force=6.0"]``, validated."""
+    if name not in STRATEGY_CONFIGS:
+        raise ValueError(f"unknown strategy {name!r}; the strategies are: {', '.join(STRATEGY_CONFIGS)}")
+    cls = STRATEGY_CONFIGS[name]
+    config = base if base is not None else cls()
+    if not isinstance(config, cls):
+        raise ValueError(f"strategy {name!r} takes a {cls.__name__}, not a {type(config).__name__}")
+    return cls.model_validate(apply_dotted(config.model_dump(), list(overrides), "field=value")) if overrides else config
 
 
 class FasteningConfig(BaseModel):

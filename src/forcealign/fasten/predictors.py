@@ -22,8 +22,10 @@ from typing import Any, Literal, Protocol
 
 import numpy as np
 
-from forcealign.learn import Estimate, load_model
 from forcealign.learn.card import CARD_FILE
+from forcealign.learn.ensemble import Estimate, MisalignmentModel
+from forcealign.learn.features import Target
+from forcealign.learn.io import load_model
 from forcealign.scenario import PlanarPose
 
 PredictorName = Literal["model", "scan-models", "oracle", "zero"]
@@ -42,7 +44,7 @@ class PredictorFactory(Protocol):
 
 
 def _certain(mean: np.ndarray) -> Estimate:
-    return Estimate(mean=mean, std=np.zeros(3), spread=np.float64(0.0), mahalanobis=np.float64(0.0), ood=np.bool_(False))
+    return Estimate(mean=mean, std=np.zeros(3), spread=np.asarray(0.0), mahalanobis=np.asarray(0.0), ood=np.asarray(False))
 
 
 class OraclePredictor:
@@ -50,7 +52,7 @@ class OraclePredictor:
     estimate's frame. A test device: it is built from the true pose, which the
     controller itself never receives."""
 
-    def __init__(self, true_pose: PlanarPose, target: str = "misalignment"):
+    def __init__(self, true_pose: PlanarPose, target: Target = "misalignment"):
         self._true = np.array(true_pose.as_tuple())
         self.target = target
 
@@ -112,7 +114,7 @@ class CoarseToFine:
         return float(np.hypot(*np.asarray(said.mean)[:2]))
 
 
-def learned_predictor(model_dir: str) -> object:
+def learned_predictor(model_dir: str) -> MisalignmentModel:
     """A trained model folder (``forcealign train --out``), schema-checked on load."""
     return load_model(model_dir)
 
@@ -162,7 +164,7 @@ class Oracle:
     """The oracle for one trial's true pose (a test device: the controller never has it)."""
 
     true_pose: tuple[float, float, float]
-    target: Literal["misalignment", "misalignment_E"] = "misalignment"
+    target: Target = "misalignment"
 
     def fingerprint(self) -> dict[str, Any]:
         return {"kind": "oracle", "true_pose": list(self.true_pose), "target": self.target}

@@ -4,31 +4,49 @@ A strategy is built once from its config (``forcealign.fasten.registry.load``) a
 starts one :class:`Trial` per fastening trial; the trial keeps that trial's state
 in named fields and answers :meth:`Trial.correct` after each failed descent with
 the next estimate (or ``None``: nowhere left to look). The loop itself (descend,
-settle, raise, re-align) is :class:`forcealign.fasten.episode.FasteningLoop`
-and knows nothing of the strategy beyond this interface; a strategy moves the arm only
-through the loop's :class:`forcealign.control.session.Robot`.
+settle, raise, re-align) is :class:`forcealign.fasten.loop.FasteningLoop` and knows
+nothing of the strategy beyond this interface. A strategy sees the loop only through
+its :class:`TrialContext` (the robot, the probe's motions with the trial's surface
+belief, the predictor, the limits and when the current attempt began), and moves the
+arm only through that :class:`forcealign.control.robot.Robot`.
 """
 
 from __future__ import annotations
 
 import math
+from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, ClassVar, Literal, Protocol
+from typing import ClassVar, Protocol
 
 import numpy as np
 from pydrake.math import RigidTransform, RotationMatrix
 
+from forcealign.control.probe import Probe
 from forcealign.control.record import ProbeResult, in_frame_of
+from forcealign.control.robot import Robot
 from forcealign.control.search import ForceRegulated
+from forcealign.control.touch_off import touch_surface
 from forcealign.control.trajectory import PoseTrajectory
-from forcealign.fasten.config import PaperConfig, ScanTurnConfig
+from forcealign.fasten.config import FasteningConfig, PaperConfig, ScanTurnConfig, StrategyConfig, StrategyName
+from forcealign.fasten.predictors import Predictor
 from forcealign.fasten.records import AttemptRecord
+from forcealign.learn.features import Target
 from forcealign.scenario import PlanarPose, ScenarioConfig
 
-if TYPE_CHECKING:
-    from forcealign.fasten.episode import FasteningLoop
 
-Target = Literal["misalignment", "misalignment_E"]
+@dataclass
+class TrialContext:
+    """What a strategy may use during one trial: the robot, the probe's motions with this
+    trial's surface belief (a touch-off replaces ``probe``), the predictor, the loop's
+    limits (``config``: force limit, poll period, largest correction), and the robot
+    times the trial's first descent and the current attempt's descent began at."""
+
+    robot: Robot
+    probe: Probe
+    predictor: Predictor
+    config: FasteningConfig
+    trial_started: float = math.nan
+    attempt_started: float = math.nan
 
 
 class Trial(Protocol):
@@ -38,6 +56,29 @@ class Trial(Protocol):
 
     def judged(self, estimate: PlanarPose, true_pose: PlanarPose) -> PlanarPose:
         """The estimate a failure is diagnosed with, once the trial is over."""
+
+
+class Strategy(ABC):
+    """What follows a descent that did not engage, built once from its config; named in
+    ``forcealign.fasten.registry``. ``target`` is what its models predict, ``needs_scan``
+    whether its scenario must record a tilt scan."""
+
+    name: ClassVar[StrategyName]
+    Config: ClassVar[type[PaperConfig | ScanTurnConfig]]
+    target: ClassVar[Target]
+    needs_scan: ClassVar[bool]
+    config: StrategyConfig
+
+    def __init__(self, config: StrategyConfig):
+        self.config = config
+
+    @abstractmethod
+    def check(self, scenario: ScenarioConfig) -> None:
+        """Refuse (ValueError) a scenario the strategy cannot run in."""
+
+    @abstractmethod
+    def start(self, context: TrialContext, first: PlanarPose) -> Trial:
+        """One trial's state, from the controller's first estimate."""
 
 
 def fill_lost_tilts(scan: np.ndarray) -> np.ndarray:
@@ -50,14 +91,15 @@ def fill_lost_tilts(scan: np.ndarray) -> np.ndarray:
     return np.concatenate([scan[:1], tilts.ravel()])
 
 
-class PaperStrategy:
+class PaperStrategy(Strategy):
     """The paper's loop: the model reads the settled wrench (and the pose inputs) and
     says how far the estimate is off; the bit re-aligns there and descends again."""
 
-    name: ClassVar[str] = "paper"
-    Config: ClassVar[type] = PaperConfig
+    name: ClassVar[StrategyName] = "paper"
+    Config: ClassVar[type[PaperConfig | ScanTurnConfig]] = PaperConfig
     target: ClassVar[Target] = "misalignment"
     needs_scan: ClassVar[bool] = False
+    config: PaperConfig
 
     def __init__(self, config: PaperConfig = PaperConfig()):
         self.config = config
@@ -65,18 +107,18 @@ class PaperStrategy:
     def check(self, scenario: ScenarioConfig) -> None:
         """Any scenario serves: the paper's model reads the settled wrench every probe records."""
 
-    def start(self, loop: FasteningLoop, first: PlanarPose) -> PaperTrial:
-        return PaperTrial(loop)
+    def start(self, context: TrialContext, first: PlanarPose) -> PaperTrial:
+        return PaperTrial(context)
 
 
 @dataclass
 class PaperTrial:
-    loop: FasteningLoop
+    context: TrialContext
 
     def correct(self, estimate: PlanarPose, record: AttemptRecord, reading: ProbeResult) -> PlanarPose:
         """The model says the estimate is off by m, so the screw is at estimate - m."""
-        sim = self.loop
-        said = sim.predictor.estimate(
+        context = self.context
+        said = context.predictor.estimate(
             {
                 "wrench": np.asarray(reading.wrench),
                 "q": np.asarray(reading.q),
@@ -86,7 +128,7 @@ class PaperTrial:
             }
         )
         mean = np.array(said.mean, dtype=float)
-        limit_xy, limit_theta = sim.config.max_correction
+        limit_xy, limit_theta = context.config.max_correction
         lateral = float(np.hypot(mean[0], mean[1]))
         if lateral > limit_xy:
             mean[:2] *= limit_xy / lateral
@@ -100,7 +142,7 @@ class PaperTrial:
         return estimate
 
 
-class ScanTurnStrategy:
+class ScanTurnStrategy(Strategy):
     """Scan and turn (README "Unknown rotation"), for a screw whose rotation is unknown.
 
     After a descent that rests on the head, a tilt scan (the scenario's ``probe.scan``)
@@ -110,10 +152,12 @@ class ScanTurnStrategy:
     otherwise it re-aligns in x-y only and descends again. A descent that lands beside
     the head tries the configured offsets from the first estimate in turn."""
 
-    name: ClassVar[str] = "scan-turn"
-    Config: ClassVar[type] = ScanTurnConfig
+    name: ClassVar[StrategyName] = "scan-turn"
+    Config: ClassVar[type[PaperConfig | ScanTurnConfig]] = ScanTurnConfig
     target: ClassVar[Target] = "misalignment_E"
     needs_scan: ClassVar[bool] = True
+
+    config: ScanTurnConfig
 
     def __init__(self, config: ScanTurnConfig = ScanTurnConfig()):
         self.config = config
@@ -125,12 +169,13 @@ class ScanTurnStrategy:
                 "the scan models were trained in, whose probe.scan is set)"
             )
 
-    def start(self, loop: FasteningLoop, first: PlanarPose) -> ScanTurnTrial:
-        robot, config = loop.robot, self.config
+    def start(self, context: TrialContext, first: PlanarPose) -> ScanTurnTrial:
+        config = self.config
         if config.touch_off:
             at = PlanarPose(x=first.x + config.touch_off_offset[0], y=first.y + config.touch_off_offset[1], theta=first.theta)
-            robot.believe_surface_at(robot.touch_surface(at, config.touch_off_reach, config.axial.max_speed))
-        return ScanTurnTrial(loop, config, first)
+            found = touch_surface(context.probe, at, config.touch_off_reach, config.axial.max_speed, context.config.force_limit)
+            context.probe = context.probe.believing(found)
+        return ScanTurnTrial(context, config, first)
 
 
 @dataclass
@@ -140,7 +185,7 @@ class ScanTurnTrial:
     before the next scan as far as the controller knows (the noise range on a first
     descent and after a miss, the fine range once a prediction has re-aligned it)."""
 
-    loop: FasteningLoop
+    context: TrialContext
     config: ScanTurnConfig
     first: PlanarPose
     corners_tried: int = 0
@@ -185,18 +230,21 @@ class ScanTurnTrial:
         reads the head from where the bit really is, so the offset is taken from the
         measured tip (joint angles and kinematics), not from the command, which friction
         can leave a millimetre away after a turn."""
-        sim = self.loop
-        p_WT = sim.robot.tip_pose().translation()
+        context = self.context
+        probe = context.probe
+        p_WT = context.robot.tip_pose().translation()
         bit = PlanarPose(x=float(p_WT[0]), y=float(p_WT[1]), theta=yaw)
-        tare = sim.robot.free_space_reading(sim.attempt_started, self.config.tare_samples) if self.config.tare_samples else None
-        features = fill_lost_tilts(sim.robot.scan(yaw, sim.scenario.probe.scan, tare))
-        said = sim.predictor.estimate(
-            {"scan": features, "estimated_pose": np.array(bit.as_tuple()), "prior_radius": np.float64(prior_radius)}
+        tare = probe.free_space_reading(context.attempt_started, self.config.tare_samples) if self.config.tare_samples else None
+        scan = probe.scenario.probe.scan
+        assert scan is not None, "ScanTurnStrategy.check refuses a scenario without a scan"
+        features = fill_lost_tilts(probe.scan(yaw, scan, tare))
+        said = context.predictor.estimate(
+            {"scan": features, "estimated_pose": np.array(bit.as_tuple()), "prior_radius": np.asarray(prior_radius)}
         )
         offset_E = np.array(said.mean[:2], dtype=float)
         if not np.all(np.isfinite(offset_E)):  # no tilt touched anything: nothing to go on
             offset_E[:] = 0.0
-        limit = sim.config.max_correction[0]
+        limit = context.config.max_correction[0]
         if math.hypot(*offset_E) > limit:
             offset_E *= limit / math.hypot(*offset_E)
         offset_W = in_frame_of(PlanarPose(theta=-yaw), offset_E)
@@ -206,13 +254,13 @@ class ScanTurnTrial:
         return head, float(math.hypot(*offset_W))
 
     def _aborted(self) -> bool:
-        return self.loop.robot.aborted()
+        return self.context.robot.aborted()
 
     def _turn(self, direction: float) -> bool:
         """Turn the bit in place about its axis under a regulated axial force until the
         head drops into the socket (True) or the turn ends (False); then settle."""
-        sim, strategy = self.loop, self.config
-        robot = sim.robot
+        context, strategy = self.context, self.config
+        robot, probe = context.robot, context.probe
         X_start = robot.commanded_pose()
         R_end = RotationMatrix.MakeZRotation(direction * strategy.turn_angle).multiply(X_start.rotation())
         turn = (
@@ -221,16 +269,16 @@ class ScanTurnTrial:
             .then_hold(strategy.drop_duration)
         )
         robot.follow(ForceRegulated(turn, strategy.axial))
-        poll = sim.config.poll_period
+        poll = context.config.poll_period
         engaged = False
         while not engaged and robot.time < turn.end_time - 1e-9:
             if not robot.advance_to(min(robot.time + poll, turn.end_time), poll):
                 return False
-            engaged = robot.is_engaged(robot.tip_pose().translation()[2])
+            engaged = probe.is_engaged()
         if engaged:
-            settle = sim.scenario.probe.settle_duration
+            settle = probe.scenario.probe.settle_duration
             hold = PoseTrajectory(robot.commanded_pose(), start_time=robot.time).then_hold(settle)
             robot.follow(ForceRegulated(hold, strategy.axial))
-            robot.settle(robot.time + settle)
-            engaged = robot.is_engaged(robot.tip_pose().translation()[2]) and not robot.aborted()
+            probe.settle(robot.time + settle)
+            engaged = probe.is_engaged() and not robot.aborted()
         return engaged

@@ -146,6 +146,12 @@ class TaskSpec(StrictModel):
     training: str | None = Field(None, description="training preset name (presets/training.yaml)")
     paper: PaperResult | None = None
 
+    def reproduced(self) -> tuple[TaskDatasets, str]:
+        """The datasets ``forcealign reproduce`` collects for the task and its training preset."""
+        if self.datasets is None or self.training is None:
+            raise ValueError(f"task {self.name!r} names no datasets and training preset: a reproduction cannot train for it")
+        return self.datasets, self.training
+
     def trial_fields(self) -> dict[str, Any]:
         """What the trials depend on (not the name, prose or the paper's numbers): a resume compares these."""
         return self.model_dump(mode="json", include={"screw_poses", "noise"})

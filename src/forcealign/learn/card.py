@@ -55,7 +55,7 @@ class WeightsRecord(_Record):
 
 
 class ModelCard(_Record):
-    format: Literal["forcealign.misalignment-model"] = FORMAT
+    format: Literal["forcealign.misalignment-model"] = "forcealign.misalignment-model"
     format_version: int = FORMAT_VERSION
     versions: dict[str, str]
     config: TrainingConfig
@@ -94,7 +94,7 @@ def fingerprint(arrays: Mapping[str, np.ndarray]) -> str:
 def describe_source(source: object) -> tuple[str, Any]:
     """A label for the card and the dataset's own info, if it has JSON-able info."""
     info = getattr(source, "info", None)
-    if hasattr(info, "model_dump"):
+    if isinstance(info, BaseModel):
         info = info.model_dump(mode="json")
     elif dataclasses.is_dataclass(info) and not isinstance(info, type):
         info = dataclasses.asdict(info)

@@ -20,7 +20,7 @@ from typing import Any, Literal
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
-from forcealign.learn.features import FEATURES, TARGETS
+from forcealign.learn.features import FEATURES, TARGETS, Target
 from forcealign.overrides import apply_dotted, merge, read_mapping
 
 PRESET_FILE = Path(__file__).parents[1] / "presets" / "training.yaml"
@@ -51,6 +51,12 @@ class NetworkConfig(_Config):
     )
 
 
+def layer_shapes(config: NetworkConfig, n_inputs: int, n_outputs: int = 3) -> list[tuple[int, int]]:
+    """(out, in) of each linear layer, in order."""
+    sizes = [n_inputs] + [config.width] * config.hidden_layers + [n_outputs]
+    return list(zip(sizes[1:], sizes[:-1]))
+
+
 class FeatureConfig(_Config):
     """Network inputs, by the names of the dataset's arrays (see ``features.FEATURES``)."""
 
@@ -58,7 +64,7 @@ class FeatureConfig(_Config):
         ("wrench", "q", "tip_position", "tip_quaternion"),
         description="paper II-C: settled contact wrench, joint angles, end-effector pose",
     )
-    target: Literal[TARGETS] = Field(
+    target: Target = Field(
         "misalignment",
         description="misalignment (in W, the paper's) or misalignment_E (in the estimate's frame, a scan's frame)",
     )

@@ -8,7 +8,7 @@ dispatch would cost more than the arithmetic.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any, NamedTuple
 
@@ -21,7 +21,7 @@ from forcealign.learn.loss import axis_weights
 from forcealign.learn.normalise import Normaliser
 from forcealign.learn.ood import WHITENER
 
-ACTIVATIONS = {
+ACTIVATIONS: dict[str, Callable[[np.ndarray], np.ndarray]] = {
     "tanh": np.tanh,
     "relu": lambda x: np.maximum(x, 0.0),
     "gelu": lambda x: 0.5 * x * (1.0 + erf(x / np.sqrt(2.0))),  # torch's exact GELU

@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+from forcealign.errors import ForcealignError
 
-class LearnError(Exception):
+
+class LearnError(ForcealignError):
     """Base class for forcealign.learn errors."""
 
 

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any, Protocol, runtime_checkable
+from typing import Any, Literal, Protocol, get_args, runtime_checkable
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict
@@ -50,7 +50,8 @@ FEATURES: dict[str, FeatureSpec] = {
 }
 # What a model can be trained to predict: the misalignment in W (the paper's) or in
 # the estimate's frame E, the frame a scan reads the head in.
-TARGETS = ("misalignment", "misalignment_E")
+Target = Literal["misalignment", "misalignment_E"]  # in W (the paper's), or in the estimate's frame E
+TARGETS: tuple[Target, ...] = get_args(Target)
 
 
 @runtime_checkable
@@ -125,7 +126,8 @@ class InputEncoder:
     def fit(cls, inputs: Sequence[str], orientation_encoding: str, arrays: Mapping[str, np.ndarray]) -> InputEncoder:
         reference = None
         if "tip_quaternion" in inputs and orientation_encoding == "quaternion":
-            reference = tuple(float(v) for v in mean_quaternion(arrays["tip_quaternion"]))
+            w, x, y, z = (float(v) for v in mean_quaternion(arrays["tip_quaternion"]))
+            reference = (w, x, y, z)
         return cls(tuple(inputs), orientation_encoding, reference)
 
     @property

@@ -11,9 +11,14 @@ import numpy as np
 import torch
 
 from forcealign.learn.config import TrainingConfig
-from forcealign.learn.loss import axis_weights, baseline_loss, misalignment_loss
+from forcealign.learn.loss import axis_weights, baseline_loss
 from forcealign.learn.model import MisalignmentMLP
 from forcealign.progress import progress_bar
+
+
+def misalignment_loss(prediction: torch.Tensor, target: torch.Tensor, weights: torch.Tensor) -> torch.Tensor:
+    """Eq. 3 on (N, 3) tensors of (dx, dy, dtheta) (``loss`` has it in numpy)."""
+    return ((prediction - target).square().mean(dim=0) * weights).sum()
 
 
 @dataclass

@@ -19,11 +19,13 @@ import safetensors.numpy
 from pydantic import ValidationError
 
 from forcealign.learn.card import CARD_FILE, FORMAT, FORMAT_VERSION, ModelCard, WeightsRecord
+from forcealign.learn.config import layer_shapes
 from forcealign.learn.ensemble import MisalignmentModel, tensor_name
 from forcealign.learn.errors import ModelFileError, SchemaMismatchError
 from forcealign.learn.features import FeatureSource, FeatureSpec, SupportsArrays, gather
-from forcealign.learn.model import layer_shapes
 from forcealign.learn.ood import WHITENER
+from forcealign.provenance import recorded_scenario
+from forcealign.scenario import ScenarioConfig
 
 
 def serialise(tensors: Mapping[str, np.ndarray]) -> bytes:
@@ -65,6 +67,16 @@ def load_model(directory: str | Path, expect: FeatureSource | Sequence[FeatureSp
     if expect is not None:
         check_schema(model, expect)
     return model
+
+
+def training_scenario(directory: str | Path) -> ScenarioConfig:
+    """The scenario the model's training dataset was collected in, as its card records it
+    (else the defaults): the protocol a model is valid for. Loads the whole model, so a
+    bad folder is one clear error before any work starts."""
+    info = load_model(directory).card.dataset.source_info
+    if isinstance(info, dict) and isinstance(info.get("scenario"), dict):
+        return recorded_scenario(info["scenario"])
+    return ScenarioConfig()
 
 
 def check_schema(model: MisalignmentModel, expect: FeatureSource | Sequence[FeatureSpec]) -> None:
@@ -141,7 +153,7 @@ def _read_tensors(directory: Path, card: ModelCard) -> dict[str, np.ndarray]:
 
 def _expected_shapes(card: ModelCard) -> dict[str, tuple[int, ...]]:
     config, n_inputs = card.config, len(card.encoded_columns)
-    shapes = {WHITENER: (n_inputs, n_inputs)}
+    shapes: dict[str, tuple[int, ...]] = {WHITENER: (n_inputs, n_inputs)}
     for k in range(config.ensemble):
         for i, (out, inp) in enumerate(layer_shapes(config.network, n_inputs, card.target.width)):
             shapes[tensor_name(k, i, "weight")] = (out, inp)

@@ -2,22 +2,17 @@
 
 The value is m^2 + r rad^2 (the paper's Table II labels it "m"); it is what
 Table II reports, without the L2 term (that one lives in the optimiser, see
-``fit.fit_network``).
+``fit.fit_network``). Here in numpy, for reports and inference; the training loss on
+tensors is ``fit.misalignment_loss``.
 """
 
 from __future__ import annotations
 
 import numpy as np
-import torch
 
 
 def axis_weights(radius: float) -> np.ndarray:
     return np.array([1.0, 1.0, radius])
-
-
-def misalignment_loss(prediction: torch.Tensor, target: torch.Tensor, weights: torch.Tensor) -> torch.Tensor:
-    """Eq. 3 on (N, 3) tensors of (dx, dy, dtheta)."""
-    return ((prediction - target).square().mean(dim=0) * weights).sum()
 
 
 def misalignment_loss_np(prediction: np.ndarray, target: np.ndarray, radius: float) -> float:

@@ -10,23 +10,18 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from forcealign.learn.config import NetworkConfig
+from forcealign.learn.config import NetworkConfig, layer_shapes
 
 ACTIVATIONS = {"tanh": nn.Tanh, "relu": nn.ReLU, "gelu": nn.GELU}
-
-
-def layer_shapes(config: NetworkConfig, n_inputs: int, n_outputs: int = 3) -> list[tuple[int, int]]:
-    """(out, in) of each linear layer, in order."""
-    sizes = [n_inputs] + [config.width] * config.hidden_layers + [n_outputs]
-    return list(zip(sizes[1:], sizes[:-1]))
 
 
 class MisalignmentMLP(nn.Module):
     def __init__(self, config: NetworkConfig, n_inputs: int, n_outputs: int = 3):
         super().__init__()
-        self.layers = nn.ModuleList(nn.Linear(i, o) for o, i in layer_shapes(config, n_inputs, n_outputs))
+        linears = [nn.Linear(i, o) for o, i in layer_shapes(config, n_inputs, n_outputs)]
+        self.layers = nn.ModuleList(linears)
         self.activation = ACTIVATIONS[config.activation]()
-        for layer in self.layers:
+        for layer in linears:
             # Paper: xavier_uniform_ on the weights, also what makes ensemble members differ.
             # It says nothing of biases; zero keeps the initial output at the target mean.
             nn.init.xavier_uniform_(layer.weight)

@@ -12,6 +12,7 @@ from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
+from torch import nn
 
 from forcealign.learn.card import DatasetRecord, ModelCard, OodRecord, describe_source, fingerprint, library_versions
 from forcealign.learn.config import TrainingConfig
@@ -199,6 +200,7 @@ def _tensors(networks: list[MisalignmentMLP]) -> dict[str, np.ndarray]:
     tensors = {}
     for k, network in enumerate(networks):
         for i, layer in enumerate(network.layers):
+            assert isinstance(layer, nn.Linear)
             tensors[tensor_name(k, i, "weight")] = layer.weight.detach().numpy().copy()
             tensors[tensor_name(k, i, "bias")] = layer.bias.detach().numpy().copy()
     return tensors

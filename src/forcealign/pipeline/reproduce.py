@@ -7,52 +7,58 @@
     <out>/evaluations/<task>-scan-turn/  scan and turn on the same trials
     <out>/evaluations/ablation/<variant>/ scan and turn without its fine model, without its turn
     <out>/xy-study/                      the x-y row taken apart (pipeline.xy_study), where the scale asks for it
-    <out>/figures/                       figure2-4.png, the scan, offsets and descents figures, the study's
+    <out>/figures/                       figure2.json, figure3.json, scans.json: the probes those figures show
+                                         (the report draws its figures beside them)
     <out>/recordings/                    Meshcat recordings of fastening trials, both methods
-    <out>/report.md, report.html, reproduce.json
+    <out>/reproduce.json                 the stage log
+
+:func:`run` returns everything the report shows as one :class:`Reproduction`;
+``reports.reproduction_report.write_report`` draws the figures (figure2-4.png, the scan,
+offsets and descents figures, the study's) and writes ``report.md`` and ``report.html``.
 
 Every stage resumes: collection and evaluation skip what their journals hold,
-training and figures are reused when their inputs are unchanged, so rerunning
-the same command after an interruption finishes the job without redoing it.
+training and the figures' probes are reused when their inputs are unchanged, so
+rerunning the same command after an interruption finishes the job without redoing it.
 """
 
 from __future__ import annotations
 
+import json
 import math
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Literal
+from typing import Any
 
+from forcealign.control.record import ProbeResult
 from forcealign.data import CollectReport, collect, preset
 from forcealign.data.info import read_info
-from forcealign.evaluate import EvaluationSummary, evaluate, read_results, summarise_first, training_scenario
+from forcealign.evaluate import EvaluationSummary, evaluate, read_results, summarise_first
 from forcealign.fasten import registry
-from forcealign.fasten.config import FasteningConfig, StrategyName
-from forcealign.fasten.episode import FasteningSimulator
 from forcealign.fasten.records import TrialResult
+from forcealign.fasten.simulation import FasteningSimulator
 from forcealign.fasten.tasks import TaskSpec, load_task, make_trial
-from forcealign.learn import TrainingReport, load_training_config, train
-from forcealign.learn.train import REPORT_FILE
-from forcealign.pipeline.scales import ReproduceScale, ScanTurnScale, load_scale
+from forcealign.learn import TrainingReport, load_training_config
+from forcealign.learn.plots import CURVES_JSON
+from forcealign.learn.train import REPORT_FILE, train
+from forcealign.parallel import Backend
+from forcealign.pipeline.records import FigureData, Recording, Reproduction, read_probes, write_probes
+from forcealign.pipeline.scales import ReproduceScale, ScanTurnScale, XyStudyScale, load_scale
 from forcealign.pipeline.stages import StageLog
-from forcealign.pipeline.xy_study import XyStudy
+from forcealign.pipeline.xy_study import XyStudy, load_wrench_map
 from forcealign.pipeline.xy_study import run as run_xy_study
 from forcealign.provenance import package_versions
-from forcealign.reports.figures import loss_figure
-from forcealign.reports.plots import plot_scans, plot_sweep, plot_wrench_series
-from forcealign.reports.report import render_html, render_markdown
-from forcealign.reports.reproduction_report import Recording, Reproduction, build_report
-from forcealign.scenario import PlanarPose, ScenarioConfig
+from forcealign.scenario import PlanarAxis, PlanarPose, ScenarioConfig
 from forcealign.sim.episode import ProbeRequest, ProbeSimulator
 from forcealign.sim.sweep import sweep
 from forcealign.visualization import local_meshcat, write_recording
 
 TASKS = ("fixed", "xy", "xyt")
 SEED = 0
-Backend = Literal["process", "ray"]
 # Figure 2 shows "a misaligned screw"; 3 mm in x is a miss by twice the per-side clearance.
 FIGURE2_MISALIGNMENT = PlanarPose(x=0.003)
 # Figure 3's sweep: the training range in x, 11 points as the small sets' grids.
+FIGURE3_AXIS: PlanarAxis = "x"
 FIGURE3_RANGE, FIGURE3_STEPS = (-0.015, 0.015), 11
 # The scan figure: a centred bit turned off the head, small and large offsets, a turned and offset one.
 SCAN_FIGURE_MISALIGNMENTS = (
@@ -61,135 +67,134 @@ SCAN_FIGURE_MISALIGNMENTS = (
     PlanarPose(x=-0.002, y=-0.006, theta=math.radians(-10.0)),
     PlanarPose(x=0.009, y=0.007, theta=math.radians(25.0)),
 )
+# The figures' probes, under <out>/figures/.
+FIGURE2_DATA, FIGURE3_DATA, SCAN_FIGURE_DATA = "figure2.json", "figure3.json", "scans.json"
 ABLATION_VARIANTS: dict[str, tuple[bool, list[str]]] = {  # variant -> (fine model used, strategy overrides)
     "coarse-only": (False, []),
     "no-turn": (True, ["turn=false"]),
 }
 
 
-def reproduce(
-    scale: str | ReproduceScale = "demo",
-    out_dir: str | Path = "report",
+@dataclass(frozen=True)
+class RunContext:
+    """What every stage of one reproduction shares: its stage log, scale, folder and how it runs."""
+
+    stages: StageLog
+    scale: ReproduceScale
+    out: Path
+    workers: int
+    backend: Backend
+    address: str | None
+    progress: bool
+    log: Callable[[str], None]
+    flags: str  # the command's --workers, --backend and --address, as a stage's command repeats them
+
+    @classmethod
+    def start(cls, scale: str | ReproduceScale, out: Path, workers: int, backend: Backend, address: str | None, progress: bool,
+              log: Callable[[str], None] | None) -> RunContext:
+        """Open (or reopen) ``out`` for ``scale``: a folder holding another scale is refused."""
+        chosen = load_scale(scale) if isinstance(scale, str) else scale
+        out.mkdir(parents=True, exist_ok=True)
+        return cls(
+            stages=StageLog(out, chosen.model_dump(mode="json", exclude={"description"})), scale=chosen, out=out,
+            workers=workers, backend=backend, address=address, progress=progress, log=log or (lambda _: None),
+            flags=f"--workers {workers} --backend {backend}" + (f" --address {address}" if address else ""),
+        )
+
+    @property
+    def command(self) -> str:
+        return f"forcealign reproduce --scale {self.scale.name} --out {self.out} {self.flags}"
+
+
+def run(
+    *,
+    scale: str | ReproduceScale,
+    out: str | Path,
     workers: int = 2,
     backend: Backend = "process",
     address: str | None = None,
     progress: bool = True,
     log: Callable[[str], None] | None = print,
 ) -> Reproduction:
-    """Run (or resume) the whole reproduction into ``out_dir`` and write ``report.md`` / ``report.html``.
+    """Run (or resume) the whole reproduction into ``out``; everything its report shows comes back.
 
     ``backend`` and ``address`` choose where the datasets are collected (a Ray
     cluster for the ``paper`` scale); training and the fastening evaluation run
     locally, the evaluation on ``workers`` processes.
     """
-    chosen = load_scale(scale) if isinstance(scale, str) else scale
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    stages = StageLog(out, chosen.model_dump(mode="json", exclude={"description"}))
-    say = log or (lambda _: None)
-    flags = f"--workers {workers} --backend {backend}" + (f" --address {address}" if address else "")
-
+    ctx = RunContext.start(scale, Path(out), workers, backend, address, progress, log)
     collected: dict[str, CollectReport] = {}
     trained: dict[str, TrainingReport] = {}
-    summaries: dict[str, EvaluationSummary] = {}
-    for name in TASKS:
-        task = load_task(name)
-        for dataset in (task.datasets.train, task.datasets.unseen):
-            say(f"[collect] {dataset} at scale {chosen.dataset_scale(dataset):g}")
-            collected[dataset] = _collect(stages, chosen, dataset, out, workers, backend, address, progress, flags)
-        say(f"[train] {name}")
-        trained[name] = _train(stages, chosen, task, out, progress)
-        say(f"[evaluate] {name}: {chosen.trials} trials")
-        summaries[name] = _evaluate(stages, chosen, task, out, workers, progress, say)
-
-    methods: dict[StrategyName, dict[str, EvaluationSummary]] = {"paper": summaries}
+    methods = {"paper": _paper_method(ctx, collected, trained)}
     ablation: dict[str, EvaluationSummary] = {}
     scan_scenario = None
-    if chosen.scan_turn is not None:
-        scan = chosen.scan_turn
-        for dataset in scan.datasets():
-            say(f"[collect] {dataset} at scale {chosen.dataset_scale(dataset):g}")
-            collected[dataset] = _collect(stages, chosen, dataset, out, workers, backend, address, progress, flags)
-        for role, (data, unseen) in (("coarse", (scan.coarse, scan.coarse_unseen)), ("fine", (scan.fine, scan.fine_unseen))):
-            say(f"[train] scan-{role}")
-            trained[f"scan-{role}"] = _train_model(stages, chosen, f"scan-{role}", data, unseen, scan.training, out, progress)
-        scan_scenario = training_scenario(out / "models" / "scan-coarse")
-        methods["scan-turn"] = {}
-        for name in TASKS:
-            say(f"[evaluate] {name}, scan and turn: {chosen.trials} trials")
-            methods["scan-turn"][name] = _evaluate_scan_turn(stages, chosen, load_task(name), out, workers, progress, say)
-        if scan.ablation_trials > 0:
-            ablation = _ablation(stages, chosen, scan, out, workers, progress, say)
-
-    study = None
-    if chosen.xy_study is not None:
-        study = _xy_study(stages, chosen, out, collected, workers, backend, address, progress, flags, say)
-
-    figures = out / "figures"
-    probe_scenario = preset(load_task(TASKS[0]).datasets.train).with_overrides(list(chosen.overrides)).scenario_config()
-    say("[figures] 2 (one probe), 3 (x sweep), 4 (loss curves)")
-    stages.run(
-        "figures 2-3",
-        None,
-        lambda: (None, _probe_figures(stages, probe_scenario, figures)),
-        inputs=probe_scenario.model_dump(mode="json"),
+    if ctx.scale.scan_turn is not None:
+        methods["scan-turn"], ablation, scan_scenario = _scan_and_turn(ctx, ctx.scale.scan_turn, collected, trained)
+    study = None if ctx.scale.xy_study is None else _xy_study(ctx, ctx.scale.xy_study, collected)
+    figures = _figure_data(ctx, scan_scenario)
+    ctx.log("[recordings] fastening trials of each method")
+    results = _trial_results(ctx.out, methods)
+    recordings = ctx.stages.run("recordings", None, lambda: (_record(ctx.out, results), True))
+    return Reproduction(
+        scale=ctx.scale, out_dir=ctx.out, command=ctx.command, versions=package_versions(), stages=ctx.stages.stages,
+        collected=collected, trained=trained, methods=methods, results=results, recordings=recordings, figures=figures,
+        ablation=ablation, study=study, study_wrench_map=None if study is None else load_wrench_map(study),
     )
-    stages.run("figure 4", None, lambda: (loss_figure(_model_dirs(out), figures / "figure4.png"), True))
-    if scan_scenario is not None:
-        say("[figures] one scan over the head's outline")
-        stages.run(
-            "scan figure",
-            None,
-            lambda: (None, _scan_figure(stages, scan_scenario, figures / "scans.png")),
-            inputs=scan_scenario.model_dump(mode="json"),
-        )
-    say("[recordings] fastening trials of each method")
-    results = _trial_results(out, methods)
-    recordings = stages.run("recordings", None, lambda: (_record(out, results, scan_scenario), True))
-
-    reproduction = Reproduction(
-        scale=chosen,
-        out_dir=out,
-        command=f"forcealign reproduce --scale {chosen.name} --out {out} {flags}",
-        versions=package_versions(),
-        stages=stages.stages,
-        collected=collected,
-        trained=trained,
-        methods=methods,
-        results=results,
-        ablation=ablation,
-        recordings=recordings,
-        study=study,
-    )
-    blocks = build_report(reproduction)
-    (out / "report.md").write_text(render_markdown(blocks))
-    (out / "report.html").write_text(render_html(blocks, out, f"forcealign reproduction ({chosen.name})"))
-    say(f"wrote {out / 'report.md'} and {out / 'report.html'}")
-    return reproduction
 
 
-def _collect(stages, scale, name, out, workers, backend, address, progress, flags) -> CollectReport:
+def _paper_method(ctx: RunContext, collected: dict[str, CollectReport], trained: dict[str, TrainingReport]) -> dict[str, EvaluationSummary]:
+    """Each task's two datasets, its model and its evaluation (Tables I-III); fills ``collected`` and ``trained``."""
+    summaries = {}
+    for name in TASKS:
+        task = load_task(name)
+        datasets, training = task.reproduced()
+        for dataset in (datasets.train, datasets.unseen):
+            collected[dataset] = _collect(ctx, dataset)
+        ctx.log(f"[train] {name}")
+        trained[name] = _train_model(ctx, name, datasets.train, datasets.unseen, training)
+        ctx.log(f"[evaluate] {name}: {ctx.scale.trials} trials")
+        summaries[name] = _evaluate(ctx, task)
+    return summaries
+
+
+def _scan_and_turn(
+    ctx: RunContext, scan: ScanTurnScale, collected: dict[str, CollectReport], trained: dict[str, TrainingReport]
+) -> tuple[dict[str, EvaluationSummary], dict[str, EvaluationSummary], ScenarioConfig]:
+    """The scan sets and models, scan and turn on every task's trials and its ablation; its
+    rows by task, the ablation's rows and its scenario. Fills ``collected`` and ``trained``."""
+    for dataset in scan.datasets():
+        collected[dataset] = _collect(ctx, dataset)
+    for role, (data, unseen) in (("coarse", (scan.coarse, scan.coarse_unseen)), ("fine", (scan.fine, scan.fine_unseen))):
+        ctx.log(f"[train] scan-{role}")
+        trained[f"scan-{role}"] = _train_model(ctx, f"scan-{role}", data, unseen, scan.training)
+    summaries = {}
+    for name in TASKS:
+        ctx.log(f"[evaluate] {name}, scan and turn: {ctx.scale.trials} trials")
+        summaries[name] = _evaluate_scan_turn(ctx, load_task(name))
+    ablation = _ablation(ctx, scan) if scan.ablation_trials > 0 else {}
+    return summaries, ablation, _scan_turn(ctx.out).scenario
+
+
+def _collect(ctx: RunContext, name: str) -> CollectReport:
+    scale = ctx.scale
+    ctx.log(f"[collect] {name} at scale {scale.dataset_scale(name):g}")
     spec = preset(name, scale.dataset_scale(name)).with_overrides(list(scale.overrides))
-    folder = out / "data" / name
+    folder = ctx.out / "data" / name
     sets = "".join(f" --set {o}" for o in scale.overrides)
-    command = f"forcealign collect --preset {name} --scale {scale.dataset_scale(name):g}{sets} --out {folder} {flags}"
+    command = f"forcealign collect --preset {name} --scale {scale.dataset_scale(name):g}{sets} --out {folder} {ctx.flags}"
 
     def work():
-        report = collect(spec, folder, workers=workers, backend=backend, address=address, progress=progress)
+        report = collect(spec, folder, workers=ctx.workers, backend=ctx.backend, address=ctx.address, progress=ctx.progress)
         return report, report.simulated > 0
 
-    return stages.run(f"collect {name}", command, work)
+    return ctx.stages.run(f"collect {name}", command, work)
 
 
-def _train(stages, scale, task: TaskSpec, out, progress) -> TrainingReport:
-    return _train_model(stages, scale, task.name, task.datasets.train, task.datasets.unseen, task.training, out, progress)
-
-
-def _train_model(stages, scale, model: str, train_set: str, unseen_set: str, training: str, out, progress) -> TrainingReport:
+def _train_model(ctx: RunContext, model: str, train_set: str, unseen_set: str, training: str) -> TrainingReport:
     """Train ``<out>/models/<model>`` on two collected datasets, unless it was, from the same inputs."""
-    data, unseen = out / "data" / train_set, out / "data" / unseen_set
-    model_dir = out / "models" / model
-    overrides = scale.training_overrides(training)
+    data, unseen = ctx.out / "data" / train_set, ctx.out / "data" / unseen_set
+    model_dir = ctx.out / "models" / model
+    overrides = ctx.scale.training_overrides(training)
     config = load_training_config(training, overrides=overrides)
     inputs = {"train": _identity(data), "unseen": _identity(unseen), "config": config.model_dump(mode="json")}
     sets = "".join(f" --set {o}" for o in overrides)
@@ -197,29 +202,27 @@ def _train_model(stages, scale, model: str, train_set: str, unseen_set: str, tra
     name = f"train {model}"
 
     def work():
-        if stages.unchanged(name, inputs) and (model_dir / REPORT_FILE).is_file():
+        if ctx.stages.unchanged(name, inputs) and (model_dir / REPORT_FILE).is_file():
             return TrainingReport.model_validate_json((model_dir / REPORT_FILE).read_text()), False
-        return train(data, model_dir, config, unseen=unseen, task=model, progress=progress, log=None), True
+        return train(data, model_dir, config, unseen=unseen, task=model, progress=ctx.progress, log=None), True
 
-    return stages.run(name, command, work, inputs=inputs)
+    return ctx.stages.run(name, command, work, inputs=inputs)
 
 
-def _xy_study(stages, scale, out, collected, workers, backend, address, progress, flags, say) -> XyStudy:
+def _xy_study(ctx: RunContext, chosen: XyStudyScale, collected: dict[str, CollectReport]) -> XyStudy:
     """Collect the study's grid set and wrench map (unless a task already did) and run the study."""
-    chosen = scale.xy_study
     for name in filter(None, (chosen.dataset, chosen.wrench_map)):
         if name not in collected:
-            say(f"[collect] {name} at scale {scale.dataset_scale(name):g}")
-            collected[name] = _collect(stages, scale, name, out, workers, backend, address, progress, flags)
+            collected[name] = _collect(ctx, name)
     config = chosen.study
-    overrides = [f"epochs={scale.epochs[config.training]}"] if config.training in scale.epochs else []
+    overrides = [f"epochs={ctx.scale.epochs[config.training]}"] if config.training in ctx.scale.epochs else []
     config = config.model_copy(update={"training_overrides": (*config.training_overrides, *overrides)})
-    say(f"[xy-study] {chosen.dataset}: sizes {', '.join(map(str, config.sizes))}, {config.trials} trials per model and task")
+    ctx.log(f"[xy-study] {chosen.dataset}: sizes {', '.join(map(str, config.sizes))}, {config.trials} trials per model and task")
     return run_xy_study(
-        data=out / "data" / chosen.dataset, out=out / "xy-study", study=config,
-        unseen=out / "data" / load_task("xy").datasets.unseen,
-        wrench_map=None if chosen.wrench_map is None else out / "data" / chosen.wrench_map,
-        workers=workers, progress=progress, log=say,
+        data=ctx.out / "data" / chosen.dataset, out=ctx.out / "xy-study", study=config,
+        unseen=ctx.out / "data" / load_task("xy").reproduced()[0].unseen,
+        wrench_map=None if chosen.wrench_map is None else ctx.out / "data" / chosen.wrench_map,
+        workers=ctx.workers, progress=ctx.progress, log=ctx.log,
     )
 
 
@@ -233,91 +236,104 @@ def _evaluation_folder(out: Path, method: str, task: str) -> Path:
     return out / "evaluations" / (task if method == "paper" else f"{task}-{method}")
 
 
-def _run_evaluation(stages, stage, command, factory, task: TaskSpec, folder, trials, workers, progress, say,
-                    scenario: ScenarioConfig | None = None, fastening: FasteningConfig | None = None) -> EvaluationSummary:
+def _run_evaluation(ctx: RunContext, stage: str, command: str | None, method: registry.Method, task: TaskSpec, folder: Path,
+                    trials: int) -> EvaluationSummary:
     """One evaluation as a stage: it did work if the folder lacked some of the ``trials``."""
 
     def work():
         before = len(read_results(folder)) if folder.exists() else 0
-        summary = evaluate(factory, task, folder, trials=trials, workers=workers, seed=SEED, scenario=scenario,
-                           fastening=fastening, progress=progress, log=say)
+        summary = evaluate(method.predictor, task, folder, trials=trials, workers=ctx.workers, seed=SEED, scenario=method.scenario,
+                           fastening=method.fastening, progress=ctx.progress, log=ctx.log)
         return summary, before < trials
 
-    return stages.run(stage, command, work)
+    return ctx.stages.run(stage, command, work)
 
 
-def _evaluate(stages, scale, task: TaskSpec, out, workers, progress, say) -> EvaluationSummary:
-    model_dir, folder = out / "models" / task.name, _evaluation_folder(out, "paper", task.name)
+def _evaluate(ctx: RunContext, task: TaskSpec) -> EvaluationSummary:
+    model_dir, folder = ctx.out / "models" / task.name, _evaluation_folder(ctx.out, "paper", task.name)
     command = (
-        f"forcealign evaluate --model {model_dir} --task {task.name} --trials {scale.trials} "
-        f"--workers {workers} --out {folder} --seed {SEED}"
+        f"forcealign evaluate --model {model_dir} --task {task.name} --trials {ctx.scale.trials} "
+        f"--workers {ctx.workers} --out {folder} --seed {SEED}"
     )
-    return _run_evaluation(stages, f"evaluate {task.name}", command, model_dir, task, folder, scale.trials, workers,
-                           progress, say)
+    return _run_evaluation(ctx, f"evaluate {task.name}", command, registry.method("paper", model_dir), task, folder, ctx.scale.trials)
 
 
-def _scan_predictor(out: Path, strategy, fine: bool = True):
+def _scan_turn(out: Path, fine: bool = True, overrides: list[str] | None = None) -> registry.Method:
+    """Scan and turn with this reproduction's scan models (``fine`` False: the coarse one alone)."""
     models = out / "models"
-    return registry.predictor_for(
-        strategy, str((models / "scan-coarse").resolve()), str((models / "scan-fine").resolve()) if fine else None
-    )
+    return registry.method("scan-turn", models / "scan-coarse", models / "scan-fine" if fine else None, strategy_overrides=overrides or [])
 
 
-def _evaluate_scan_turn(stages, scale, task: TaskSpec, out, workers, progress, say) -> EvaluationSummary:
+def _evaluate_scan_turn(ctx: RunContext, task: TaskSpec) -> EvaluationSummary:
     """Scan and turn on the paper's method's trials (same seed and count) of ``task``."""
-    models, folder = out / "models", _evaluation_folder(out, "scan-turn", task.name)
-    strategy = registry.load("scan-turn")
+    models, folder = ctx.out / "models", _evaluation_folder(ctx.out, "scan-turn", task.name)
     command = (
         f"forcealign evaluate --strategy scan-turn --model {models / 'scan-coarse'} --fine-model {models / 'scan-fine'} "
-        f"--task {task.name} --trials {scale.trials} --workers {workers} --out {folder} --seed {SEED}"
+        f"--task {task.name} --trials {ctx.scale.trials} --workers {ctx.workers} --out {folder} --seed {SEED}"
     )
-    return _run_evaluation(stages, f"evaluate {task.name} scan-turn", command, _scan_predictor(out, strategy), task, folder,
-                           scale.trials, workers, progress, say, scenario=training_scenario(models / "scan-coarse"),
-                           fastening=FasteningConfig(strategy=strategy.config))
+    return _run_evaluation(ctx, f"evaluate {task.name} scan-turn", command, _scan_turn(ctx.out), task, folder, ctx.scale.trials)
 
 
-def _ablation(stages, scale, scan: ScanTurnScale, out, workers, progress, say) -> dict[str, EvaluationSummary]:
+def _ablation(ctx: RunContext, scan: ScanTurnScale) -> dict[str, EvaluationSummary]:
     """What each ingredient of scan and turn buys, on the first ``ablation_trials`` x-y-theta
     trials: the full strategy and the paper's method are those trials of the main
     evaluations; each variant leaves one ingredient out."""
     task = load_task("xyt")
-    trials = min(scan.ablation_trials, scale.trials)
+    trials = min(scan.ablation_trials, ctx.scale.trials)
     rows = {
-        "scan and turn": summarise_first(_evaluation_folder(out, "scan-turn", "xyt"), task, trials),
-        "the paper's method": summarise_first(_evaluation_folder(out, "paper", "xyt"), task, trials),
+        "scan and turn": summarise_first(_evaluation_folder(ctx.out, "scan-turn", "xyt"), task, trials),
+        "the paper's method": summarise_first(_evaluation_folder(ctx.out, "paper", "xyt"), task, trials),
     }
-    scenario = training_scenario(out / "models" / "scan-coarse")
     for variant, (fine, overrides) in ABLATION_VARIANTS.items():
-        strategy = registry.load("scan-turn", overrides=overrides)
-        say(f"[ablation] {variant}: {trials} x-y-theta trials")
-        rows[variant] = _run_evaluation(
-            stages, f"ablation {variant}", None, _scan_predictor(out, strategy, fine), task,
-            out / "evaluations" / "ablation" / variant, trials, workers, progress, say, scenario=scenario,
-            fastening=FasteningConfig(strategy=strategy.config),
-        )
+        ctx.log(f"[ablation] {variant}: {trials} x-y-theta trials")
+        rows[variant] = _run_evaluation(ctx, f"ablation {variant}", None, _scan_turn(ctx.out, fine, overrides), task,
+                                        ctx.out / "evaluations" / "ablation" / variant, trials)
     return rows
 
 
-def _probe_figures(stages: StageLog, scenario: ScenarioConfig, figures: Path) -> bool:
-    paths = (figures / "figure2.png", figures / "figure3.png")
-    if stages.unchanged("figures 2-3", scenario.model_dump(mode="json")) and all(p.is_file() for p in paths):
-        return False
-    simulator = ProbeSimulator(scenario)  # built once for both figures
-    plot_wrench_series(simulator.run(ProbeRequest(FIGURE2_MISALIGNMENT)), paths[0])
-    plot_sweep(sweep(simulator, "x", *FIGURE3_RANGE, FIGURE3_STEPS), "x", paths[1])
-    return True
+def _figure_data(ctx: RunContext, scan_scenario: ScenarioConfig | None) -> FigureData:
+    """The probes Figures 2 and 3 show (and the scan figure's, with scan and turn), simulated
+    or reused from ``<out>/figures/``, and Figure 4's loss curves."""
+    scenario = preset(load_task(TASKS[0]).reproduced()[0].train).with_overrides(list(ctx.scale.overrides)).scenario_config()
+    ctx.log("[figures] 2 (one probe), 3 (x sweep), 4 (loss curves)")
+    probes = _probe_stage(ctx, "figures 2-3", scenario, {
+        FIGURE2_DATA: lambda simulator: [simulator.run(ProbeRequest(FIGURE2_MISALIGNMENT))],
+        FIGURE3_DATA: lambda simulator: sweep(simulator, FIGURE3_AXIS, *FIGURE3_RANGE, FIGURE3_STEPS),
+    })
+    curves = ctx.stages.run("figure 4", None, lambda: (_loss_curves(ctx.out), True))
+    scans = None
+    if scan_scenario is not None:
+        ctx.log("[figures] one scan over the head's outline")
+        scans = _probe_stage(ctx, "scan figure", scan_scenario, {
+            SCAN_FIGURE_DATA: lambda simulator: [simulator.run(ProbeRequest(m)) for m in SCAN_FIGURE_MISALIGNMENTS],
+        })[SCAN_FIGURE_DATA]
+    return FigureData(
+        probe=probes[FIGURE2_DATA][0], sweep=probes[FIGURE3_DATA], sweep_axis=FIGURE3_AXIS, loss_curves=curves, scans=scans,
+        fastener=None if scan_scenario is None else scan_scenario.fastener,
+    )
 
 
-def _scan_figure(stages: StageLog, scenario: ScenarioConfig, path: Path) -> bool:
-    if stages.unchanged("scan figure", scenario.model_dump(mode="json")) and path.is_file():
-        return False
-    simulator = ProbeSimulator(scenario)
-    plot_scans([simulator.run(ProbeRequest(m)) for m in SCAN_FIGURE_MISALIGNMENTS], scenario.fastener, path)
-    return True
+def _probe_stage(ctx: RunContext, name: str, scenario: ScenarioConfig,
+                 runs: dict[str, Callable[[ProbeSimulator], list[ProbeResult]]]) -> dict[str, list[ProbeResult]]:
+    """Probes for the figures as a stage: each of ``runs`` (file -> its probes) on one simulator,
+    stored as ``<out>/figures/<file>``, and read back from there while ``scenario`` is unchanged."""
+    inputs = scenario.model_dump(mode="json")
+    paths = {file: ctx.out / "figures" / file for file in runs}
+
+    def work():
+        stored = ctx.stages.unchanged(name, inputs) and all(path.is_file() for path in paths.values())
+        if not stored:
+            simulator = ProbeSimulator(scenario)  # built once for every run
+            for file, probes in runs.items():
+                write_probes(paths[file], probes(simulator))
+        return {file: read_probes(path) for file, path in paths.items()}, not stored
+
+    return ctx.stages.run(name, None, work, inputs=inputs)
 
 
-def _model_dirs(out: Path) -> dict[str, Path]:
-    return {name: out / "models" / name for name in TASKS}
+def _loss_curves(out: Path) -> dict[str, list[dict[str, Any]]]:
+    """Figure 4's curves: task -> each ensemble member's training and validation loss per epoch."""
+    return {name: json.loads((out / "models" / name / CURVES_JSON).read_text())["members"] for name in TASKS}
 
 
 def _trial_results(out: Path, methods: dict[str, dict[str, EvaluationSummary]]) -> dict[str, dict[str, list[TrialResult]]]:
@@ -351,19 +367,14 @@ def _pick(results: dict[str, dict[str, list[TrialResult]]]) -> list[tuple[str, s
     return picked
 
 
-def _record(out: Path, results, scan_scenario: ScenarioConfig | None) -> list[Recording]:
+def _record(out: Path, results: dict[str, dict[str, list[TrialResult]]]) -> list[Recording]:
     """Replay the picked trials with a Meshcat recording attached (localhost only) and save each as static HTML."""
     recordings = []
     for method, role, name, evaluated in _pick(results):
-        strategy = registry.load(method)
-        if method == "paper":
-            model_dir = out / "models" / name
-            scenario, factory = training_scenario(model_dir), registry.predictor_for(strategy, str(model_dir))
-        else:
-            scenario, factory = scan_scenario, _scan_predictor(out, strategy)
+        chosen = registry.method("paper", out / "models" / name) if method == "paper" else _scan_turn(out)
         meshcat = local_meshcat()
-        simulator = FasteningSimulator(scenario, FasteningConfig(strategy=strategy.config), factory(), meshcat=meshcat)
-        replayed = simulator.run(make_trial(load_task(name), evaluated.trial_id, SEED, scenario.scene.screw_pose))
+        simulator = FasteningSimulator(chosen.scenario, chosen.fastening, chosen.predictor(), meshcat=meshcat)
+        replayed = simulator.run(make_trial(load_task(name), evaluated.trial_id, SEED, chosen.scenario.scene.screw_pose))
         path = write_recording(meshcat, out / "recordings" / f"fastening_{method}_{role}.html")
         recordings.append(Recording(role, name, path, evaluated, replayed, method))
     return recordings

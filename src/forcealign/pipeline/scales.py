@@ -8,7 +8,7 @@ from pathlib import Path
 import yaml
 from pydantic import BaseModel, ConfigDict, Field
 
-from forcealign.pipeline.xy_study import XyStudyConfig
+from forcealign.pipeline.study_config import XyStudyConfig
 
 SCALES_FILE = Path(__file__).parents[1] / "presets" / "reproduce.yaml"
 

@@ -3,7 +3,8 @@ ablations and the single-wrench ceiling (``forcealign xy-study``).
 
     <out>/models/<row>/                 one model per row, trained on a nested random subset
     <out>/models/<row>/eval-<task>/     its fastening trials on the uniform task and on the grid task
-    <out>/study.json                    every number below (XyStudy), for the report
+    <out>/study.json                    every number below (XyStudy), for the report, which
+                                        also draws the wrench map's arrays (load_wrench_map)
     <out>/stages.json                   what each stage took and was made from (reruns reuse it)
 
 Rows: the paper's method (its inputs, its training preset) on the first n samples of the
@@ -21,66 +22,26 @@ from __future__ import annotations
 import hashlib
 import shutil
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Literal
 
 import numpy as np
-from pydantic import Field, field_validator
 
 from forcealign.data import load_dataset
 from forcealign.data.dataset import Dataset
-from forcealign.data.plan import ORDER_SEED
 from forcealign.data.spec import StrictModel
 from forcealign.evaluate import EvaluationSummary, evaluate
-from forcealign.fasten.config import FasteningConfig
+from forcealign.fasten import registry
 from forcealign.fasten.tasks import TaskSpec, load_task, on_training_grid
-from forcealign.learn import TrainingReport, load_training_config, train
+from forcealign.learn import TrainingReport, load_training_config
 from forcealign.learn.ceiling import Ceiling, SpacingRow, knn_ceiling, thinned_ceilings
 from forcealign.learn.io import CARD_FILE
-from forcealign.learn.train import REPORT_FILE
+from forcealign.learn.train import REPORT_FILE, train
 from forcealign.pipeline.stages import StageLog
+from forcealign.pipeline.study_config import PAPER_INPUTS, Size, XyStudyConfig
 from forcealign.provenance import recorded_scenario
 
 STUDY_FILE, STAGES_FILE = "study.json", "stages.json"
-PAPER_INPUTS = ("wrench", "q", "tip_position", "tip_quaternion")
-Size = int | Literal["all"]
-
-
-class XyStudyConfig(StrictModel):
-    """What the study runs. Sizes are sample counts of the training set, or ``all``."""
-
-    task: str = Field("xy", description="the uniform task (presets/tasks.yaml); its grid twin is derived from the data")
-    sizes: tuple[Size, ...] = Field((3000, 10000, 30000, "all"), min_length=1, description="learning-curve points")
-    ablation_size: Size = Field("all", description="where the input ablations are trained")
-    ablations: dict[str, tuple[str, ...]] = Field(
-        default_factory=lambda: {"wrench only": ("wrench",), "wrench + joint angles": ("wrench", "q")},
-        description="label -> inputs; the paper's full input is the curve's own row at ablation_size",
-    )
-    training: str = Field("unfixed", description="training preset: the paper's 1000 epochs for unfixed screws")
-    training_overrides: tuple[str, ...] = Field((), description="dotted overrides, e.g. epochs=50 for a quick look")
-    ensemble: int = Field(1, ge=1, le=64, description="networks per model")
-    trials: int = Field(200, ge=1, le=100_000, description="fastening trials per model and task (the paper ran 200)")
-    seed: int = Field(0, ge=0, lt=2**32, description="of the trials")
-    subset_seed: int = Field(ORDER_SEED, ge=0, lt=2**32, description="of the nested subsets; the default is collection's order")
-    ceiling_ks: tuple[int, ...] = Field((1, 2, 4, 8, 16), min_length=1)
-    ceiling_noise: tuple[float, float] | None = Field(
-        (0.05, 0.002),
-        description=(
-            "N, N m: per-axis standard deviation of the force and torque noise the ceiling is measured "
-            "again with (None: exact readings only). The order of a wrist F/T sensor's noise on an iiwa "
-            "(ATI Gamma or Mini45, Robotiq FT 300: 0.05-0.1 N, a few mN m)"
-        ),
-    )
-    fastening: FasteningConfig = Field(default_factory=FasteningConfig, description="the loop every trial runs")
-
-    @field_validator("sizes")
-    @classmethod
-    def _sizes(cls, value: tuple[Size, ...]) -> tuple[Size, ...]:
-        if any(isinstance(n, int) and n < 2 for n in value):
-            raise ValueError(f"sizes = {list(value)}: each must be 'all' or an integer >= 2")
-        return value
-
-
 class StudyRow(StrictModel):
     """One model: what it was trained on, its Table II row, and its Table III on both tasks."""
 
@@ -180,8 +141,20 @@ def run(
     return result
 
 
-def read_study(out: Path) -> XyStudy:
-    return XyStudy.model_validate_json((out / STUDY_FILE).read_text())
+@dataclass(frozen=True, eq=False)
+class WrenchMap:
+    """The dense wrench map's probes, row by row, as the study's figures draw them."""
+
+    wrench: np.ndarray  # (n, 6) settled F_So_W
+    misalignment: np.ndarray  # (n, 3) dx, dy (m), dtheta (rad)
+
+
+def load_wrench_map(study: XyStudy) -> WrenchMap | None:
+    """The arrays of the study's wrench map (None: the study had none), for ``reports.xy_study``."""
+    if study.wrench_map is None:
+        return None
+    arrays = load_dataset(Path(study.wrench_map)).arrays(["wrench", "misalignment"])
+    return WrenchMap(wrench=arrays["wrench"], misalignment=arrays["misalignment"])
 
 
 def _sizes(sizes: tuple[Size, ...], held: int, say: Callable[[str], None]) -> list[int]:
@@ -236,8 +209,9 @@ def _evaluate(stages: StageLog, study: XyStudyConfig, task: TaskSpec, model_dir:
 
     def work():
         done = folder.exists()
-        summary = evaluate(model_dir, task, folder, trials=study.trials, workers=workers, seed=study.seed,
-                           fastening=study.fastening, progress=progress, log=say)
+        chosen = registry.method("paper", model_dir, fastening=study.fastening)
+        summary = evaluate(chosen.predictor, task, folder, trials=study.trials, workers=workers, seed=study.seed,
+                           scenario=chosen.scenario, fastening=chosen.fastening, progress=progress, log=say)
         return summary, not done
 
     return stages.run(stage, command, work, inputs=inputs)

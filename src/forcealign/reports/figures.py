@@ -1,24 +1,22 @@
-"""The paper's Figure 4 for a reproduction, drawn from the training output."""
+"""The paper's Figure 4 for a reproduction, drawn from the training's loss curves."""
 
 from __future__ import annotations
 
-import json
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import Any
 
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from forcealign.learn.plots import CURVES_JSON
 
-
-def loss_figure(model_dirs: Mapping[str, Path], path: Path) -> Path:
-    """Figure 4: one panel per task, every ensemble member's training and validation loss."""
-    figure = Figure(figsize=(4.2 * len(model_dirs), 3.6), layout="constrained")
+def loss_figure(curves: Mapping[str, Sequence[Mapping[str, Any]]], path: Path) -> Path:
+    """Figure 4: one panel per task, every ensemble member's training and validation loss.
+    ``curves``: task -> its members as ``learn.plots`` writes them ({"member", "train", "val"})."""
+    figure = Figure(figsize=(4.2 * len(curves), 3.6), layout="constrained")
     FigureCanvasAgg(figure)  # a bare Figure, not pyplot: no global state
-    for index, (task, directory) in enumerate(model_dirs.items(), start=1):
-        axes = figure.add_subplot(1, len(model_dirs), index)
-        members = json.loads((directory / CURVES_JSON).read_text())["members"]
+    for index, (task, members) in enumerate(curves.items(), start=1):
+        axes = figure.add_subplot(1, len(curves), index)
         for member in members:
             colour = f"C{member['member'] % 10}"
             epochs = range(1, len(member["train"]) + 1)

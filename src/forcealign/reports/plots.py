@@ -3,6 +3,7 @@ the scan over the head's outline: drawn from finished probes, never simulated he
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 
 import matplotlib
@@ -11,10 +12,9 @@ matplotlib.use("Agg")  # headless: plots are files, never windows
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from forcealign.control.record import ProbeResult  # noqa: E402
+from forcealign.control.record import WRENCH_NAMES, ProbeResult  # noqa: E402
 from forcealign.geometry.hexagon import corners  # noqa: E402
 from forcealign.scenario import SCAN_DIRECTIONS, FastenerConfig  # noqa: E402
-from forcealign.sim.wrist_sensor import WRENCH_NAMES  # noqa: E402
 
 _AXIS_UNITS = {"x": ("dx", 1e3, "mm"), "y": ("dy", 1e3, "mm"), "theta": ("dtheta", 180.0 / np.pi, "deg")}
 
@@ -160,7 +160,7 @@ def _save(fig, path: str | Path, tight: bool = True) -> Path:
     return path
 
 
-def plot_robustness(points: list[tuple[str, int, str, float, float, float]], path: str | Path) -> Path:
+def plot_robustness(points: Sequence[tuple[str, int, str, float, float, float]], path: str | Path) -> Path:
     """Success against perturbation level, one panel per perturbation, a line per method.
     ``points``: (perturbation, level 1 = realistic or 2 = twice, method, success, low, high)."""
     names = list(dict.fromkeys(p[0] for p in points))

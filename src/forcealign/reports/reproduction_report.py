@@ -1,25 +1,22 @@
 """What a reproduction's report says: Tables I-III beside the paper's (Table III for both
 methods), Figures 2-4, the scan and fastening figures, the recordings, and how it was made
-(commands, versions, compute time per stage). Renders what the pipeline produced; runs nothing."""
+(commands, versions, compute time per stage). Renders the record ``pipeline.reproduce.run``
+returns (``pipeline.records.Reproduction``); reads no dataset and runs nothing."""
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
 
-from forcealign.data import CollectReport, list_presets, preset
+from forcealign.data import list_presets, preset
 from forcealign.evaluate import EvaluationSummary, table_iii
 from forcealign.evaluate.summary import INTERVAL_NOTE
-from forcealign.fasten.records import TrialResult
 from forcealign.fasten.tasks import load_task
-from forcealign.learn import TrainingReport
 from forcealign.learn.report import PAPER_TABLE_II
-from forcealign.pipeline.scales import ReproduceScale
-from forcealign.pipeline.xy_study import XyStudy
-from forcealign.reports.plots import plot_descent_histogram, plot_offsets_by_descents
-from forcealign.reports.report import Block, Code, Heading, Image, Link, Paragraph, Table
+from forcealign.pipeline.records import Reproduction
+from forcealign.reports.figures import loss_figure
+from forcealign.reports.plots import plot_descent_histogram, plot_offsets_by_descents, plot_scans, plot_sweep, plot_wrench_series
+from forcealign.reports.report import Block, Code, Heading, Image, Link, Paragraph, Table, render_html, render_markdown
 from forcealign.reports.xy_study import study_blocks, study_figures
 
 # Table II's rows by task.
@@ -27,35 +24,32 @@ _TABLE_II_ROW = {"fixed": "fixed screw pose", "xy": "unfixed (x-y) screw pose", 
 _METHOD_LABEL = {"paper": "the paper's", "scan-turn": "scan and turn"}
 
 
-@dataclass(frozen=True)
-class Recording:
-    role: str  # "success" or "failure"
-    task: str
-    path: Path
-    evaluated: TrialResult  # as the evaluation recorded it
-    replayed: TrialResult  # the recording's run of the same trial
-    method: str = "paper"
+def write_report(r: Reproduction) -> tuple[Path, Path]:
+    """Draw every figure the report shows under ``<out>/figures`` and write ``report.md`` and a
+    self-contained ``report.html`` in ``<out>``."""
+    figures = draw_figures(r)
+    study = {} if r.study is None else study_figures(r.study, r.out_dir / "figures", r.study_wrench_map)
+    blocks = build_report(r, figures, study)
+    markdown, page = r.out_dir / "report.md", r.out_dir / "report.html"
+    markdown.write_text(render_markdown(blocks))
+    page.write_text(render_html(blocks, r.out_dir, f"forcealign reproduction ({r.scale.name})"))
+    return markdown, page
 
 
-@dataclass(frozen=True)
-class Reproduction:
-    scale: ReproduceScale
-    out_dir: Path
-    command: str
-    versions: dict[str, str]
-    stages: dict[str, dict[str, Any]]  # reproduce.json's stages
-    collected: dict[str, CollectReport]
-    trained: dict[str, TrainingReport]  # by task (the paper's models), and scan-coarse, scan-fine
-    methods: dict[str, dict[str, EvaluationSummary]]  # method -> task -> Table III row
-    results: dict[str, dict[str, list[TrialResult]]]  # method -> task -> the trials its row counts
-    recordings: list[Recording]
-    ablation: dict[str, EvaluationSummary] = field(default_factory=dict)  # variant -> x-y-theta row
-    study: XyStudy | None = None
-
-    @property
-    def summaries(self) -> dict[str, EvaluationSummary]:
-        """The paper's method, by task."""
-        return self.methods["paper"]
+def draw_figures(r: Reproduction) -> dict[str, Path]:
+    """Figures 2-4, the scan figure (with scan and turn), and the offsets and descents figures, by name."""
+    folder, data = r.out_dir / "figures", r.figures
+    results = {_METHOD_LABEL.get(method, method): by_task for method, by_task in r.results.items()}
+    figures = {
+        "figure2": plot_wrench_series(data.probe, folder / "figure2.png"),
+        "figure3": plot_sweep(data.sweep, data.sweep_axis, folder / "figure3.png"),
+        "figure4": loss_figure(data.loss_curves, folder / "figure4.png"),
+        "offsets": plot_offsets_by_descents(results, folder / "offsets_by_descents.png"),
+        "descents": plot_descent_histogram(results, folder / "descents.png"),
+    }
+    if data.scans is not None and data.fastener is not None:
+        figures["scans"] = plot_scans(data.scans, data.fastener, folder / "scans.png")
+    return figures
 
 
 def _seconds(value: float) -> str:
@@ -74,7 +68,7 @@ def table_i(r: Reproduction) -> Table:
     paper_hours = {p.name: p.paper_hours for p in list_presets()}
     rows = []
     entries = [(task, role, name) for task in r.summaries
-               for role, name in (("train", load_task(task).datasets.train), ("unseen", load_task(task).datasets.unseen))]
+               for role, name in zip(("train", "unseen"), _datasets(task))]
     if r.scale.scan_turn is not None:
         scan = r.scale.scan_turn
         entries += [("scan and turn", role, name) for role, name in zip(
@@ -151,19 +145,19 @@ def _ablation_section(r: Reproduction) -> list[Block]:
     ]
 
 
-def _fastening_figures(r: Reproduction) -> list[Block]:
-    results = {_METHOD_LABEL.get(method, method): by_task for method, by_task in r.results.items()}
-    figures = r.out_dir / "figures"
-    plot_offsets_by_descents(results, figures / "offsets_by_descents.png")
-    plot_descent_histogram(results, figures / "descents.png")
-    blocks = [
-        Image("figures/offsets_by_descents.png",
-              "Each trial's initial x-y estimate error, coloured by the descents it took (crosses: failed), per method and task"),
-        Image("figures/descents.png", "Trials by the descent that engaged, per method and task"),
+def _image(r: Reproduction, path: Path, caption: str) -> Image:
+    return Image(path.relative_to(r.out_dir).as_posix(), caption)
+
+
+def _fastening_figures(r: Reproduction, figures: dict[str, Path]) -> list[Block]:
+    blocks: list[Block] = [
+        _image(r, figures["offsets"],
+               "Each trial's initial x-y estimate error, coloured by the descents it took (crosses: failed), per method and task"),
+        _image(r, figures["descents"], "Trials by the descent that engaged, per method and task"),
     ]
-    if (figures / "scans.png").is_file() and r.scale.scan_turn is not None:
-        blocks.insert(0, Image("figures/scans.png",
-                               "One tilt scan per misalignment over the head's outline: the six contact offsets (E frame)"))
+    if "scans" in figures:
+        blocks.insert(0, _image(r, figures["scans"],
+                                "One tilt scan per misalignment over the head's outline: the six contact offsets (E frame)"))
     return blocks
 
 
@@ -189,13 +183,9 @@ def _recording_blocks(r: Reproduction) -> list[Block]:
     return blocks
 
 
-def _study_section(r: Reproduction) -> list[Block]:
-    if r.study is None:
-        return []
-    return study_blocks(r.study, study_figures(r.study, r.out_dir / "figures"), r.out_dir)
-
-
-def build_report(r: Reproduction) -> list[Block]:
+def build_report(r: Reproduction, figures: dict[str, Path], study: dict[str, Path]) -> list[Block]:
+    """The report's blocks; ``figures`` as :func:`draw_figures` drew them, ``study`` as
+    ``reports.xy_study.study_figures`` drew the study's (empty without a study)."""
     total = sum(stage["seconds"] for stage in r.stages.values())
     stage_rows = [
         [name, _seconds(stage["seconds"]), "reused from an earlier run" if stage.get("reused") else "ran now",
@@ -227,11 +217,11 @@ def build_report(r: Reproduction) -> list[Block]:
         failure_table(r.methods),
         *_ablation_section(r),
         Heading("Figures"),
-        Image("figures/figure2.png", "Figure 2: contact wrench over one probe, dx = 3 mm"),
-        Image("figures/figure3.png", "Figure 3: settled contact wrench against the x offset"),
-        Image("figures/figure4.png", "Figure 4: training and validation loss of each task's networks"),
-        *_fastening_figures(r),
-        *_study_section(r),
+        _image(r, figures["figure2"], "Figure 2: contact wrench over one probe, dx = 3 mm"),
+        _image(r, figures["figure3"], "Figure 3: settled contact wrench against the x offset"),
+        _image(r, figures["figure4"], "Figure 4: training and validation loss of each task's networks"),
+        *_fastening_figures(r, figures),
+        *([] if r.study is None else study_blocks(r.study, study, r.out_dir)),
         Heading("Meshcat recordings"),
         *_recording_blocks(r),
         Heading("How this was made"),
@@ -242,3 +232,8 @@ def build_report(r: Reproduction) -> list[Block]:
         Paragraph(f"Total {_seconds(total)} of wall time on this machine, counting each stage once."),
         Table(["Stage", "Wall time", "This run", "Command"], stage_rows),
     ]
+
+
+def _datasets(task: str) -> tuple[str, str]:
+    datasets, _ = load_task(task).reproduced()
+    return datasets.train, datasets.unseen

@@ -1,5 +1,6 @@
 """Rendering the x-y study (``pipeline.xy_study``): its tables, the learning-curve figure and the
-wrench map, as report blocks for ``study.md`` / ``study.html`` and for the reproduction report."""
+wrench map, as report blocks for ``study.md`` / ``study.html`` and for the reproduction report.
+The wrench map's arrays come from ``pipeline.xy_study.load_wrench_map``: nothing here reads a dataset."""
 
 from __future__ import annotations
 
@@ -11,9 +12,8 @@ matplotlib.use("Agg")  # headless: plots are files, never windows
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from forcealign.data import load_dataset  # noqa: E402
 from forcealign.evaluate import EvaluationSummary  # noqa: E402
-from forcealign.pipeline.xy_study import StudyRow, XyStudy  # noqa: E402
+from forcealign.pipeline.xy_study import StudyRow, WrenchMap, XyStudy  # noqa: E402
 from forcealign.reports.report import Block, Heading, Image, Paragraph, Table, render_html, render_markdown  # noqa: E402
 
 PAPER_XY_SUCCESS = 0.99  # Table III, Unfixed (X-Y)
@@ -45,14 +45,16 @@ _HEADER = ["Training samples", "Inputs", "Loss train / val / unseen", "Unseen RM
            "Re-alignments"]
 
 
-def study_figures(study: XyStudy, folder: Path) -> dict[str, Path]:
-    """learning_curve.png always; wrench_map.png when the study has a wrench map."""
+def study_figures(study: XyStudy, folder: Path, wrench_map: WrenchMap | None) -> dict[str, Path]:
+    """learning_curve.png always; wrench_map.png and wrench_sweeps.png when the study has a
+    wrench map, whose arrays ``wrench_map`` must then hold (``pipeline.xy_study.load_wrench_map``)."""
+    if study.wrench_map is not None and wrench_map is None:
+        raise ValueError(f"the study has the wrench map {study.wrench_map}: pass its arrays (pipeline.xy_study.load_wrench_map)")
     folder.mkdir(parents=True, exist_ok=True)
     paths = {"curve": _curve_figure(study, folder / "learning_curve.png")}
-    if study.wrench_map is not None:
-        arrays = load_dataset(Path(study.wrench_map)).arrays(["wrench", "misalignment"])
-        paths["map"] = _map_figure(arrays, folder / "wrench_map.png")
-        paths["sweeps"] = _sweep_figure(arrays, folder / "wrench_sweeps.png")
+    if wrench_map is not None:
+        paths["map"] = _map_figure(wrench_map, folder / "wrench_map.png")
+        paths["sweeps"] = _sweep_figure(wrench_map, folder / "wrench_sweeps.png")
     return paths
 
 
@@ -73,8 +75,8 @@ def _curve_figure(study: XyStudy, path: Path) -> Path:
     ax_s.set_ylabel("fastening success (%)")
     ax_s.set_title(f"Table III x-y, {rows[0].uniform.trials} trials each", fontsize=10)
     ax_s.legend(fontsize=8)
-    unseen = [r.training.unseen for r in rows]
-    if all(u is not None for u in unseen):
+    unseen = [r.training.unseen for r in rows if r.training.unseen is not None]
+    if len(unseen) == len(rows):
         ax_e.plot(n, [u.rmse_dx_mm for u in unseen], "o-", color="C0", label="dx, unseen (new screw poses)")
         ax_e.plot(n, [u.rmse_dy_mm for u in unseen], "s-", color="C1", label="dy, unseen (new screw poses)")
     validation = [r.training.validation for r in rows]
@@ -96,9 +98,9 @@ def _curve_figure(study: XyStudy, path: Path) -> Path:
 _NAMES = ["fx (N)", "fy (N)", "fz (N)", "tx (N m)", "ty (N m)", "tz (N m)"]
 
 
-def _sweep_figure(arrays: dict[str, np.ndarray], path: Path) -> Path:
+def _sweep_figure(wrench_map: WrenchMap, path: Path) -> Path:
     """The map's rows through the centre: the wrench along a pure x offset and along a pure y offset."""
-    xy, wrench = arrays["misalignment"][:, :2] * 1e3, arrays["wrench"]
+    xy, wrench = wrench_map.misalignment[:, :2] * 1e3, wrench_map.wrench
     fig, axes = plt.subplots(2, 2, figsize=(11, 6), sharex=True)
     for column, (axis, other) in enumerate(((0, 1), (1, 0))):
         line = np.abs(xy[:, other]) < 1e-6
@@ -122,8 +124,8 @@ def _sweep_figure(arrays: dict[str, np.ndarray], path: Path) -> Path:
     return path
 
 
-def _map_figure(arrays: dict[str, np.ndarray], path: Path) -> Path:
-    xy, wrench = arrays["misalignment"][:, :2] * 1e3, arrays["wrench"]
+def _map_figure(wrench_map: WrenchMap, path: Path) -> Path:
+    xy, wrench = wrench_map.misalignment[:, :2] * 1e3, wrench_map.wrench
     names = _NAMES
     fig, axes = plt.subplots(2, 3, figsize=(12, 7))
     for k, ax in enumerate(axes.flat):
@@ -186,7 +188,7 @@ def study_blocks(study: XyStudy, figures: dict[str, Path], root: Path) -> list[B
             ),
             _ceiling_table([c, *filter(None, [study.ceiling_noisy])]),
         ]
-        if study.ceiling_noisy is not None:
+        if study.ceiling_noisy is not None and study.ceiling_noisy.noise_std is not None:
             force, torque = study.ceiling_noisy.noise_std[0], study.ceiling_noisy.noise_std[3]
             blocks.append(Paragraph(
                 f"Read with sensor noise (standard deviation {force:g} N per force axis, {torque * 1e3:g} mN m per "
@@ -212,9 +214,10 @@ def study_blocks(study: XyStudy, figures: dict[str, Path], root: Path) -> list[B
     return blocks
 
 
-def write_study_report(study: XyStudy, out: Path) -> tuple[Path, Path]:
-    """``study.md`` and a self-contained ``study.html`` in ``out``, figures under ``out/figures``."""
-    figures = study_figures(study, out / "figures")
+def write_study_report(study: XyStudy, out: Path, wrench_map: WrenchMap | None) -> tuple[Path, Path]:
+    """``study.md`` and a self-contained ``study.html`` in ``out``, figures under ``out/figures``;
+    ``wrench_map``: the study's wrench map's arrays (``pipeline.xy_study.load_wrench_map``)."""
+    figures = study_figures(study, out / "figures", wrench_map)
     blocks = [Heading("forcealign: the paper's x-y row", 1), *study_blocks(study, figures, out)]
     markdown, page = out / "study.md", out / "study.html"
     markdown.write_text(render_markdown(blocks))

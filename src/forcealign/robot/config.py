@@ -15,6 +15,8 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from forcealign.overrides import apply_dotted
+
 Tare = Literal["software", "sensor"]
 LCM_PROVIDERS = ("memq", "udpm", "mpudpm", "tcpq", "file")  # the providers LCM ships
 
@@ -115,6 +117,11 @@ class RobotConfig(BaseModel):
     approach_clearance: float = Field(
         0.03, gt=0.0, le=0.3, description="m above the head top that the move to a trial's start stays at until it is overhead"
     )
+
+    @classmethod
+    def from_overrides(cls, url: str, overrides: list[str]) -> RobotConfig:
+        """The robot at LCM ``url`` with ``FIELD=VALUE`` overrides (``--set robot.FIELD=VALUE``)."""
+        return cls.model_validate(apply_dotted({"url": url}, overrides, "robot.FIELD=VALUE"))
 
     @model_validator(mode="after")
     def _check(self) -> RobotConfig:

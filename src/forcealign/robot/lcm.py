@@ -5,10 +5,12 @@ driver period, and each one is answered with one ``lcmt_iiwa_command`` in torque
 mode (the robot's own controller compensates gravity and adds the commanded torque).
 The wrist sensor publishes ``lcmt_force_torque`` on its own channel.
 
-Every cycle runs the same controllers as the simulation, in a small Drake diagram of
-their own: Drake's ``IiwaStatusReceiver`` feeds the Cartesian impedance controller,
-whose torque goes out through Drake's ``IiwaCommandSender``; the accommodation
-controller reads the tared wrench, rotated into W with the measured wrist pose.
+Every cycle runs the same controller as the simulation
+(:func:`forcealign.control.controller.add_controller`), in a small Drake diagram of its
+own: Drake's ``IiwaStatusReceiver`` feeds the Cartesian impedance controller, whose
+torque, clipped to ``robot.torque_limit_fraction`` of the effort limits, goes out
+through Drake's ``IiwaCommandSender``; the accommodation controller reads the tared
+wrench, rotated into W with the measured wrist pose. Nothing here imports the simulator.
 
 Nothing reaches that diagram, and nothing leaves it for the robot, without passing
 a gate: each message from the bus is decoded and checked (size, finite values,
@@ -25,9 +27,8 @@ from __future__ import annotations
 import math
 import struct
 import time
-from contextlib import nullcontext
 from dataclasses import dataclass, field
-from typing import Protocol
+from typing import Any, ClassVar, Protocol
 
 import numpy as np
 from drake import lcmt_force_torque, lcmt_iiwa_command, lcmt_iiwa_status
@@ -38,19 +39,16 @@ from pydrake.multibody.tree import JointActuatorIndex
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, TriggerType
 from pydrake.systems.lcm import LcmPublisherSystem, LcmSubscriberSystem
-from pydrake.systems.primitives import Multiplexer, Saturation
+from pydrake.systems.primitives import Multiplexer
 
-from forcealign.control.accommodation import AccommodationController
-from forcealign.control.impedance import CartesianImpedanceController
-from forcealign.control.search import ForceRegulated
-from forcealign.control.session import ProbeMotions, Reference
-from forcealign.control.trajectory import PoseTrajectory, move_time, rotation_error
+from forcealign.control.controller import add_controller
+from forcealign.control.robot import Robot
+from forcealign.control.trajectory import PoseTrajectory, Reference, move_time, rotation_error
+from forcealign.errors import RunError
+from forcealign.models.arm import JOINTS, build_control_plant, weight_wrench
 from forcealign.robot.config import RobotConfig
 from forcealign.scenario import ScenarioConfig
-from forcealign.sim.scene import build_control_plant
-from forcealign.sim.wrist_sensor import weight_wrench
 
-JOINTS = 7
 MESSAGE_TYPES = {t.__name__: t for t in (lcmt_iiwa_status, lcmt_iiwa_command, lcmt_force_torque)}
 # Joint speeds beyond this many times the data sheet's cannot be a real reading.
 IMPLAUSIBLE_SPEED = 3.0
@@ -60,13 +58,15 @@ IMPLAUSIBLE_WRENCH = (2000.0, 200.0)
 MAX_UTIME_JUMP = 10_000_000
 
 
-class RobotFault(Exception):
+class RobotFault(RunError):
     """The robot stopped: a safety limit, a silent stream, or a setup it cannot run with.
     Not a RuntimeError: a fault ends the run, not just a trial."""
 
 
 class RobotSetupError(RobotFault):
     """The robot cannot start: a missing channel, a wrong message type, an untared sensor, a bad target."""
+
+    exit_status: ClassVar[int] = 2
 
 
 class BadMessage(ValueError):
@@ -103,7 +103,7 @@ class LcmBus:
         return time.monotonic()
 
 
-def decode(kind: type, data: bytes):
+def decode(kind: Any, data: bytes) -> Any:
     """``data`` as a ``kind`` message, or BadMessage naming what it is instead."""
     try:
         return kind.decode(data)
@@ -220,14 +220,16 @@ class _History:
         return self._t[first : self._n].copy(), self._w[first : self._n].copy()
 
 
-class LcmRobot(ProbeMotions):
-    """The iiwa and its wrist sensor over ``bus``; :meth:`connect` before anything else."""
+class LcmRobot(Robot):
+    """The iiwa and its wrist sensor over ``bus``, with the controller's model of the arm
+    and tool from ``scenario``; :meth:`connect` before anything else, :meth:`disconnect`
+    (or leave a ``with`` block) when done."""
 
     def __init__(self, scenario: ScenarioConfig, config: RobotConfig, bus: Bus):
-        super().__init__(scenario)
+        self.scenario = scenario
         self.config = config
         self.bus = bus
-        self._plant, arm = build_control_plant(scenario, tip_yaw=config.tool_yaw_offset)
+        self._plant, arm = build_control_plant(scenario.fastener, tip_yaw=config.tool_yaw_offset)
         self._plant_context = self._plant.CreateDefaultContext()
         self._tip_frame, self._sensor_frame = arm.tip_frame, arm.sensor_frame
         self._q_lower = self._plant.GetPositionLowerLimits()
@@ -256,12 +258,27 @@ class LcmRobot(ProbeMotions):
         self._history = _History()
         self._ready_wall = math.nan
         self.stopped = ""  # why the robot stopped commanding; "" while it may
-        self._subscriptions = [
-            bus.lcm.Subscribe(config.status_channel, self._on_status),
-            bus.lcm.Subscribe(config.wrench_channel, self._on_wrench),
-        ]
+        # LCM keeps a handler for as long as the bus lives (DrakeLcm cannot unsubscribe from
+        # Python), so a disconnected robot's handlers ignore what arrives.
+        self._listening = True
+        bus.lcm.Subscribe(config.status_channel, self._on_status)
+        bus.lcm.Subscribe(config.wrench_channel, self._on_wrench)
 
     # Setup.
+
+    @property
+    def _latest(self) -> Status:
+        """The latest valid status; only a connected robot has one."""
+        if self._status is None:
+            raise RobotSetupError("the robot is not connected: call connect() first")
+        return self._status
+
+    @property
+    def _clock_zero(self) -> int:
+        """utime of the first status: the robot's clock starts there."""
+        if self._utime0 is None:
+            raise RobotSetupError("the robot is not connected: call connect() first")
+        return self._utime0
 
     def _build_controller(self, scenario: ScenarioConfig, config: RobotConfig) -> None:
         """The controllers between Drake's iiwa status receiver and command sender, fed and
@@ -273,14 +290,11 @@ class LcmRobot(ProbeMotions):
         )
         receiver = builder.AddSystem(IiwaStatusReceiver(JOINTS))
         state = builder.AddSystem(Multiplexer([JOINTS, JOINTS]))
-        self._accommodation = builder.AddSystem(AccommodationController(config.status_period, scenario.controller.accommodation_gain))
-        impedance = builder.AddSystem(
-            CartesianImpedanceController(
-                self._plant, self._tip_frame, scenario.controller, np.array(scenario.scene.arm_home), compensate_gravity=False
-            )
+        controller = add_controller(
+            builder, self._plant, self._tip_frame, scenario, period=config.status_period, arm_state=state.get_output_port(),
+            compensate_gravity=False, torque_limit_fraction=config.torque_limit_fraction,
         )
-        limit = config.torque_limit_fraction * self._effort
-        saturation = builder.AddSystem(Saturation(-limit, limit))
+        self._accommodation = controller.accommodation
         sender = builder.AddSystem(IiwaCommandSender(JOINTS, IiwaControlMode.kTorqueOnly))
         publisher = builder.AddSystem(
             LcmPublisherSystem.Make(
@@ -294,14 +308,10 @@ class LcmRobot(ProbeMotions):
         builder.Connect(subscriber.get_output_port(), receiver.get_input_port())
         builder.Connect(receiver.GetOutputPort("position_measured"), state.get_input_port(0))
         builder.Connect(receiver.GetOutputPort("velocity_estimated"), state.get_input_port(1))
-        builder.Connect(state.get_output_port(), impedance.arm_state_input())
-        builder.Connect(self._accommodation.GetOutputPort("X_WC"), impedance.pose_input())
-        builder.Connect(self._accommodation.GetOutputPort("V_WC"), impedance.velocity_input())
-        builder.Connect(impedance.get_output_port(), saturation.get_input_port())
-        builder.Connect(saturation.get_output_port(), sender.GetInputPort("torque"))
+        builder.Connect(controller.torque, sender.GetInputPort("torque"))
         builder.Connect(receiver.GetOutputPort("time_measured"), sender.GetInputPort("time"))  # utime echoes the status
         builder.Connect(sender.get_output_port(), publisher.get_input_port())
-        self._wrench_input = builder.ExportInput(self._accommodation.wrench_input(), "wrench_W")
+        self._wrench_input = builder.ExportInput(controller.wrench, "wrench_W")
         self._controller = builder.Build()
         self._controller_sim = Simulator(self._controller)
         self._controller_context = self._controller_sim.get_mutable_context()
@@ -326,21 +336,34 @@ class LcmRobot(ProbeMotions):
                     f"{self.bus.url}{heard}: is the "
                     f"{'driver' if stream == 'status' else 'F/T sensor'} running and publishing on that channel?"
                 )
-        self._utime0 = self._status.utime
-        self._check_limits(self._status)
+        self._utime0 = self._latest.utime
+        self._check_limits(self._latest)
         self._tare()
         self._sync_clock()
+
+    def disconnect(self) -> None:
+        """Stop commanding and stop listening: no command goes out after this (the driver then
+        holds or stops the arm, as after any silence), and what arrives is ignored."""
+        self._stop("disconnected")
+        self._listening = False
+
+    def __enter__(self) -> LcmRobot:
+        return self
+
+    def __exit__(self, *exc_info: object) -> None:
+        self.disconnect()
 
     def _sync_clock(self) -> None:
         """Bring the controllers' clock to the latest status: time passes on the robot
         while nothing is commanded (connecting, taring), and the first command must not
         replay it."""
-        self._controller_context.SetTime((self._status.utime - self._utime0) * 1e-6)
+        self._controller_context.SetTime((self._latest.utime - self._clock_zero) * 1e-6)
         self._controller_sim.Initialize()
 
     def _tare(self) -> None:
         config = self.config
-        readings, at_rest = [], True
+        readings: list[np.ndarray] = []
+        at_rest = True
         misses = 0
         while len(readings) < config.tare_samples:
             status = self._next_status()
@@ -351,20 +374,19 @@ class LcmRobot(ProbeMotions):
                 continue
             misses = 0
             at_rest = at_rest and float(np.abs(status.v).max()) < 0.01
-            readings.append(self._wrench_S.copy())
+            readings.append(self._raw_wrench().copy())
         if not at_rest:
             raise RobotSetupError("the arm moved during the F/T tare (a joint faster than 0.01 rad/s): hold it still and retry")
-        readings = np.array(readings)
-        spread = readings.std(axis=0)
+        spread = np.std(readings, axis=0)
         force_tol, torque_tol = config.tare_tolerance
         if spread[:3].max() > force_tol or spread[3:].max() > torque_tol:
             raise RobotSetupError(
                 f"the F/T sensor on {config.wrench_channel} is not steady at rest (std {spread[:3].max():.3g} N, "
                 f"{spread[3:].max():.3g} N m; at most {force_tol:g} N, {torque_tol:g} N m): is something touching the tool?"
             )
-        mean = readings.mean(axis=0)
+        mean = np.mean(readings, axis=0)
         if config.tare == "software":
-            self._bias_S = mean - self._tool_load_S(self._sensor_pose(self._status.q).rotation().matrix())
+            self._bias_S = mean - self._tool_load_S(self._sensor_pose(self._latest.q).rotation().matrix())
             return
         force, torque = float(np.linalg.norm(mean[:3])), float(np.linalg.norm(mean[3:]))
         if force > force_tol or torque > torque_tol:
@@ -378,6 +400,8 @@ class LcmRobot(ProbeMotions):
     # Messages in.
 
     def _on_status(self, data: bytes) -> None:
+        if not self._listening:
+            return
         health = self.health["status"]
         try:
             message = decode(lcmt_iiwa_status, data)
@@ -406,6 +430,8 @@ class LcmRobot(ProbeMotions):
         health.accept(now)
 
     def _on_wrench(self, data: bytes) -> None:
+        if not self._listening:
+            return
         health = self.health["wrench"]
         try:
             message = decode(lcmt_force_torque, data)
@@ -460,7 +486,7 @@ class LcmRobot(ProbeMotions):
             self.stats.waited += time.perf_counter() - started
         self._fresh = False
         self._ready_wall = time.perf_counter()
-        return self._status
+        return self._latest
 
     # Safety.
 
@@ -499,10 +525,9 @@ class LcmRobot(ProbeMotions):
     def _check_move(self, reference: Reference) -> None:
         """Before a move: the arm is within its limits now, and every pose the reference
         rests or turns at lies in the workspace. (During the move, every status is checked.)"""
-        self._check_limits(self._status)
-        trajectory = reference.trajectory if isinstance(reference, ForceRegulated) else reference
+        self._check_limits(self._latest)
         box = self.config.workspace
-        for X_WT in trajectory.waypoints()[1:]:  # the first is where the reference starts: the command now
+        for X_WT in reference.waypoints()[1:]:  # the first is where the reference starts: the command now
             p = X_WT.translation()
             if not box.contains(p):
                 raise RobotSetupError(
@@ -525,7 +550,7 @@ class LcmRobot(ProbeMotions):
         if self.bus.now() - self._wrench_arrived > config.wrench_timeout:
             raise self._fault(f"no valid lcmt_force_torque on {config.wrench_channel} for {config.wrench_timeout * 1e3:g} ms")
         self._check_limits(status)
-        t = (status.utime - self._utime0) * 1e-6
+        t = (status.utime - self._clock_zero) * 1e-6
         late = t - self.time
         if late > (config.watchdog_periods + 0.5) * config.status_period:
             # The driver went unanswered that long (the loop computed between cycles): catching
@@ -555,16 +580,24 @@ class LcmRobot(ProbeMotions):
     def _tared_wrench_W(self, q: np.ndarray) -> np.ndarray:
         """F_So_W: the latest reading less its bias and the tool's weight, rotated into W."""
         R_WS = self._sensor_pose(q).rotation().matrix()
-        contact_S = self._wrench_S - self._bias_S
+        if self._bias_S is None:
+            raise RobotSetupError("the F/T sensor is not tared yet: call connect() first")
+        contact_S = self._raw_wrench() - self._bias_S
         if self.config.tare == "software":
             contact_S = contact_S - self._tool_load_S(R_WS)
         return np.concatenate([R_WS @ contact_S[:3], R_WS @ contact_S[3:]])
+
+    def _raw_wrench(self) -> np.ndarray:
+        """The latest valid reading, in S, as the sensor sent it."""
+        if self._wrench_S is None:
+            raise RobotSetupError("no wrench has arrived yet: call connect() first")
+        return self._wrench_S
 
     def _sensor_pose(self, q: np.ndarray) -> RigidTransform:
         self._plant.SetPositions(self._plant_context, q)
         return self._sensor_frame.CalcPoseInWorld(self._plant_context)
 
-    # The Robot primitives (forcealign.control.session.Robot).
+    # The Robot primitives (forcealign.control.robot.Robot).
 
     @property
     def time(self) -> float:
@@ -574,15 +607,15 @@ class LcmRobot(ProbeMotions):
     def sample_period(self) -> float:
         return self.config.status_period
 
-    def start(self, trajectory: PoseTrajectory, force_limit: float = math.inf) -> PoseTrajectory:
+    def start(self, trajectory: PoseTrajectory, force_limit: float = math.inf, obstacle_top: float = -math.inf) -> PoseTrajectory:
         """Move in free space from where the tip is to the trajectory's first pose, up and
-        over at ``approach_clearance`` above the head, then follow it."""
+        over at ``approach_clearance`` above ``obstacle_top`` (the head), then follow it."""
         config = self.config
         self.bus.wait(0.0)
         self._sync_clock()  # between trials the driver holds the arm; the reference begins now
         X_now = self.tip_pose()
         X_first = trajectory.pose(trajectory.start_time)
-        safe_z = max(X_now.translation()[2], X_first.translation()[2], self.head_top + config.approach_clearance)
+        safe_z = max(X_now.translation()[2], X_first.translation()[2], obstacle_top + config.approach_clearance)
         X_up = RigidTransform(X_now.rotation(), [*X_now.translation()[:2], safe_z])
         X_over = RigidTransform(X_first.rotation(), [*X_first.translation()[:2], safe_z])
         moved = PoseTrajectory(X_now, start_time=self.time)
@@ -614,20 +647,17 @@ class LcmRobot(ProbeMotions):
         return True
 
     def wrench(self) -> np.ndarray:
-        return self._history.last() if len(self._history) else self._tared_wrench_W(self._status.q)
+        return self._history.last() if len(self._history) else self._tared_wrench_W(self._latest.q)
 
     def tip_pose(self) -> RigidTransform:
-        self._plant.SetPositions(self._plant_context, self._status.q)
+        self._plant.SetPositions(self._plant_context, self._latest.q)
         return self._tip_frame.CalcPoseInWorld(self._plant_context)
 
     def joint_positions(self) -> np.ndarray:
-        return self._status.q.copy()
+        return self._latest.q.copy()
 
     def wrench_history(self, since: float) -> tuple[np.ndarray, np.ndarray]:
         return self._history.since(since)
-
-    def recording(self):
-        return nullcontext()
 
     @property
     def _accommodation_context(self):
@@ -639,7 +669,7 @@ class LcmRobot(ProbeMotions):
         """The robot's and sensor's state now: rates, joint angles, tip pose, the tare and the tared wrench."""
         X_WT = self.tip_pose()
         rotation_vector = np.degrees(rotation_error(X_WT.rotation(), RigidTransform().rotation()))
-        q = self._status.q
+        q = self._latest.q
         room = np.minimum(q - self._q_lower, self._q_upper - q)
         return {
             "status_rate_hz": self.health["status"].rate(),

@@ -4,8 +4,8 @@ The bit starts directly above the *estimated* screw pose (true pose plus the
 misalignment), descends under accommodation control to just below the seated
 depth over the estimate, and waits for the wrench to settle (paper II-B: 4 s
 descent, 2 s settle). :class:`ProbeSimulator` is the simulated
-:class:`forcealign.control.session.Robot`: the motions are the engine-neutral
-:class:`forcealign.control.session.ProbeMotions`, and the record
+:class:`forcealign.control.robot.Robot`: the motions are the engine-neutral
+:class:`forcealign.control.probe.Probe`, and the record
 (:class:`forcealign.control.record.ProbeResult`) is what a second engine or a real
 robot fills too.
 
@@ -27,9 +27,10 @@ from pydrake.math import RigidTransform
 from pydrake.systems.analysis import Simulator
 
 from forcealign.control.ik import IkFailure, joint_velocity_for_tip, solve_tip_pose
+from forcealign.control.probe import Probe
 from forcealign.control.record import ProbeResult, describe_failure, in_frame_of
-from forcealign.control.session import ProbeMotions, Reference
-from forcealign.control.trajectory import PoseTrajectory
+from forcealign.control.robot import Robot
+from forcealign.control.trajectory import PoseTrajectory, Reference
 from forcealign.geometry.hexagon import circumradius
 from forcealign.scenario import PlanarPose, ScenarioConfig
 from forcealign.sim.scene import ProbeScene, build_probe_scene
@@ -42,11 +43,12 @@ class ProbeRequest:
     screw_pose: PlanarPose | None = None  # None: the scenario's screw pose
 
 
-class ProbeSimulator(ProbeMotions):
+class ProbeSimulator(Robot):
     """Builds the probe diagram once; each :meth:`run` resets the context and simulates."""
 
     def __init__(self, scenario: ScenarioConfig, meshcat: Meshcat | None = None):
-        super().__init__(scenario)
+        self.scenario = scenario
+        self.probe = Probe(self, scenario)  # a probe episode's motions, with the scenario's belief
         self._meshcat = meshcat
         # A single probe (simulate, sweep) runs in cell 0; a collection or an evaluation picks each one's cell.
         self._world = draw_world(scenario, 0)
@@ -75,26 +77,24 @@ class ProbeSimulator(ProbeMotions):
             screw_pose=true_pose.as_tuple(),
             estimated_pose=estimate.as_tuple(),
             misalignment=request.misalignment.as_tuple(),
-            misalignment_E=(
-                *(float(v) for v in in_frame_of(estimate, np.array(request.misalignment.as_tuple()[:2]))),
-                request.misalignment.theta,
-            ),
+            misalignment_E=(*_planar(in_frame_of(estimate, np.array(request.misalignment.as_tuple()[:2]))), request.misalignment.theta),
         )
+        probe = self.probe
         try:
-            self.reset(true_pose, self.plan(estimate))
+            self.reset(true_pose, probe.plan(estimate))
             with self.recording():
                 self.advance_to(self.scenario.probe.descent_duration)
-                self.settle(self.duration)
-                self.measure(result)
+                probe.settle(probe.duration)
+                probe.measure(result)
                 if self.scenario.probe.scan is not None:
-                    result.scan = tuple(float(v) for v in self.scan(estimate.theta, self.scenario.probe.scan))
+                    result.scan = tuple(float(v) for v in probe.scan(estimate.theta, self.scenario.probe.scan))
         except (RuntimeError, IkFailure) as exc:
             result.status, result.error = "failed", describe_failure(exc)
         result.sim_time = self.time
         result.compute_time = time.perf_counter() - start
         return result
 
-    # The Robot primitives (forcealign.control.session.Robot).
+    # The Robot primitives (forcealign.control.robot.Robot).
 
     @property
     def time(self) -> float:
@@ -108,8 +108,9 @@ class ProbeSimulator(ProbeMotions):
         """Where the next :meth:`start` stands the screw (the world, not the controller, knows this)."""
         self._screw_pose = pose
 
-    def start(self, trajectory: PoseTrajectory, force_limit: float = math.inf) -> PoseTrajectory:
-        self.reset(self._screw_pose, trajectory, force_limit)
+    def start(self, trajectory: PoseTrajectory, force_limit: float = math.inf, obstacle_top: float = -math.inf) -> PoseTrajectory:
+        # The simulation needs no move to the start: the reset places the arm on the reference.
+        self.reset(self._screw_pose, trajectory, force_limit, believed_head_top=obstacle_top if math.isfinite(obstacle_top) else None)
         return trajectory
 
     def follow(self, reference: Reference) -> None:
@@ -173,7 +174,7 @@ class ProbeSimulator(ProbeMotions):
     def accommodation_context(self):
         return self.scene.accommodation.GetMyMutableContextFromRoot(self._simulator.get_mutable_context())
 
-    def pickup_time(self, trajectory: PoseTrajectory, screw_pose: PlanarPose) -> float:
+    def pickup_time(self, trajectory: PoseTrajectory, screw_pose: PlanarPose, believed_head_top: float) -> float:
         """Where an episode picks the reference up: its start, or with
         ``probe.pickup_clearance`` the last step before the reference tip falls to that
         height over the head (the one standing at ``screw_pose``). No part of the bit can
@@ -191,21 +192,25 @@ class ProbeSimulator(ProbeMotions):
         if over_head and p_start[2] <= real_head_top:
             raise RuntimeError(
                 f"the reference starts at or below the real head top ({real_head_top:.4f} m): the surface is "
-                f"{(world.scene.surface_height - self.surface_height) * 1e3:+.1f} mm off the believed one, more than the standoff"
+                f"{(real_head_top - believed_head_top) * 1e3:+.1f} mm off the believed one, more than the standoff"
             )
         if p_start[2] <= real_head_top + clearance:
             return trajectory.start_time
         step = self.scenario.simulation.time_step
         return step * math.floor(trajectory.time_at_height(real_head_top + clearance) / step + 1e-9)
 
-    def reset(self, true_pose: PlanarPose, trajectory: PoseTrajectory, force_limit: float = math.inf) -> None:
+    def reset(
+        self, true_pose: PlanarPose, trajectory: PoseTrajectory, force_limit: float = math.inf, believed_head_top: float | None = None
+    ) -> None:
         """Screw at ``true_pose``; the arm on the reference at :meth:`pickup_time`, moving
-        with it (at rest where the reference is)."""
+        with it (at rest where the reference is). ``believed_head_top``: where the
+        controller takes the head top to be (default: the scenario's), for the error of a
+        reference that starts inside the real head."""
         scene = self.scene
         context = self._simulator.get_mutable_context()
         # First, so that an episode that fails to start reports no force from the last one.
         scene.wrench_log.FindMutableLog(context).Clear()
-        t0 = self.pickup_time(trajectory, true_pose)
+        t0 = self.pickup_time(trajectory, true_pose, self.probe.belief.head_top if believed_head_top is None else believed_head_top)
         tip_frame = scene.control_arm.tip_frame
         q0 = solve_tip_pose(scene.control_plant, tip_frame, trajectory.pose(t0), np.array(self.scenario.scene.arm_home))
         v0 = joint_velocity_for_tip(scene.control_plant, tip_frame, q0, trajectory.velocity(t0))
@@ -226,3 +231,7 @@ class ProbeSimulator(ProbeMotions):
             scene.reading.set_episode(reading_context, world.sensor_bias, world.noise_seed, self._episodes)
         scene.accommodation.reset(self.accommodation_context, trajectory, force_limit)
         self._simulator.Initialize()
+
+
+def _planar(vector: np.ndarray) -> tuple[float, float]:
+    return float(vector[0]), float(vector[1])

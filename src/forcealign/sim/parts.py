@@ -23,9 +23,9 @@ from pydrake.geometry import (
 )
 from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 from pydrake.multibody.plant import CoulombFriction, MultibodyPlant
-from pydrake.multibody.tree import Body, SpatialInertia
+from pydrake.multibody.tree import Body
 
-from forcealign.geometry.hexagon import circumradius, prism_vertices
+from forcealign.geometry.hexagon import prism_vertices
 from forcealign.scenario import ContactConfig, FastenerConfig
 
 STEEL = np.array([0.62, 0.64, 0.68, 1.0])
@@ -45,13 +45,6 @@ def compliant_properties(contact: ContactConfig) -> ProximityProperties:
     AddCompliantHydroelasticProperties(contact.resolution_hint, contact.hydroelastic_modulus, props)
     props.AddProperty("hydroelastic", "margin", contact.margin)
     return props
-
-
-def tool_inertia(fastener: FastenerConfig) -> SpatialInertia:
-    """A solid rod from the sensor face (origin) along +z: crude but mass-correct."""
-    radius = circumradius(fastener.socket_across_flats) + fastener.socket_wall_thickness
-    about_com = SpatialInertia.SolidCylinderWithMass(radius, fastener.bit_length, fastener.bit_mass, [0, 0, 1])
-    return about_com.Shift([0.0, 0.0, -fastener.bit_length / 2.0])
 
 
 @dataclass(frozen=True)

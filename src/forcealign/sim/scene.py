@@ -18,10 +18,11 @@ from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import VectorLogSink
 
 from forcealign.control.accommodation import AccommodationController
+from forcealign.control.controller import add_controller
 from forcealign.control.impedance import CartesianImpedanceController
+from forcealign.models.arm import SENSOR_JOINT, ArmHandles, add_arm_with_tool, build_control_plant
 from forcealign.scenario import ScenarioConfig
-from forcealign.sim.arm import SENSOR_JOINT, ArmHandles, add_arm_with_tool
-from forcealign.sim.parts import register_screw, register_surface
+from forcealign.sim.parts import register_screw, register_socket, register_surface
 from forcealign.sim.world import SensorModel, WorldDraw, nominal_world
 from forcealign.sim.wrist_sensor import WristForceTorqueSensor
 
@@ -60,14 +61,6 @@ def plant_config(scenario: ScenarioConfig) -> MultibodyPlantConfig:
     )
 
 
-def build_control_plant(scenario: ScenarioConfig, tip_yaw: float = 0.0) -> tuple[MultibodyPlant, ArmHandles]:
-    """The controller's model: arm and tool inertia, no world, no geometry (``tip_yaw``: see ``add_arm_with_tool``)."""
-    plant = MultibodyPlant(time_step=0.0)
-    handles = add_arm_with_tool(plant, scenario.fastener, contact=None, tip_yaw=tip_yaw)
-    plant.Finalize()
-    return plant, handles
-
-
 @dataclass
 class ProbeWorld:
     """The physical half of the probe diagram: the plant with the arm, tool, screw and
@@ -86,7 +79,8 @@ def add_probe_world(builder: DiagramBuilder, scenario: ScenarioConfig, screw_til
     """The plant of ``scenario``; ``screw_tilt`` (rad, a rotation vector about W's x and y)
     tilts the screw about its foot on the surface."""
     plant, scene_graph = AddMultibodyPlant(plant_config(scenario), builder)
-    arm = add_arm_with_tool(plant, scenario.fastener, scenario.contact)
+    arm = add_arm_with_tool(plant, scenario.fastener)
+    register_socket(plant, arm.tool, scenario.fastener, scenario.contact)
 
     screw = plant.AddModelInstance("screw")
     screw_body = plant.AddRigidBody(
@@ -131,17 +125,13 @@ def build_probe_scene(scenario: ScenarioConfig, meshcat: Meshcat | None = None, 
         reading = builder.AddSystem(SensorModel(scenario.simulation.time_step, scenario.perturbation.sensor))
         builder.Connect(sensor.get_output_port(), reading.get_input_port())
 
-    control_plant, control_arm = build_control_plant(scenario)
-    controller = scenario.controller
-    accommodation = builder.AddSystem(AccommodationController(scenario.simulation.time_step, controller.accommodation_gain))
-    impedance = builder.AddSystem(
-        CartesianImpedanceController(control_plant, control_arm.tip_frame, controller, np.array(scenario.scene.arm_home))
+    control_plant, control_arm = build_control_plant(scenario.fastener)
+    controller = add_controller(
+        builder, control_plant, control_arm.tip_frame, scenario,
+        period=scenario.simulation.time_step, arm_state=plant.get_state_output_port(arm.arm),
     )
-    builder.Connect(plant.get_state_output_port(arm.arm), impedance.arm_state_input())
-    builder.Connect(accommodation.GetOutputPort("X_WC"), impedance.pose_input())
-    builder.Connect(accommodation.GetOutputPort("V_WC"), impedance.velocity_input())
-    builder.Connect(impedance.get_output_port(), plant.get_actuation_input_port(arm.arm))
-    builder.Connect(reading.get_output_port(), accommodation.wrench_input())
+    builder.Connect(controller.torque, plant.get_actuation_input_port(arm.arm))
+    builder.Connect(reading.get_output_port(), controller.wrench)
     # Every step is logged: the peak force needs the full rate; the series is downsampled later.
     wrench_log = builder.AddSystem(VectorLogSink(6, publish_period=scenario.simulation.time_step))
     builder.Connect(reading.get_output_port(), wrench_log.get_input_port())
@@ -159,8 +149,8 @@ def build_probe_scene(scenario: ScenarioConfig, meshcat: Meshcat | None = None, 
         screw_joint=world.screw_joint,
         control_plant=control_plant,
         control_arm=control_arm,
-        accommodation=accommodation,
-        impedance=impedance,
+        accommodation=controller.accommodation,
+        impedance=controller.impedance,
         sensor=sensor,
         reading=reading,
         wrench_log=wrench_log,

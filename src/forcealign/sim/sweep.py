@@ -2,19 +2,15 @@
 
 from __future__ import annotations
 
-from typing import Literal
-
 import numpy as np
 
 from forcealign.control.record import ProbeResult
-from forcealign.scenario import PlanarPose
+from forcealign.scenario import PlanarAxis, PlanarPose
 from forcealign.sim.episode import ProbeRequest, ProbeSimulator
-
-SweepAxis = Literal["x", "y", "theta"]
 
 
 def sweep(
-    simulator: ProbeSimulator, axis: SweepAxis, start: float, stop: float, steps: int
+    simulator: ProbeSimulator, axis: PlanarAxis, start: float, stop: float, steps: int
 ) -> list[ProbeResult]:
     """Probe at ``steps`` misalignments evenly spaced from ``start`` to ``stop`` along ``axis``."""
     if axis not in ("x", "y", "theta"):

@@ -26,7 +26,7 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import Body, Joint
 from pydrake.systems.framework import BasicVector, Context, LeafSystem
 
-WRENCH_NAMES = ("fx", "fy", "fz", "tx", "ty", "tz")
+from forcealign.models.arm import weight_wrench
 
 
 class WristForceTorqueSensor(LeafSystem):
@@ -58,14 +58,3 @@ class WristForceTorqueSensor(LeafSystem):
         R_WS = self._poses.Eval(context)[self._body_index].rotation().matrix()
         flange_W = np.concatenate([R_WS @ F_S_S.translational(), R_WS @ F_S_S.rotational()])
         output.SetFromVector(-flange_W - weight_wrench(self._weight_W, R_WS @ self._p_SoScm_S))
-
-
-def weight_wrench(weight: np.ndarray, p_SoScm: np.ndarray) -> np.ndarray:
-    """The wrench a tool's weight puts on the sensor, force then torque about So; the
-    weight and the tool's centre of mass from So are in one frame, the result in it too."""
-    return np.concatenate([weight, _cross(p_SoScm, weight)])
-
-
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """a x b for 3-vectors; np.cross costs ~20x more per call, and this runs every step."""
-    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])

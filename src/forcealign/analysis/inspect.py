@@ -5,6 +5,7 @@ does not use it."""
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 from pydrake.common.eigen_geometry import AngleAxis
@@ -36,7 +37,7 @@ def centre_of_pressure(simulator: ProbeSimulator) -> tuple[np.ndarray, int, np.n
 
 def scan_by_tilt(
     simulator: ProbeSimulator, misalignment: PlanarPose, scan: ScanConfig, directions: tuple[int, ...] | None = None
-) -> list[dict[str, np.ndarray | float]]:
+) -> list[dict[str, Any]]:
     """A probe (descent and settle; ``simulator``'s scenario should have no scan of its own), then
     the tilts of :meth:`ProbeSimulator.scan` in ``directions`` (default all six, in order), each
     read as the scan reads it. Per tilt, in the estimate's frame: ``recorded`` (the scan's contact

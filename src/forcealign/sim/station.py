@@ -9,7 +9,8 @@ every driver period through Drake's ``IiwaStatusSender``; the sensor publishes
 bias, as a real sensor that has not been tared does. Nothing connects it to a
 controller but the LCM messages.
 
-:class:`StationBus` runs it in lockstep with the robot side on one in-process
+:class:`StationBus` runs it in lockstep with the robot side
+(:class:`forcealign.robot.lcm.LcmRobot`, which never imports this) on one in-process
 ``memq://`` bus: each wait of the robot is one driver period of the station, so a
 hardware-in-the-loop trial is deterministic and runs faster than real time.
 """
@@ -26,12 +27,10 @@ from pydrake.systems.framework import BasicVector, Context, DiagramBuilder, Leaf
 from pydrake.systems.lcm import LcmInterfaceSystem, LcmPublisherSystem, LcmSubscriberSystem
 from pydrake.systems.primitives import Gain
 
+from forcealign.models.arm import JOINTS, build_control_plant, weight_wrench
 from forcealign.robot.config import RobotConfig
 from forcealign.scenario import PlanarPose, ScenarioConfig, apply_overrides
-from forcealign.sim.scene import add_probe_world, build_control_plant
-from forcealign.sim.wrist_sensor import weight_wrench
-
-JOINTS = 7
+from forcealign.sim.scene import add_probe_world
 
 
 class ForceTorqueMessage(LeafSystem):
@@ -90,7 +89,7 @@ class SimulatedStation:
         builder = DiagramBuilder()
         world = add_probe_world(builder, self.scenario)
         self._world = world
-        self._driver_plant, _ = build_control_plant(self.scenario)
+        self._driver_plant, _ = build_control_plant(self.scenario.fastener)
         driver = SimIiwaDriver.AddToBuilder(
             builder,
             world.plant,
@@ -187,7 +186,7 @@ class _Clock(LeafSystem):
 
 
 class StationBus:
-    """The robot's :class:`forcealign.robot.lcm.Bus` for a station in the same process: one
+    """A :class:`forcealign.robot.lcm.Bus` for a station in the same process: one
     ``memq://`` bus, and each wait lets one driver period of the station pass. With
     ``stalled`` the station's time still passes but it publishes nothing (a driver that
     went quiet), for the watchdog."""

@@ -1,0 +1,88 @@
+"""``forcealign robustness``, ``xy-study`` and ``reproduce``: their options checked, the pipeline run, the report written.
+
+The pipelines (``forcealign.pipeline``) compute and record; the reports
+(``forcealign.reports``) render what they recorded. Each function here checks what it
+can against the light config modules first (``pipeline.perturbations``,
+``pipeline.scales``, ``pipeline.study_config``), then loads and runs the pipeline (Drake,
+torch) and renders.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import cast
+
+import typer
+
+from forcealign.cli.errors import UsageError
+from forcealign.parallel import Backend
+from forcealign.pipeline.perturbations import LEVELS, Level, load_perturbation, perturbation_presets
+from forcealign.pipeline.scales import load_scale
+from forcealign.pipeline.study_config import Size, XyStudyConfig
+
+
+def _size(text: str, option: str) -> Size:
+    if text.strip() == "all":
+        return "all"
+    try:
+        return int(text.replace("_", "").replace(",", ""))
+    except ValueError:
+        raise UsageError(f"{option} {text!r}: must be a sample count (e.g. 30000) or 'all'") from None
+
+
+def study_config(*, sizes: str, ablation_size: str, trials: int, seed: int, ensemble: int, overrides: list[str]) -> XyStudyConfig:
+    """The x-y study's config from the command line (sizes as counts or 'all')."""
+    return XyStudyConfig(
+        sizes=tuple(_size(t, "--sizes") for t in sizes.split()), ablation_size=_size(ablation_size, "--ablation-size"),
+        trials=trials, seed=seed, ensemble=ensemble, training_overrides=tuple(overrides),
+    )
+
+
+def run_xy_study(
+    *, data: Path, out: Path, config: XyStudyConfig, unseen: Path | None, wrench_map: Path | None, workers: int, progress: bool
+) -> str:
+    from forcealign.pipeline.xy_study import load_wrench_map, run
+    from forcealign.reports.xy_study import write_study_report
+
+    study = run(data=data, out=out, study=config, unseen=unseen, wrench_map=wrench_map, workers=workers, progress=progress, log=typer.echo)
+    markdown, _ = write_study_report(study, out, load_wrench_map(study))
+    return markdown.read_text()
+
+
+def run_robustness(
+    *, out: Path, paper_model: Path | None, scan_model: Path | None, scan_fine_model: Path | None, perturbations: list[str] | None,
+    levels: list[str] | None, task: str, trials: int, twice_trials: int, workers: int, seed: int, scan_overrides: list[str],
+    scan_strategy_overrides: list[str], progress: bool,
+) -> str:
+    """Every row of the robustness study (both methods that have a model); the table and
+    figure are redrawn after each row, and the table printed at the end."""
+    unknown = [name for name in levels or () if name not in LEVELS]
+    if unknown:
+        raise UsageError(f"--level {unknown[0]}: the levels are {', '.join(LEVELS)}")
+    names = perturbations or list(perturbation_presets())
+    for name in names:
+        load_perturbation(name)  # an unknown name is refused now, not after the rows before it
+    from forcealign.pipeline.robustness import MethodSetup
+    from forcealign.pipeline.robustness import run as run_study
+    from forcealign.reports.robustness import write_report
+
+    methods = []
+    if paper_model is not None:
+        methods.append(MethodSetup("paper", paper_model))
+    if scan_model is not None:
+        methods.append(MethodSetup("scan-turn", scan_model, scan_fine_model, tuple(scan_overrides), tuple(scan_strategy_overrides)))
+    chosen_levels = tuple(dict.fromkeys(cast(list[Level], levels) or LEVELS))
+    rows = run_study(out=out, methods=methods, perturbations=names, levels=chosen_levels, task=task, trials=trials,
+                     twice_trials=twice_trials, workers=workers, seed=seed, progress=progress, log=typer.echo,
+                     on_rows=lambda finished: write_report(finished, out))
+    return (out / "robustness.md").read_text() if rows else "no rows"
+
+
+def run_reproduce(*, scale: str, out: Path, workers: int, backend: Backend, address: str | None, progress: bool) -> str:
+    chosen = load_scale(scale)
+    from forcealign.pipeline.reproduce import run
+    from forcealign.reports.reproduction_report import write_report
+
+    markdown, page = write_report(run(scale=chosen, out=out, workers=workers, backend=backend, address=address, progress=progress,
+                                      log=typer.echo))
+    return f"wrote {markdown} and {page}"

@@ -1,0 +1,37 @@
+"""The fastening loop on the Drake simulation: the simulation side of ``forcealign.fasten``.
+
+:class:`forcealign.fasten.loop.FasteningLoop` knows only the robot interface; here it
+runs on :class:`forcealign.sim.episode.ProbeSimulator`, which also holds the world the
+controller does not know: where the screw really stands and, in a perturbed scenario,
+the trial's cell (``forcealign.sim.world``).
+"""
+
+from __future__ import annotations
+
+from pydrake.geometry import Meshcat
+
+from forcealign.fasten.config import FasteningConfig
+from forcealign.fasten.loop import FasteningLoop
+from forcealign.fasten.predictors import Predictor
+from forcealign.fasten.records import FasteningTrial, TrialResult
+from forcealign.scenario import ScenarioConfig
+from forcealign.sim.episode import ProbeSimulator
+from forcealign.sim.world import draw_world
+
+
+class FasteningSimulator:
+    """The loop on the Drake simulation, built once (diagram and predictor); each
+    :meth:`run` stands the screw at the trial's true pose, in the trial's cell when the
+    scenario is perturbed, and resets the arm."""
+
+    def __init__(self, scenario: ScenarioConfig, config: FasteningConfig, predictor: Predictor, meshcat: Meshcat | None = None):
+        self.scenario = scenario
+        self.robot = ProbeSimulator(scenario, meshcat=meshcat)
+        self.loop = FasteningLoop(self.robot, scenario, config, predictor)
+
+    def run(self, trial: FasteningTrial) -> TrialResult:
+        if trial.true_pose is None:
+            raise ValueError(f"trial {trial.trial_id}: a simulated trial needs the screw's true pose")
+        self.robot.use_world(draw_world(self.scenario, trial.trial_id))
+        self.robot.place_screw(trial.true_pose)
+        return self.loop.run(trial)

@@ -1,0 +1,55 @@
+"""A bad option is refused before anything heavy loads: one line, exit 2, and neither Drake
+nor torch imported. Each case runs in a fresh interpreter, since this test process has
+long since imported both."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+HEAVY = ("pydrake", "torch", "ray")
+PROBE = f"""
+import json, sys
+from forcealign.cli.main import main
+sys.argv = ["forcealign", *json.loads(sys.argv[1])]
+try:
+    main()
+    code = 0
+except SystemExit as exc:
+    code = exc.code
+print(json.dumps({{"code": code, "heavy": [m for m in {HEAVY!r} if m in sys.modules]}}))
+"""
+
+CASES = {
+    "simulate, a non-finite offset": (["simulate", "--dx", "nan"], "--dx nan: must be a finite number"),
+    "simulate, a step out of range": (["simulate", "--set", "simulation.time_step=0.5"], "valid range: > 0.0 and <= 0.02 s"),
+    "fasten, a contradiction": (["fasten", "--robot", "memq://", "--record", "r.html", "--reference", "zero"], "--record records the simulation"),
+    "fasten, a bad scenario value": (["fasten", "--reference", "zero", "--set", "probe.standoff=-1"], "probe.standoff: Input should be greater than 0"),
+    "fasten, a bad robot value": (
+        ["fasten", "--robot", "memq://", "--station", "--dry-run", "--set", "robot.max_force=-3"], "robot.max_force: Input should be greater than 0"),
+    "fasten, a bad strategy value": (
+        ["fasten", "--strategy", "scan-turn", "--reference", "zero", "--strategy-set", "turn_within=0.5"], "strategy.turn_within"),
+    "fasten, a remote station": (["fasten", "--robot", "udpm://239.255.76.67:7667", "--station", "--dry-run"], "needs --robot memq://"),
+    "evaluate, a fine model for the paper's method": (
+        ["evaluate", "--model", "m", "--task", "fixed", "--out", "o", "--fine-model", "f"], "--fine-model is for a scan strategy"),
+    "robustness, no model": (["robustness", "--out", "o"], "give --paper-model, --scan-model or both"),
+    "robustness, an unknown level": (["robustness", "--out", "o", "--paper-model", "m", "--level", "thrice"], "--level"),
+    "robustness, an unknown perturbation": (["robustness", "--out", "o", "--paper-model", "m", "--perturb", "rain"], "unknown perturbation 'rain'"),
+    "reproduce, an unknown scale": (["reproduce", "--scale", "huge", "--out", "o"], "huge"),
+    "collect, two sources": (["collect", "--out", "o", "--preset", "fixed-xyt-s", "--spec", "s.yaml"], "give exactly one of --preset NAME or --spec"),
+    "sweep, one step": (["sweep", "--steps", "1"], "--steps 1: must be >= 2"),
+}
+
+
+@pytest.mark.parametrize("case", CASES, ids=list(CASES))
+def test_a_bad_option_is_one_line_before_anything_heavy_loads(tmp_path, case):
+    args, expected = CASES[case]
+    run = subprocess.run([sys.executable, "-c", PROBE, json.dumps(args)], capture_output=True, text=True, cwd=tmp_path, timeout=120)
+    report = json.loads(run.stdout.strip().splitlines()[-1])
+    lines = [line for line in run.stderr.splitlines() if line.strip()]
+    assert report["code"] == 2, (run.stdout, run.stderr)
+    assert len(lines) == 1 and lines[0].startswith("error: ") and expected in lines[0], run.stderr
+    assert report["heavy"] == [], f"{case} loaded {report['heavy']} before refusing"
