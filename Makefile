@@ -5,7 +5,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed-stamp
 
-.PHONY: demo test test-slow test-browser browser lint typecheck bench clean
+.PHONY: demo test suite test-slow test-browser browser lint typecheck bench clean
 
 $(STAMP): requirements.lock pyproject.toml
 	@command -v $(PYTHON) >/dev/null || { echo "error: $(PYTHON) not found; forcealign needs Python 3.11 (set PYTHON=...)"; exit 2; }
@@ -25,8 +25,13 @@ lint: $(STAMP)
 typecheck: $(STAMP)
 	$(VENV)/bin/mypy
 
-# The suite runs on every core (pytest-xdist), a test file per worker so module fixtures are built once.
-test: lint typecheck
+# mypy and the suite run side by side (together they keep both cores of a small machine busy);
+# make fails if either does.
+test: lint
+	@$(MAKE) --no-print-directory -j2 typecheck suite
+
+# The default suite on every core (pytest-xdist), a test file per worker so module fixtures are built once.
+suite: $(STAMP)
 	$(PY) -m pytest -q -n auto --dist loadfile
 
 test-slow: $(STAMP)

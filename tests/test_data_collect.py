@@ -102,6 +102,8 @@ def test_an_injected_simulation_failure_becomes_a_failed_row(reference, tmp_path
     assert dataset.info.counts.failed == len(FAILING_IDS)
 
 
+# Ray starts a local cluster in a network namespace (about 20 s on 2 cores): make test-slow runs it.
+@pytest.mark.slow
 def test_ray_backend_gives_the_process_pool_rows(reference, tmp_path):
     pytest.importorskip("ray")
     folder = tmp_path / "ds"

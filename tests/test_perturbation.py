@@ -140,8 +140,12 @@ def test_the_robustness_study_runs_both_rows_on_the_same_trials_and_resumes(tmp_
     import json
 
     from figure_checks import assert_figure
+    from forcealign.fasten.tasks import NoiseDistribution, TaskSpec
     from forcealign.pipeline.robustness import MethodSetup, run
     from forcealign.reports.robustness import write_report
+
+    # Estimates within 0.3 mm: the zero predictor's first descent engages, so a row takes seconds.
+    within = TaskSpec(name="within", noise=NoiseDistribution(dx_range=(-3e-4, 3e-4), dy_range=(-3e-4, 3e-4), dtheta_range=(-0.02, 0.02)))
 
     methods = [MethodSetup("paper", reference="zero")]
     seen: list[list[tuple[str, int]]] = []
@@ -153,7 +157,7 @@ def test_the_robustness_study_runs_both_rows_on_the_same_trials_and_resumes(tmp_
         write_report(rows, tmp_path)
 
     kwargs = dict(out=tmp_path, methods=methods, perturbations=["wrench-bias", "estimate-tails"], levels=("realistic",),
-                  task="fixed", trials=2, workers=1, progress=False, log=lambda _: None)
+                  task=within, trials=2, workers=1, progress=False, log=lambda _: None)
     rows = run(**kwargs, on_rows=on_rows)
     assert [(r.perturbation, r.level, r.method, r.summary.trials) for r in rows] == [
         ("wrench-bias", "realistic", "paper", 2),

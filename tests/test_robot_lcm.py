@@ -10,13 +10,16 @@ import pytest
 from drake import lcmt_iiwa_command, lcmt_iiwa_status
 from pydrake.lcm import DrakeLcm
 
-from forcealign.control.probe import Probe
+from forcealign.control.ik import solve_tip_pose
+from forcealign.control.probe import Probe, SurfaceBelief
+from forcealign.control.trajectory import tip_pose_over
 from forcealign.data import preset
 from forcealign.fasten.config import FasteningConfig, ScanTurnConfig
 from forcealign.fasten.loop import FasteningLoop
 from forcealign.fasten.predictors import OraclePredictor
 from forcealign.fasten.records import FasteningTrial
 from forcealign.fasten.simulation import FasteningSimulator
+from forcealign.models.arm import build_control_plant
 from forcealign.robot.config import RobotConfig
 from forcealign.robot.lcm import LcmBus, LcmRobot, RobotFault, RobotSetupError
 from forcealign.scenario import PlanarPose, ScenarioConfig
@@ -27,9 +30,15 @@ CONFIG = RobotConfig()
 BIAS = np.array([0.8, -0.4, 1.5, 0.02, -0.01, 0.005])  # an untared sensor's offset, N and N m
 
 
-def _station(scenario=SCENARIO, config=CONFIG, bus_class=StationBus, **station_options):
+def _station(scenario=SCENARIO, config=CONFIG, bus_class=StationBus, ready_over=None, **station_options):
+    """A station on its own bus; with ``ready_over`` (a PlanarPose) its arm starts at rest with the
+    tip ``approach_clearance`` over the head there, instead of at home 0.2 m up (seconds of moving)."""
     lcm = DrakeLcm("memq://")
     station = SimulatedStation(scenario, config, lcm, **station_options)
+    if ready_over is not None:
+        plant, arm = build_control_plant(scenario.fastener, tip_yaw=config.tool_yaw_offset)
+        X_ready = tip_pose_over(ready_over, SurfaceBelief.of(scenario).head_top + config.approach_clearance)
+        station.reset(solve_tip_pose(plant, arm.tip_frame, X_ready, np.array(scenario.scene.arm_home)))
     return station, bus_class(station)
 
 
@@ -49,7 +58,7 @@ def _trial(trial_id, offset_mm_deg, misalignment_mm_deg, scenario=SCENARIO):
 
 
 def _through_lcm(trial, scenario, fastening, target):
-    station, bus = _station(scenario, bias=BIAS)
+    station, bus = _station(scenario, bias=BIAS, ready_over=trial.estimate)
     station.place_screw(trial.true_pose)
     robot = LcmRobot(scenario, CONFIG, bus)
     robot.connect()
@@ -110,11 +119,12 @@ def test_a_dry_run_commands_nothing():
 
 
 def _started(scenario=SCENARIO, bus_class=StationBus, config=CONFIG):
-    station, bus = _station(scenario, config, bus_class)
+    estimate = scenario.scene.screw_pose + PlanarPose(x=0.004)
+    station, bus = _station(scenario, config, bus_class, ready_over=estimate)
     robot = LcmRobot(scenario, config, bus)
     robot.connect()
     probe = Probe(robot, scenario)
-    probe.start(probe.plan(scenario.scene.screw_pose + PlanarPose(x=0.004)), 40.0)
+    probe.start(probe.plan(estimate), 40.0)
     return station, bus, robot
 
 
@@ -189,12 +199,12 @@ class _HostileBus(StationBus):
 
 
 def test_malformed_and_out_of_range_messages_are_dropped_and_never_become_commands():
-    station, bus = _station(bus_class=_HostileBus)
+    trial = _trial(3, (0, 0, 0), (4.0, 0.0, 0.0))
+    station, bus = _station(bus_class=_HostileBus, ready_over=trial.estimate)
     bus.lcm.Subscribe(CONFIG.status_channel, bus.remember)
     commands = _CommandLog(bus.lcm)
     robot = LcmRobot(SCENARIO, CONFIG, bus)
     robot.connect()
-    trial = _trial(3, (0, 0, 0), (4.0, 0.0, 0.0))
     station.place_screw(trial.true_pose)
     result = FasteningLoop(robot, SCENARIO, FasteningConfig(), OraclePredictor(trial.true_pose)).run(trial)
     assert result.success and result.status == "ok"

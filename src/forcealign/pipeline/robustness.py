@@ -76,7 +76,7 @@ def run(
     methods: list[MethodSetup],
     perturbations: list[str],
     levels: tuple[Level, ...] = LEVELS,
-    task: str = "xyt",
+    task: str | TaskSpec = "xyt",
     trials: int = 200,
     twice_trials: int = 100,
     workers: int = 2,
