@@ -201,6 +201,9 @@ def test_fasten_on_a_robot_dry_run_prints_the_status_and_commands_nothing():
     assert "dry run: commanded nothing (0 commands sent)" in result.output
 
 
+# The station's arm starts at home, 0.2 m up: seconds of 5 ms cycles before the descent. make test-slow
+# runs it; test_robot_lcm fastens through LCM in the default suite.
+@pytest.mark.slow
 def test_fasten_on_a_rehearsal_station_fastens_through_lcm(tmp_path):
     result = runner.invoke(
         # The estimate (nominal + dx) 0.4 mm off the station's screw (nominal + screw-x): one descent engages
