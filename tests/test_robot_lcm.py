@@ -12,6 +12,7 @@ from pydrake.lcm import DrakeLcm
 
 from forcealign.control.ik import solve_tip_pose
 from forcealign.control.probe import Probe, SurfaceBelief
+from forcealign.control.touch_off import touch_surface
 from forcealign.control.trajectory import tip_pose_over
 from forcealign.data import preset
 from forcealign.fasten.config import FasteningConfig, ScanTurnConfig
@@ -332,4 +333,8 @@ def test_a_touch_off_through_lcm_finds_the_surface_and_fastens():
     trial = _trial(4, (-4, 3, 0), (3.0, -2.0, 20.0), scenario)
     through_lcm, robot = _through_lcm(trial, scenario, fastening, "misalignment_E")
     assert through_lcm.success and through_lcm.attempts <= 2, through_lcm.to_dict()
-    assert robot.surface_height == pytest.approx(scenario.scene.surface_height, abs=2e-4)
+    # The touch-off alone, through the same robot: it finds the surface where it is.
+    strategy = fastening.strategy
+    at = trial.estimate + PlanarPose(x=strategy.touch_off_offset[0], y=strategy.touch_off_offset[1])
+    touched = touch_surface(Probe(robot, scenario), at, strategy.touch_off_reach, strategy.axial.max_speed, fastening.force_limit)
+    assert touched.surface_height == pytest.approx(scenario.scene.surface_height, abs=2e-4)
