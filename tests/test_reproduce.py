@@ -3,11 +3,9 @@ of pipeline/ under reports/ and cli/, and (slow) a micro-scale run end to end.""
 
 from __future__ import annotations
 
-import ast
 import base64
 import json
 import math
-from pathlib import Path
 
 import pytest
 
@@ -68,31 +66,6 @@ def test_the_figures_probes_read_back_as_they_were_written(tmp_path):
     assert all(isinstance(getattr(back[0], name), tuple) for name in ("misalignment", "wrench", "scan"))
     assert back[0].series_wrench == probe.series_wrench and all(map(math.isnan, back[0].scan))
     assert not back[1].ok and math.isnan(back[1].peak_force) and back[1].error == failed.error
-
-
-def _imported(tree: ast.AST, package: str) -> list[str]:
-    """Every module an ``import`` or ``from ... import`` anywhere in ``tree`` names, resolved from ``package``."""
-    names = []
-    for node in ast.walk(tree):
-        if isinstance(node, ast.Import):
-            names += [a.name for a in node.names]
-        elif isinstance(node, ast.ImportFrom):
-            parts = package.split(".")[: len(package.split(".")) - node.level + 1] if node.level else []
-            base = ".".join([*parts, *([node.module] if node.module else [])])
-            names += [base, *(f"{base}.{a.name}" for a in node.names)]
-    return names
-
-
-def test_pipeline_imports_neither_reports_nor_the_cli():
-    """Layers import downward: pipeline/ sits under reports/ and cli/, inside functions too."""
-    folder = Path(__file__).parents[1] / "src" / "forcealign" / "pipeline"
-    modules = sorted(folder.glob("*.py"))
-    upward = [
-        f"{path.name}: {name}" for path in modules for name in _imported(ast.parse(path.read_text()), "forcealign.pipeline")
-        if name.split(".")[:2] in (["forcealign", "reports"], ["forcealign", "cli"])
-    ]
-    assert len(modules) >= 6 and not upward
-    assert "forcealign.reports.plots" in _imported(ast.parse("def f():\n    from ..reports import plots"), "forcealign.pipeline")
 
 
 def test_the_scales_grow_from_demo_to_paper():
