@@ -10,15 +10,16 @@ torch) and renders.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import cast
+from typing import TYPE_CHECKING, cast
 
 import typer
 
 from forcealign.cli.errors import UsageError
 from forcealign.parallel import Backend
 from forcealign.pipeline.perturbations import LEVELS, Level, load_perturbation, perturbation_presets
-from forcealign.pipeline.scales import load_scale
-from forcealign.pipeline.study_config import Size, XyStudyConfig
+
+if TYPE_CHECKING:
+    from forcealign.pipeline.study_config import Size, XyStudyConfig
 
 
 def _size(text: str, option: str) -> Size:
@@ -32,6 +33,8 @@ def _size(text: str, option: str) -> Size:
 
 def study_config(*, sizes: str, ablation_size: str, trials: int, seed: int, ensemble: int, overrides: list[str]) -> XyStudyConfig:
     """The x-y study's config from the command line (sizes as counts or 'all')."""
+    from forcealign.pipeline.study_config import XyStudyConfig
+
     return XyStudyConfig(
         sizes=tuple(_size(t, "--sizes") for t in sizes.split()), ablation_size=_size(ablation_size, "--ablation-size"),
         trials=trials, seed=seed, ensemble=ensemble, training_overrides=tuple(overrides),
@@ -79,6 +82,8 @@ def run_robustness(
 
 
 def run_reproduce(*, scale: str, out: Path, workers: int, backend: Backend, address: str | None, progress: bool) -> str:
+    from forcealign.pipeline.scales import load_scale
+
     chosen = load_scale(scale)
     from forcealign.pipeline.reproduce import run
     from forcealign.reports.reproduction_report import write_report

@@ -13,7 +13,6 @@ from dataclasses import dataclass
 from typing import Any, NamedTuple
 
 import numpy as np
-from scipy.special import erf
 
 from forcealign.learn.card import ModelCard
 from forcealign.learn.features import InputEncoder
@@ -21,10 +20,18 @@ from forcealign.learn.loss import axis_weights
 from forcealign.learn.normalise import Normaliser
 from forcealign.learn.ood import WHITENER
 
+
+def _gelu(x: np.ndarray) -> np.ndarray:
+    """torch's exact GELU. scipy.special loads only for a network that uses it (half a second)."""
+    from scipy.special import erf
+
+    return 0.5 * x * (1.0 + erf(x / np.sqrt(2.0)))
+
+
 ACTIVATIONS: dict[str, Callable[[np.ndarray], np.ndarray]] = {
     "tanh": np.tanh,
     "relu": lambda x: np.maximum(x, 0.0),
-    "gelu": lambda x: 0.5 * x * (1.0 + erf(x / np.sqrt(2.0))),  # torch's exact GELU
+    "gelu": _gelu,
 }
 
 
