@@ -14,6 +14,7 @@ from forcealign.learn import load_model, load_training_config, save_model
 from forcealign.learn.train import train
 from forcealign.scenario import PlanarPose, ScenarioConfig, apply_overrides
 from forcealign.sim.episode import ProbeRequest, ProbeSimulator
+from test_data_helpers import write_fake_dataset
 
 FIELDS = ("wrench", "q", "tip_position", "tip_quaternion", "misalignment")
 FAST_PROBE = ["probe.descent_duration=1.5", "probe.settle_duration=0.5"]
@@ -129,11 +130,12 @@ def test_trains_on_several_datasets_of_one_scenario_and_refuses_mixed_scenarios(
             overrides=tuple(overrides),
         )
 
+    # Rows written as collect writes them (the concatenation and the refusal depend on the folders, not the physics).
     for name, seed, overrides in (("a", 1, FAST_PROBE), ("b", 2, FAST_PROBE), ("c", 3, [*FAST_PROBE, "probe.settled_band=0.05"])):
-        collect(spec(name, seed, overrides), tmp_path / name, workers=1, progress=False)
+        write_fake_dataset(tmp_path / name, spec(name, seed, overrides))
     config = load_training_config("fixed", overrides=["epochs=3"])
     report = train([tmp_path / "a", tmp_path / "b"], tmp_path / "ab", config, ensemble=1, progress=False, log=None)
-    assert report.train.n + report.validation.n == 8
+    assert report.train.n + report.validation.n == sum(load_dataset(tmp_path / name).info.counts.ok for name in "ab")
     card = load_model(tmp_path / "ab").card
     assert card.dataset.source == f"{tmp_path / 'a'} + {tmp_path / 'b'}"
     with pytest.raises(ValueError, match="collected in different scenarios"):
