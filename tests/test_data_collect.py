@@ -3,6 +3,7 @@ SIGKILL and resume, injected failures, and the Ray backend."""
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import subprocess
@@ -49,9 +50,19 @@ def test_two_workers_give_identical_rows(reference, tmp_path):
 
 
 def _rows_on_disk(folder: Path) -> int:
-    sharded = sum(pq.read_metadata(p).num_rows for p in shard_paths(folder))
+    """Distinct samples in the shards and the journal's complete lines (a row can be in both
+    for a moment, between a shard's write and the journal's truncation)."""
+    ids = set()
+    for path in shard_paths(folder):
+        try:
+            ids |= set(pq.read_table(path, columns=["sample_id"])["sample_id"].to_pylist())
+        except OSError:  # a shard being renamed into place
+            continue
     journal = folder / JOURNAL_FILE
-    return sharded + (journal.read_text().count("\n") if journal.exists() else 0)
+    for line in journal.read_text().splitlines(keepends=True) if journal.exists() else ():
+        if line.endswith("\n"):
+            ids.add(json.loads(line)["sample_id"])
+    return len(ids)
 
 
 def test_sigkill_then_resume_has_exactly_the_planned_samples(reference, tmp_path):
