@@ -72,11 +72,11 @@ def one_line_errors(command: Callable[P, R]) -> Callable[P, R]:
     return wrapper
 
 
-def describe_validation_error(exc: ValidationError, model: type[BaseModel] | None = None, prefix: str | None = None) -> str:
+def describe_validation_error(exc: ValidationError) -> str:
     """The first problem, with its dotted field path, the bad value and what is valid,
-    against ``model`` (default: the config class that raised it, by the error's title)."""
-    model = model or _config_class(exc.title)
-    prefix = PREFIXES.get(exc.title, "") if prefix is None else prefix
+    against the config class that raised it (found by the error's title)."""
+    model = _config_class(exc.title)
+    prefix = PREFIXES.get(exc.title, "")
     error = exc.errors()[0]
     loc = [str(part) for part in error["loc"]]
     path = ".".join(([prefix] if prefix else []) + loc) or prefix or "config"

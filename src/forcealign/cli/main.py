@@ -288,7 +288,7 @@ def fasten(
 ) -> None:
     """One fastening trial: probe, predict, raise, re-align and retry until engaged. The probes run in
     the model's training scenario (for a reference, the strategy's default preset) unless --config says otherwise."""
-    from forcealign.cli.fasten import FastenRequest, check, run
+    from forcealign.cli.fasten import FastenRequest, run
 
     _output_files(json_path=json_path, record=record)
     request = FastenRequest(
@@ -296,7 +296,6 @@ def fasten(
         _pose({"--screw-x": screw_x, "--screw-y": screw_y, "--screw-theta": screw_theta}, "m, m, rad"), max_attempts, json_path,
         record, robot, dry_run, station,
     )
-    check(request)
     typer.echo(run(request))
 
 
