@@ -9,6 +9,7 @@ from typer.testing import CliRunner
 
 from figure_checks import assert_figure
 from forcealign.cli.main import app
+from test_data_helpers import write_fake_dataset
 
 runner = CliRunner()
 FAST = ["--set", "probe.descent_duration=1.0", "--set", "probe.settle_duration=0.5"]
@@ -181,14 +182,14 @@ def test_fasten_with_scan_and_turn_turns_a_rotated_bit_into_the_head():
 
 
 def test_xy_study_refuses_an_out_that_is_a_file_and_a_random_dataset(tmp_path):
-    from forcealign.data import collect, preset
+    from forcealign.data import preset
 
     (tmp_path / "taken").write_text("keep me")
     result = runner.invoke(app, ["xy-study", "--data", str(tmp_path), "--out", str(tmp_path / "taken")])
     assert result.exit_code == 2 and "is a file" in result.stderr and len(result.stderr.strip().splitlines()) == 1
     assert (tmp_path / "taken").read_text() == "keep me"
     random = preset("smoke").model_copy(update={"sampling": "random"})  # no grid of screw poses to stand on
-    collect(random, tmp_path / "random", workers=1, progress=False)
+    write_fake_dataset(tmp_path / "random", random)  # refused by its spec: the physics of its rows does not matter
     result = runner.invoke(app, ["xy-study", "--data", str(tmp_path / "random"), "--out", str(tmp_path / "s")])
     assert result.exit_code == 2 and "samples its screw poses at random" in result.stderr, result.output
     assert not (tmp_path / "s").exists()

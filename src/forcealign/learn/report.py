@@ -54,6 +54,9 @@ class MemberMetrics(_Record):
     val_loss: float
 
 
+REPORT_FILE = "report.json"  # a model folder's TrainingReport
+
+
 class TrainingReport(_Record):
     task: str
     model_dir: str

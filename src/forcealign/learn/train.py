@@ -25,9 +25,9 @@ from forcealign.learn.model import MisalignmentMLP
 from forcealign.learn.normalise import Normaliser
 from forcealign.learn.ood import WHITENER, fit_whitener, threshold
 from forcealign.learn.plots import write_curves
-from forcealign.learn.report import MemberMetrics, SplitMetrics, TrainingReport
+from forcealign.learn.report import REPORT_FILE, MemberMetrics, SplitMetrics, TrainingReport
 
-TABLE_FILE, REPORT_FILE = "table2.md", "report.json"
+TABLE_FILE = "table2.md"
 
 
 def train(

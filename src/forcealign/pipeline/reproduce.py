@@ -40,7 +40,7 @@ from forcealign.fasten.simulation import FasteningSimulator
 from forcealign.fasten.tasks import TaskSpec, load_task, make_trial
 from forcealign.learn import TrainingReport, load_training_config
 from forcealign.learn.plots import CURVES_JSON
-from forcealign.learn.train import REPORT_FILE, train
+from forcealign.learn.report import REPORT_FILE
 from forcealign.parallel import Backend
 from forcealign.pipeline.records import FigureData, Recording, Reproduction, read_probes, write_probes
 from forcealign.pipeline.scales import ReproduceScale, ScanTurnScale, XyStudyScale, load_scale
@@ -204,6 +204,8 @@ def _train_model(ctx: RunContext, model: str, train_set: str, unseen_set: str, t
     def work():
         if ctx.stages.unchanged(name, inputs) and (model_dir / REPORT_FILE).is_file():
             return TrainingReport.model_validate_json((model_dir / REPORT_FILE).read_text()), False
+        from forcealign.learn.train import train  # torch loads only when a model is trained
+
         return train(data, model_dir, config, unseen=unseen, task=model, progress=ctx.progress, log=None), True
 
     return ctx.stages.run(name, command, work, inputs=inputs)

@@ -36,7 +36,7 @@ from forcealign.fasten.tasks import TaskSpec, load_task, on_training_grid
 from forcealign.learn import TrainingReport, load_training_config
 from forcealign.learn.ceiling import Ceiling, SpacingRow, knn_ceiling, thinned_ceilings
 from forcealign.learn.io import CARD_FILE
-from forcealign.learn.train import REPORT_FILE, train
+from forcealign.learn.report import REPORT_FILE
 from forcealign.pipeline.stages import StageLog
 from forcealign.pipeline.study_config import PAPER_INPUTS, Size, XyStudyConfig
 from forcealign.provenance import recorded_scenario
@@ -190,6 +190,8 @@ def _train(stages: StageLog, study: XyStudyConfig, subset: Dataset, inputs: tupl
     def work():
         if stages.unchanged(name, stage_inputs) and (model_dir / REPORT_FILE).is_file():
             return TrainingReport.model_validate_json((model_dir / REPORT_FILE).read_text()), False
+        from forcealign.learn.train import train  # torch loads only when a model is trained
+
         # A model trained from other data or settings: it and the evaluations made with it go.
         shutil.rmtree(model_dir, ignore_errors=True)
         return train(subset, model_dir, config, unseen=unseen, task=label, progress=progress, log=None), True
