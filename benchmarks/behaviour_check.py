@@ -27,9 +27,7 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
-import yaml
 
-import forcealign
 from forcealign.scenario import PlanarPose
 
 BIAS = (0.8, -0.4, 1.5, 0.02, -0.01, 0.005)  # an untared sensor's offset at the station, N and N m
@@ -41,8 +39,9 @@ def canonical(record: dict) -> str:
 
 def all_realistic() -> list[str]:
     """Every perturbation's realistic scenario overrides at once (the task's tails are left out)."""
-    data = yaml.safe_load((Path(forcealign.__file__).parent / "presets" / "perturbations.yaml").read_text())["perturbations"]
-    return [o for entry in data.values() for o in entry["realistic"].get("scenario", [])]
+    from forcealign.pipeline.perturbations import load_perturbation
+
+    return list(load_perturbation("realistic-cell").realistic.scenario)
 
 
 def mm_deg(x: float, y: float, t: float) -> PlanarPose:
@@ -64,8 +63,8 @@ TRIAL_SETS = {
     "paper, fixed model, fixed task": ("paper", "fixed", None, "fixed", 30, [], [], None),
     "scan-turn, xyt task": ("scan-turn", "scan-coarse", "scan-fine", "xyt", 30, [], [], None),
     "scan-turn, xyt task, every realistic imperfection": ("scan-turn", "scan-coarse", "scan-fine", "xyt", 30, "REALISTIC", [], None),
-    "scan-turn, touch-off and tare, every realistic imperfection": (
-        "scan-turn", "scan-coarse", "scan-fine", "xyt", 10, "REALISTIC", ["touch_off=true", "tare_samples=5"], None),
+    "scan-turn, without the touch-off, every realistic imperfection": (
+        "scan-turn", "scan-coarse", "scan-fine", "xyt", 10, "REALISTIC", ["touch_off=false"], None),
     "paper, xyt model, every realistic imperfection": ("paper", "xyt", None, "xyt", 10, "REALISTIC", [], None),
     "paper, zero predictor, force limit 3 N": ("paper", None, None, "fixed", 5, [], [], "zero"),
 }
@@ -106,14 +105,13 @@ def run_trials(name: str, models: Path) -> list[str]:
 def run_lcm(name: str, _models: Path) -> list[str]:
     from pydrake.lcm import DrakeLcm
 
-    from forcealign.data import preset
     from forcealign.fasten.config import FasteningConfig, ScanTurnConfig
     from forcealign.fasten.loop import FasteningLoop
     from forcealign.fasten.predictors import OraclePredictor
     from forcealign.fasten.records import FasteningTrial
     from forcealign.robot.config import RobotConfig
     from forcealign.robot.lcm import LcmRobot
-    from forcealign.scenario import ScenarioConfig
+    from forcealign.scenario import ScenarioConfig, load_scenario
     from forcealign.sim.station import SimulatedStation, StationBus
 
     if name == "lcm, paper, oracle":
@@ -121,7 +119,7 @@ def run_lcm(name: str, _models: Path) -> list[str]:
         true = scenario.scene.screw_pose + mm_deg(3, -2, 5)
         trial = FasteningTrial(1, true, true + mm_deg(6, 2, 8))
     else:
-        scenario = preset("scan-coarse").scenario_config()
+        scenario = load_scenario("scan")
         fastening, target = FasteningConfig(strategy=ScanTurnConfig()), "misalignment_E"
         true = scenario.scene.screw_pose + mm_deg(-4, 3, 0)
         trial = FasteningTrial(2, true, true + mm_deg(3, -2, 20))

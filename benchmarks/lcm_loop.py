@@ -18,7 +18,6 @@ import numpy as np
 from pydrake.lcm import DrakeLcm
 
 from _common import machine
-from forcealign.data import preset
 from forcealign.fasten.config import FasteningConfig, ScanTurnConfig
 from forcealign.fasten.loop import FasteningLoop
 from forcealign.fasten.predictors import OraclePredictor
@@ -26,7 +25,7 @@ from forcealign.fasten.simulation import FasteningSimulator
 from forcealign.fasten.tasks import make_trials
 from forcealign.robot.config import RobotConfig
 from forcealign.robot.lcm import LcmRobot
-from forcealign.scenario import ScenarioConfig
+from forcealign.scenario import ScenarioConfig, load_scenario
 from forcealign.sim.station import SimulatedStation, StationBus
 
 
@@ -41,7 +40,7 @@ def main() -> None:
     if args.strategy == "paper":
         scenario, fastening, target = ScenarioConfig(), FasteningConfig(), "misalignment"
     else:
-        scenario = preset("scan-coarse").scenario_config()
+        scenario = load_scenario("scan")
         fastening, target = FasteningConfig(strategy=ScanTurnConfig()), "misalignment_E"
     config = RobotConfig()
     print(f"machine: {machine()}; driver period {config.status_period * 1e3:g} ms; oracle predictor, {args.strategy}")

@@ -20,8 +20,7 @@ import numpy as np
 
 from _common import machine
 from forcealign.analysis.inspect import scan_by_tilt
-from forcealign.data import preset
-from forcealign.scenario import SCAN_DIRECTIONS, PlanarPose, apply_overrides
+from forcealign.scenario import SCAN_DIRECTIONS, PlanarPose, apply_overrides, load_scenario
 from forcealign.sim.episode import ProbeSimulator
 
 CASES = {
@@ -37,7 +36,7 @@ def main() -> None:
     parser.add_argument("--thresholds", type=float, nargs="+", default=[1.0, 0.0])
     args = parser.parse_args()
     print(f"machine: {machine()}")
-    base = preset("scan-coarse").scenario_config()
+    base = load_scenario("scan")
     for threshold in args.thresholds:
         scenario = apply_overrides(base, [f"simulation.sap_near_rigid_threshold={threshold}"])
         scan = scenario.probe.scan

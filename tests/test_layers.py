@@ -15,9 +15,10 @@ import forcealign
 ROOT = Path(forcealign.__file__).parent
 # Lowest first: a module may import its own package and anything ranked lower.
 RANKS = {
-    **dict.fromkeys(("errors", "overrides", "geometry", "parallel", "progress", "visualization"), 0),
+    **dict.fromkeys(("errors", "overrides", "geometry", "parallel", "progress"), 0),
     "scenario": 1,
-    **dict.fromkeys(("models", "provenance"), 2),  # the arm model and the fingerprints read the scenario
+    # The arm model, the fingerprints and the recordings' framing read the scenario.
+    **dict.fromkeys(("models", "provenance", "visualization"), 2),
     "control": 3,
     "robot": 4,  # the robot over LCM: below the simulation, which it never imports
     "sim": 5,  # its station speaks to the robot's config

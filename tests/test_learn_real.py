@@ -140,3 +140,15 @@ def test_trains_on_several_datasets_of_one_scenario_and_refuses_mixed_scenarios(
     assert card.dataset.source == f"{tmp_path / 'a'} + {tmp_path / 'b'}"
     with pytest.raises(ValueError, match="collected in different scenarios"):
         train([tmp_path / "a", tmp_path / "c"], tmp_path / "ac", config, ensemble=1, progress=False, log=None)
+
+
+def test_a_model_refuses_in_one_line_a_fastener_it_was_not_fitted_for(trained):
+    from forcealign.fasten import registry
+
+    out, _ = trained
+    fitted = registry.method("paper", out).scenario.fastener
+    assert registry.method("paper", out, scenario_overrides=["probe.read_samples=3"]).scenario.fastener == fitted
+    for override, field in (("fastener.head_across_flats=0.013", "head_across_flats"), ("fastener.socket_across_flats=0.0146", "socket_across_flats")):
+        with pytest.raises(ValueError, match=rf"fitted for fastener\.{field} = .*collect scans of this fastener") as refused:
+            registry.method("paper", out, scenario_overrides=[override])
+        assert "\n" not in str(refused.value)

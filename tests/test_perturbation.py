@@ -57,8 +57,67 @@ def test_the_sensor_model_adds_the_stated_noise_and_a_constant_bias_per_trial():
         noisy.append(free)
         assert np.allclose(free[:, :3].std(axis=0), 0.1, rtol=0.35), free[:, :3].std(axis=0)
         assert np.allclose(free[:, 3:].std(axis=0), 0.005, rtol=0.35)
-        assert np.allclose(free[:, :3].mean(axis=0), draw_world(scenario, trial).sensor_bias[:3], atol=0.08)
+        # The bias is the sensor's, in S; the tool points down, so its size shows in W unchanged.
+        bias_S = np.array(draw_world(scenario, trial).sensor_bias[:3])
+        assert np.linalg.norm(free[:, :3].mean(axis=0)) == pytest.approx(np.linalg.norm(bias_S), abs=0.08)
     assert not np.allclose(noisy[0], noisy[1])
+
+
+def _free_space_mean(simulator: ProbeSimulator, yaw: float, duration: float = 0.3) -> np.ndarray:
+    """Start at rest high over the head at ``yaw`` (a new episode of the same trial), hold
+    ``duration`` and return the mean reading (F_So_W)."""
+    from forcealign.control.trajectory import PoseTrajectory, tip_pose_over
+
+    screw = simulator.scenario.scene.screw_pose
+    X_high = tip_pose_over(PlanarPose(x=screw.x, y=screw.y, theta=yaw), simulator.probe.belief.head_top + 0.03)
+    simulator.start(PoseTrajectory(X_high).then_hold(duration))
+    simulator.advance_to(simulator.time + duration)
+    return simulator.wrench_history(-math.inf)[1].mean(axis=0)
+
+
+def test_the_bias_turns_with_the_wrist_and_a_tare_zeroes_it_in_the_sensor_frame():
+    scenario = apply_overrides(ScenarioConfig(), ["perturbation.sensor.force_bias=0.5", "perturbation.sensor.torque_bias=0.02"])
+    simulator = ProbeSimulator(scenario, tareable=True)
+    simulator.use_world(draw_world(scenario, 2))
+    at_0 = _free_space_mean(simulator, 0.0)
+    at_60 = _free_space_mean(simulator, math.radians(60.0))
+    R = np.array([[0.5, -math.sqrt(0.75), 0.0], [math.sqrt(0.75), 0.5, 0.0], [0.0, 0.0, 1.0]])
+    assert np.linalg.norm(at_0[:3]) > 0.2 and np.allclose(at_60[:3], R @ at_0[:3], atol=1e-6)
+    assert np.allclose(at_60[3:], R @ at_0[3:], atol=1e-8)
+    # Tared at 60 degrees, it reads nothing there and nothing back at 0: the tare is in S too.
+    simulator.tare(simulator.time - 0.2, simulator.time)
+    assert np.abs(_free_space_mean(simulator, math.radians(60.0))).max() < 1e-6
+    assert np.abs(_free_space_mean(simulator, 0.0)).max() < 1e-6
+    # A new trial starts from its own draw, untared.
+    simulator.use_world(draw_world(scenario, 2))
+    assert np.allclose(_free_space_mean(simulator, 0.0), at_0, atol=1e-9)
+
+
+def test_the_bias_drifts_as_a_random_walk_that_a_tare_restarts_from_zero():
+    scenario = apply_overrides(ScenarioConfig(), ["perturbation.sensor.force_drift=0.05", "perturbation.sensor.torque_drift=0.002"])
+    simulator = ProbeSimulator(scenario, tareable=True)
+    endpoints = []
+    for trial in range(12):
+        simulator.use_world(draw_world(scenario, trial))
+        _free_space_mean(simulator, 0.0, duration=4.0)
+        endpoints.append(simulator.wrench()[:3])
+    # After 4 s each force axis has walked 0.05 N x sqrt(4 s) = 0.1 N (1 sigma).
+    assert np.std(endpoints) == pytest.approx(0.1, rel=0.35)
+    # Tared, the sensor reads only what drifted since: less than 4 s of walk after 1 s.
+    simulator.tare(simulator.time - 0.05, simulator.time)
+    _free_space_mean(simulator, 0.0, duration=1.0)
+    assert np.abs(simulator.wrench()[:3]).max() < 0.2
+    # The walk goes on from where the last episode left it, not from zero.
+    before = simulator.wrench().copy()
+    _free_space_mean(simulator, 0.0, duration=0.02)
+    assert np.abs(simulator.wrench()[:3] - before[:3]).max() < 0.05
+
+
+def test_an_ideal_sensor_refuses_a_tare():
+    simulator = ProbeSimulator(ScenarioConfig())
+    _free_space_mean(simulator, 0.0, duration=0.1)
+    with pytest.raises(RuntimeError, match="tareable"):
+        simulator.tare(0.0, 0.1)
 
 
 def test_a_delayed_sensor_reads_the_contact_late():
@@ -108,10 +167,11 @@ def test_a_heavy_tail_moves_the_stated_share_of_estimates_beyond_the_range_and_l
 
 
 def test_averaging_the_scan_readings_beats_the_noise_down():
-    base = load_scenario("scan", list(NOISE))
-    averaged = apply_overrides(base, ["probe.scan.read_samples=10"])
+    averaged = load_scenario("scan", list(NOISE))  # the scan preset reads each tilt as a mean of 15
+    assert averaged.probe.scan is not None and averaged.probe.scan.read_samples > 1
+    single = apply_overrides(averaged, ["probe.scan.read_samples=1"])
     spread = {}
-    for name, scenario in (("single", base), ("averaged", averaged)):
+    for name, scenario in (("single", single), ("averaged", averaged)):
         simulator = ProbeSimulator(scenario)
         scans = []
         for trial in range(4):
@@ -173,6 +233,44 @@ def test_the_robustness_study_runs_both_rows_on_the_same_trials_and_resumes(tmp_
     assert (tmp_path / "wrench-bias" / "realistic" / "paper" / "trials.jsonl").read_text() == journal
 
 
+@pytest.mark.parametrize("tare_window", [0.0, 0.1])
+def test_the_loop_tares_the_sensor_in_free_space_before_the_first_descent(tare_window):
+    scenario = apply_overrides(ScenarioConfig(), ["perturbation.sensor.force_bias=1.0", "perturbation.sensor.torque_bias=0.03"])
+    true = scenario.scene.screw_pose
+    config = FasteningConfig(tare_window=tare_window)
+    simulator = FasteningSimulator(scenario, config, OraclePredictor(true))
+    trial = 4
+    result = simulator.run(FasteningTrial(trial, true, true + PlanarPose(x=0.003)))
+    assert result.success, result.to_dict()
+    times, wrenches = simulator.robot.wrench_history(-math.inf)
+    # The first descent's readings just after the tare window, still in free space over the head.
+    free = wrenches[(times > times[0] + 0.1 + 1e-9) & (times <= times[0] + 0.2 + 1e-9)]
+    bias = np.linalg.norm(draw_world(scenario, trial).sensor_bias[:3])
+    assert len(free) and bias > 0.5
+    if tare_window:
+        assert np.abs(free).max() < 1e-3
+    else:
+        assert np.linalg.norm(free[:, :3].mean(axis=0)) == pytest.approx(bias, abs=1e-3)
+
+
+def test_the_tare_window_lies_within_the_dwell():
+    with pytest.raises(ValueError, match="tare_window = 0.3 s must lie within dwell = 0.2 s"):
+        FasteningConfig(tare_window=0.3)
+
+
+def test_the_realistic_cell_is_every_single_perturbation_at_once():
+    from forcealign.pipeline.perturbations import load_perturbation, perturbation_presets
+
+    cell = load_perturbation("realistic-cell")
+    singles = [preset for name, preset in perturbation_presets().items() if not preset.combines]
+    assert set(cell.combines) == {preset.name for preset in singles}
+    for level in ("realistic", "twice"):
+        every = [line for preset in singles for line in (*preset.at(level).scenario, *preset.at(level).task)]
+        assert sorted((*cell.at(level).scenario, *cell.at(level).task)) == sorted(every)
+    drawn = apply_overrides(ScenarioConfig(), list(cell.realistic.scenario))
+    assert not drawn.perturbation.sensor.nominal and not drawn.perturbation.world.nominal
+
+
 def test_an_unknown_perturbation_names_the_valid_ones():
     from forcealign.pipeline.perturbations import load_perturbation
 
@@ -181,10 +279,10 @@ def test_an_unknown_perturbation_names_the_valid_ones():
 
 
 def test_touching_off_the_surface_finds_its_real_height_and_fastens_where_the_configured_one_misleads():
-    from forcealign.data import preset
     from forcealign.fasten.config import ScanTurnConfig
+    from forcealign.scenario import load_scenario
 
-    scenario = apply_overrides(preset("scan-coarse").scenario_config(), ["perturbation.world.surface_height_error=0.002"])
+    scenario = apply_overrides(load_scenario("scan"), ["perturbation.world.surface_height_error=0.002"])
     true = scenario.scene.screw_pose + PlanarPose(x=0.003)
 
     class Oracle:
@@ -204,7 +302,7 @@ def test_touching_off_the_surface_finds_its_real_height_and_fastens_where_the_co
         simulator = touching.robot
         simulator.use_world(draw_world(scenario, trial_id))
         configured = Probe(simulator, scenario)
-        at = trial.estimate + PlanarPose(x=strategy.touch_off_offset[0], y=strategy.touch_off_offset[1])
+        at = trial.estimate + PlanarPose(x=strategy.touch_off_offsets[0][0], y=strategy.touch_off_offsets[0][1])
         touched = touch_surface(configured, at, strategy.touch_off_reach, strategy.axial.max_speed, FasteningConfig().force_limit)
         assert touched.surface_height == pytest.approx(real_surface, abs=2e-4)
         # A bit seated on the real head: the configured surface misjudges it, the touched one does not.
@@ -212,26 +310,50 @@ def test_touching_off_the_surface_finds_its_real_height_and_fastens_where_the_co
         assert not configured.belief.is_engaged(seated) and touched.is_engaged(seated)
 
 
-def test_a_tare_at_the_standoff_takes_a_moved_bias_out_of_the_scan():
+def test_a_touch_off_that_meets_the_head_touches_the_next_side_instead():
+    from forcealign.control.touch_off import HeadInTheWay
+    from forcealign.fasten.config import ScanTurnConfig
+    from forcealign.fasten.strategies import ScanTurnStrategy, TrialContext
+
+    scenario = load_scenario("scan")
+    true = scenario.scene.screw_pose
+    estimate = true + PlanarPose(y=-0.028)  # in the tails: the first touch point, 40 mm on in +y, is 12 mm from the head
+    simulator = ProbeSimulator(scenario)
+    simulator.place_screw(true)
+    config, fastening = ScanTurnConfig(), FasteningConfig()
+    probe = Probe(simulator, scenario)
+    first = config.touch_off_offsets[0]
+    with pytest.raises(HeadInTheWay, match="the head"):
+        touch_surface(probe, estimate + PlanarPose(x=first[0], y=first[1]), config.touch_off_reach, config.axial.max_speed, fastening.force_limit)
+    context = TrialContext(simulator, probe, OraclePredictor(true, "misalignment_E"), fastening)
+    ScanTurnStrategy(config).start(context, estimate)
+    assert context.probe.belief.surface_height == pytest.approx(scenario.scene.surface_height, abs=2e-4)
+    # It touched the second side, 40 mm the other way.
+    assert simulator.tip_pose().translation()[1] == pytest.approx(estimate.y + config.touch_off_offsets[1][1], abs=1e-3)
+
+
+def test_a_tare_at_the_start_of_the_descent_takes_the_bias_out_of_the_scan():
     base = load_scenario("scan")
     biased = apply_overrides(base, ["perturbation.sensor.force_bias=0.3", "perturbation.sensor.torque_bias=0.01"])
     true = base.scene.screw_pose
     estimate = true + PlanarPose(x=0.002, y=-0.001)
 
-    def scan(scenario, tare_samples):
-        simulator = ProbeSimulator(scenario)
+    def scan(scenario, tare):
+        simulator = ProbeSimulator(scenario, tareable=True)
         probe = simulator.probe
         simulator.use_world(draw_world(scenario, 5))
         simulator.reset(true, probe.plan(estimate))
         started = simulator.time
+        if tare:  # the loop's tare: the descent's first 0.1 s, in free space over the head
+            simulator.advance_to(started + 0.1)
+            simulator.tare(started, started + 0.1)
         simulator.advance_to(scenario.probe.descent_duration)
         probe.settle(probe.duration)
-        tare = probe.free_space_reading(started, tare_samples) if tare_samples else None
-        return probe.scan(estimate.theta, scenario.probe.scan, tare)
+        return probe.scan(estimate.theta, scenario.probe.scan)
 
-    nominal, raw, tared = scan(base, 0), scan(biased, 0), scan(biased, 10)
+    nominal, raw, tared = scan(base, False), scan(biased, False), scan(biased, True)
     offsets = lambda features: features[1:].reshape(6, 3)[:, :2]  # noqa: E731
     raw_error = np.nanmax(np.abs(offsets(raw) - offsets(nominal)))
     tared_error = np.nanmax(np.abs(offsets(tared) - offsets(nominal)))
     assert raw_error > 0.002  # 0.3 N on a 0.1 m bit is millimetres of contact offset
-    assert tared_error < 0.1 * raw_error, (raw_error, tared_error)
+    assert tared_error < 0.05 * raw_error, (raw_error, tared_error)

@@ -101,4 +101,19 @@ def test_each_meshcat_recording_opens_without_a_console_error(report, browser):
         assert browser.execute_script("return document.querySelector('canvas') !== null;"), f"{link}: no Meshcat canvas"
         time.sleep(2.0)  # let the scene and its animation load
         assert not _errors(browser), f"{link}: console errors"
+        if Path(link).stem.startswith("fastening_"):
+            assert_framed_on_the_head(browser, link)
         assert browser.save_screenshot(str(shots / f"{Path(link).stem}.png"))
+
+
+def assert_framed_on_the_head(browser, link: str) -> None:
+    """The recording opens looking at the head from about 10 cm, not at the whole cell from
+    metres away. Distances do not depend on the viewer's y-up frame: the camera within
+    0.2 m of its target, the target as far from the arm's base as a screw stands (0.3-1 m)."""
+    camera, target = browser.execute_script(
+        "const c = viewer.camera.getWorldPosition(new MeshCat.THREE.Vector3());"
+        "return [c.toArray(), viewer.controls.target.toArray()];"
+    )
+    distance = sum((a - b) ** 2 for a, b in zip(camera, target)) ** 0.5
+    reach = sum(v**2 for v in target) ** 0.5
+    assert distance < 0.2 and 0.3 < reach < 1.0, f"{link}: camera at {camera}, looking at {target}"

@@ -9,12 +9,12 @@ import numpy as np
 import pytest
 from drake import lcmt_iiwa_command, lcmt_iiwa_status
 from pydrake.lcm import DrakeLcm
+from pydrake.math import RigidTransform, RotationMatrix
 
 from forcealign.control.ik import solve_tip_pose
 from forcealign.control.probe import Probe, SurfaceBelief
 from forcealign.control.touch_off import touch_surface
-from forcealign.control.trajectory import tip_pose_over
-from forcealign.data import preset
+from forcealign.control.trajectory import PoseTrajectory, tip_pose_over
 from forcealign.fasten.config import FasteningConfig, ScanTurnConfig
 from forcealign.fasten.loop import FasteningLoop
 from forcealign.fasten.predictors import OraclePredictor
@@ -23,7 +23,7 @@ from forcealign.fasten.simulation import FasteningSimulator
 from forcealign.models.arm import build_control_plant
 from forcealign.robot.config import RobotConfig
 from forcealign.robot.lcm import LcmBus, LcmRobot, RobotFault, RobotSetupError
-from forcealign.scenario import PlanarPose, ScenarioConfig
+from forcealign.scenario import PlanarPose, ScenarioConfig, load_scenario
 from forcealign.sim.station import SimulatedStation, StationBus
 
 SCENARIO = ScenarioConfig()
@@ -72,10 +72,10 @@ HIL_CASES = [
                  marks=pytest.mark.slow),
     # Scan and turn through LCM takes about 25 core-s (the station steps a 5 ms plant): make test-slow runs it.
     pytest.param(
-        preset("scan-coarse").scenario_config(),
+        load_scenario("scan"),
         FasteningConfig(strategy=ScanTurnConfig()),
         "misalignment_E",
-        _trial(2, (-4, 3, 0), (3.0, -2.0, 20.0), preset("scan-coarse").scenario_config()),
+        _trial(2, (-4, 3, 0), (3.0, -2.0, 20.0), load_scenario("scan")),
         id="scan-turn, 20 deg",
         marks=pytest.mark.slow,
     ),
@@ -104,6 +104,28 @@ def test_the_software_tare_removes_the_bias_and_the_tool_weight():
     assert np.abs(status["wrench_W"]).max() < 1e-6  # at rest in free space the contact wrench is zero
     assert not np.allclose(status["bias_S"], 0.0)
     assert status["status_rate_hz"] == pytest.approx(1.0 / CONFIG.status_period, rel=1e-6)
+
+
+def test_a_re_tare_takes_out_a_bias_that_moved_since_connecting_and_holds_as_the_wrist_turns():
+    station, bus = _station(bias=BIAS, ready_over=SCENARIO.scene.screw_pose)
+    robot = LcmRobot(SCENARIO, CONFIG, bus)
+    robot.connect()
+    drift_S = np.array([0.3, -0.2, 0.25, 0.01, -0.008, 0.004])
+    station._sensor_message._bias = BIAS + drift_S  # the sensor's bias moved after the tare at connect
+
+    def hold(X, duration=0.1):
+        robot.start(PoseTrajectory(X).then_hold(duration))
+        robot.advance_to(robot.time + duration)
+        return robot.wrench_history(robot.time - duration / 2)[1].mean(axis=0)
+
+    X_over = robot.tip_pose()
+    moved = hold(X_over)
+    assert np.linalg.norm(moved[:3]) == pytest.approx(np.linalg.norm(drift_S[:3]), abs=1e-3)
+    robot.tare(robot.time - 0.05, robot.time)
+    assert np.abs(hold(X_over)).max() < 1e-3
+    # The bias is the sensor's and the tool's weight is modelled in S, so turning the bit keeps it zeroed.
+    X_turned = RigidTransform(RotationMatrix.MakeZRotation(math.radians(60.0)).multiply(X_over.rotation()), X_over.translation())
+    assert np.abs(hold(X_turned, 0.6)).max() < 2e-3
 
 
 def test_a_dry_run_commands_nothing():
@@ -328,13 +350,13 @@ def test_the_watchdog_stops_commanding_on_a_stale_wrench():
 
 @pytest.mark.slow
 def test_a_touch_off_through_lcm_finds_the_surface_and_fastens():
-    scenario = preset("scan-coarse").scenario_config()
+    scenario = load_scenario("scan")
     fastening = FasteningConfig(strategy=ScanTurnConfig(touch_off=True))
     trial = _trial(4, (-4, 3, 0), (3.0, -2.0, 20.0), scenario)
     through_lcm, robot = _through_lcm(trial, scenario, fastening, "misalignment_E")
     assert through_lcm.success and through_lcm.attempts <= 2, through_lcm.to_dict()
     # The touch-off alone, through the same robot: it finds the surface where it is.
     strategy = fastening.strategy
-    at = trial.estimate + PlanarPose(x=strategy.touch_off_offset[0], y=strategy.touch_off_offset[1])
+    at = trial.estimate + PlanarPose(x=strategy.touch_off_offsets[0][0], y=strategy.touch_off_offsets[0][1])
     touched = touch_surface(Probe(robot, scenario), at, strategy.touch_off_reach, strategy.axial.max_speed, fastening.force_limit)
     assert touched.surface_height == pytest.approx(scenario.scene.surface_height, abs=2e-4)

@@ -8,11 +8,10 @@ import pytest
 
 from forcealign.analysis.inspect import scan_by_tilt
 from forcealign.control.record import in_frame_of
-from forcealign.data import preset
-from forcealign.scenario import SCAN_COLUMNS, SCAN_DIRECTIONS, PlanarPose, ScenarioConfig, apply_overrides
+from forcealign.scenario import SCAN_COLUMNS, SCAN_DIRECTIONS, PlanarPose, ScenarioConfig, apply_overrides, load_scenario
 from forcealign.sim.episode import ProbeRequest, ProbeSimulator
 
-SCENARIO = preset("scan-coarse").scenario_config()  # the protocol the scan models learned
+SCENARIO = load_scenario("scan")  # the protocol the scan models learned
 
 
 @pytest.fixture(scope="module")

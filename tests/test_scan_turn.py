@@ -7,17 +7,16 @@ import math
 import numpy as np
 import pytest
 
-from forcealign.data import preset
 from forcealign.fasten import loop as fasten_loop
 from forcealign.fasten.config import FasteningConfig, ScanTurnConfig
 from forcealign.fasten.predictors import CoarseToFine, OraclePredictor
 from forcealign.fasten.records import FasteningTrial
 from forcealign.fasten.simulation import FasteningSimulator
 from forcealign.learn import Estimate
-from forcealign.scenario import PlanarPose, ScenarioConfig
+from forcealign.scenario import PlanarPose, ScenarioConfig, load_scenario
 from forcealign.sim import episode as probe_episode
 
-SCENARIO = preset("scan-coarse").scenario_config()  # the protocol the scan models learned
+SCENARIO = load_scenario("scan")  # the protocol the scan models learned
 SCREW = SCENARIO.scene.screw_pose + PlanarPose(x=0.02, y=-0.03, theta=math.radians(20.0))
 
 
@@ -81,6 +80,8 @@ def test_the_controller_never_reads_the_true_pose(fastening, monkeypatch):
     place_screw = probe_episode.ProbeSimulator.reset
 
     def reset_then_arm(self, *args, **kwargs):
+        # The simulation stands the screw (the world's business) at each start: a touch-off's, then the descent's.
+        armed[0] = False
         place_screw(self, *args, **kwargs)
         armed[0] = True
 

@@ -327,8 +327,16 @@ class SensorPerturbation(_Config):
 
     force_noise: float = Field(0.0, ge=0.0, le=5.0, description="N, white noise std per force axis and reading")
     torque_noise: float = Field(0.0, ge=0.0, le=0.5, description="N m, white noise std per torque axis and reading")
-    force_bias: float = Field(0.0, ge=0.0, le=10.0, description="N: per trial, each force axis is off by U(-b, b) after taring")
+    force_bias: float = Field(
+        0.0, ge=0.0, le=10.0,
+        description="N: per trial, each force axis of the sensor frame is off by U(-b, b), what is left since the cell's last tare",
+    )
     torque_bias: float = Field(0.0, ge=0.0, le=1.0, description="N m: the same for each torque axis")
+    force_drift: float = Field(
+        0.0, ge=0.0, le=1.0,
+        description="N/sqrt(s): the bias random-walks on through the trial, each force axis by this much in one second (1 sigma)",
+    )
+    torque_drift: float = Field(0.0, ge=0.0, le=0.1, description="N m/sqrt(s): the same for each torque axis")
     delay_steps: int = Field(0, ge=0, le=50, description="readings the sensor's filter lags the contact by (steps of simulation.time_step)")
 
     @property

@@ -103,7 +103,7 @@ def _in_simulation(request: FastenRequest, method: Method, true_pose: PlanarPose
     from forcealign.cli.probe import write_json
     from forcealign.fasten.records import FasteningTrial
     from forcealign.fasten.simulation import FasteningSimulator
-    from forcealign.visualization import local_meshcat, write_recording
+    from forcealign.visualization import head_top, local_meshcat, write_recording
 
     meshcat = local_meshcat() if request.record is not None else None
     simulator = FasteningSimulator(method.scenario, method.fastening, method.predictor(), meshcat=meshcat)
@@ -113,7 +113,7 @@ def _in_simulation(request: FastenRequest, method: Method, true_pose: PlanarPose
     if request.json_path is not None:
         lines.append(f"wrote {write_json(request.json_path, result.to_dict())}")
     if meshcat is not None and request.record is not None:
-        lines.append(f"wrote {write_recording(meshcat, request.record)}")
+        lines.append(f"wrote {write_recording(meshcat, request.record, look_at=head_top(method.scenario, true_pose))}")
     return "\n".join(lines)
 
 

@@ -66,7 +66,7 @@ ConfigOption = Annotated[Optional[str], _option("Scenario YAML file, or a preset
 SetOption = Annotated[Optional[list[str]], _option("Dotted override, e.g. --set simulation.time_step=0.005 (repeatable).", "--set")]
 StrategyOption = Annotated[StrategyName, _option("paper (probe, predict, re-align) or scan-turn (docs/fastening.md).")]
 FineModelOption = Annotated[Optional[Path], _option("scan-turn only: the fine scan model, trained near the head.")]
-StrategySetOption = Annotated[Optional[list[str]], _option("Strategy override FIELD=VALUE (repeatable), e.g. touch_off=true for scan-turn.")]
+StrategySetOption = Annotated[Optional[list[str]], _option("Strategy override FIELD=VALUE (repeatable), e.g. touch_off=false for scan-turn.")]
 BackendOption = Annotated[Backend, _option("Collection backend: process (local pool) or ray.")]
 AddressOption = Annotated[Optional[str], _option("Ray cluster address (auto, or host:port); needs --backend ray.")]
 WorkersOption = Annotated[int, _option("Parallel simulations.")]
@@ -414,6 +414,35 @@ def reproduce(
     from forcealign.cli.studies import run_reproduce
 
     typer.echo(run_reproduce(scale=scale, out=out, workers=workers, backend=backend, address=address, progress=progress))
+
+
+@app.command()
+@one_line_errors
+def fit(
+    out: Annotated[Path, _option("Folder for the scan sets, both models, the check and fit.json; rerun to resume.")],
+    fastener: Annotated[Optional[str], _option("A fastener preset of presets/fasteners.yaml (paper-9/16, M8, M10, M12).")] = None,
+    head_across_flats: Annotated[Optional[float], _option("m; instead of --fastener, with --head-height and --socket-across-flats.")] = None,
+    head_height: Annotated[Optional[float], _option("m, the hex head's height.")] = None,
+    socket_across_flats: Annotated[Optional[float], _option("m, the socket's opening across flats.")] = None,
+    socket_depth: Annotated[Optional[float], _option("m (default: two thirds of the head height).")] = None,
+    scale: Annotated[float, _option("Shrink the scan sets' counts by this factor (1: 2,500 + 1,500 scans).")] = 1.0,
+    epochs: Annotated[Optional[int], _option("Training epochs (default: the scan preset's 1000).")] = None,
+    ensemble: Annotated[int, _option("Networks per model.")] = 3,
+    check_trials: Annotated[int, _option("x-y-theta trials fastened with the new models (0: no check).")] = 20,
+    workers: WorkersOption = 2,
+    backend: BackendOption = "process",
+    address: AddressOption = None,
+    progress: ProgressOption = True,
+) -> None:
+    """Scan and turn's models for one fastener: collect its scan sets, train both models, fasten a check, write fit.json."""
+    _output_folder(out)
+    _ray_address(backend, address)
+    from forcealign.cli.studies import fit_config, run_fit
+
+    config = fit_config(fastener=fastener, head_across_flats=head_across_flats, head_height=head_height,
+                        socket_across_flats=socket_across_flats, socket_depth=socket_depth, scale=scale, epochs=epochs,
+                        ensemble=ensemble, check_trials=check_trials)
+    typer.echo(run_fit(config=config, out=out, workers=workers, backend=backend, address=address, progress=progress))
 
 
 def main() -> None:

@@ -14,7 +14,7 @@ from forcealign.reports.plots import plot_sweep, plot_wrench_series
 from forcealign.scenario import PlanarAxis, PlanarPose, ScenarioConfig
 from forcealign.sim.episode import ProbeRequest, ProbeSimulator
 from forcealign.sim.sweep import sweep
-from forcealign.visualization import local_meshcat, write_recording
+from forcealign.visualization import head_top, local_meshcat, write_recording
 
 
 def summarize(result: ProbeResult) -> str:
@@ -54,7 +54,8 @@ def run_simulate(
     if plot is not None and result.ok:
         lines.append(f"wrote {plot_wrench_series(result, plot)}")
     if meshcat is not None and record is not None:
-        lines.append(f"wrote {write_recording(meshcat, record)}")
+        screw = screw_pose or scenario.scene.screw_pose
+        lines.append(f"wrote {write_recording(meshcat, record, look_at=head_top(scenario, screw))}")
     return "\n".join(lines)
 
 

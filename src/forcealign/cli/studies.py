@@ -1,4 +1,4 @@
-"""``forcealign robustness``, ``xy-study`` and ``reproduce``: their options checked, the pipeline run, the report written.
+"""``forcealign robustness``, ``xy-study``, ``reproduce`` and ``fit``: their options checked, the pipeline run, the report written.
 
 The pipelines (``forcealign.pipeline``) compute and record; the reports
 (``forcealign.reports``) render what they recorded. Each function here checks what it
@@ -19,6 +19,7 @@ from forcealign.parallel import Backend
 from forcealign.pipeline.perturbations import LEVELS, Level, load_perturbation, perturbation_presets
 
 if TYPE_CHECKING:
+    from forcealign.pipeline.fit import FitConfig
     from forcealign.pipeline.study_config import Size, XyStudyConfig
 
 
@@ -91,3 +92,37 @@ def run_reproduce(*, scale: str, out: Path, workers: int, backend: Backend, addr
     markdown, page = write_report(run(scale=chosen, out=out, workers=workers, backend=backend, address=address, progress=progress,
                                       log=typer.echo))
     return f"wrote {markdown} and {page}"
+
+
+def fit_config(
+    *, fastener: str | None, head_across_flats: float | None, head_height: float | None, socket_across_flats: float | None,
+    socket_depth: float | None, scale: float, epochs: int | None, ensemble: int, check_trials: int,
+) -> FitConfig:
+    """The fit ``forcealign fit`` asks for: a preset's fastener, or one of the dimensions given."""
+    from forcealign.pipeline.fasteners import load_fastener
+    from forcealign.pipeline.fit import FitConfig
+    from forcealign.scenario import FastenerConfig
+
+    dimensions = {"--head-across-flats": head_across_flats, "--head-height": head_height, "--socket-across-flats": socket_across_flats}
+    given = [option for option, value in dimensions.items() if value is not None]
+    if fastener is not None and (given or socket_depth is not None):
+        raise UsageError(f"--fastener {fastener} names the dimensions: give it or {', '.join(dimensions)}, not both")
+    if fastener is not None:
+        name, chosen = fastener, load_fastener(fastener).fastener
+    else:
+        missing = [option for option in dimensions if option not in given]
+        if missing:
+            raise UsageError(f"give --fastener NAME, or every dimension ({', '.join(missing)} missing)")
+        assert head_across_flats is not None and head_height is not None and socket_across_flats is not None
+        depth = socket_depth if socket_depth is not None else 2.0 * head_height / 3.0
+        name, chosen = "custom", FastenerConfig(
+            head_across_flats=head_across_flats, head_height=head_height, socket_across_flats=socket_across_flats, socket_depth=depth
+        )
+    return FitConfig(fastener_name=name, fastener=chosen, scale=scale, epochs=epochs, ensemble=ensemble, check_trials=check_trials)
+
+
+def run_fit(*, config: FitConfig, out: Path, workers: int, backend: Backend, address: str | None, progress: bool) -> str:
+    from forcealign.pipeline.fit import CARD_FILE, run
+
+    card = run(config=config, out=out, workers=workers, backend=backend, address=address, progress=progress, log=typer.echo)
+    return f"{card.describe()}\nwrote {out / CARD_FILE}"

@@ -148,13 +148,11 @@ class Probe:
         while robot.time < deadline - 1e-9 and not converged():
             robot.advance_to(min(robot.time + check_every, deadline))
 
-    def scan(self, yaw: float, config: ScanConfig, tare: np.ndarray | None = None) -> np.ndarray:
+    def scan(self, yaw: float, config: ScanConfig) -> np.ndarray:
         """A tilt scan from rest: tilt about the horizontal axis at yaw + k 60 degrees,
         hold, read where the contact sits, level again, for each k. Returns
         :data:`forcealign.scenario.SCAN_COLUMNS`: the tip height before the scan, then per tilt the contact
-        offset from the bit axis in the frame at ``yaw`` and the axial force. ``tare``
-        (F_So_W) is subtracted from every reading: what the sensor read in free space just
-        before the descent, for a sensor whose bias has moved since it was tared."""
+        offset from the bit axis in the frame at ``yaw`` and the axial force."""
         robot = self.robot
         X_level = robot.commanded_pose()
         trajectory = PoseTrajectory(X_level, start_time=robot.time)
@@ -174,18 +172,10 @@ class Probe:
         frame = PlanarPose(theta=yaw)
         for t in read_times:
             robot.advance_to(t)
-            wrench = self.reading(config.read_samples) - (0.0 if tare is None else tare)
+            wrench = self.reading(config.read_samples)
             features += [*in_frame_of(frame, contact_offset(wrench, bit_length, config.min_contact_force)), wrench[2]]
         robot.advance_to(trajectory.end_time)
         return np.array(features)
-
-    def free_space_reading(self, since: float, samples: int) -> np.ndarray:
-        """The mean of the first ``samples`` readings from ``since`` on: taken at the standoff,
-        before a descent touches anything, it is the sensor's bias now."""
-        _, wrenches = self.robot.wrench_history(since)
-        if len(wrenches) < samples:
-            raise RuntimeError(f"{samples} free-space readings to tare with, but only {len(wrenches)} since {since:.3f} s")
-        return wrenches[:samples].mean(axis=0)
 
     def reading(self, samples: int = 1) -> np.ndarray:
         """The wrench now, or the mean of the last ``samples`` readings."""

@@ -66,6 +66,13 @@ class Robot(ABC):
         """F_So_W now: what the wrist sensor reads, tared, in W."""
 
     @abstractmethod
+    def tare(self, since: float, until: float) -> None:
+        """Zero the wrist sensor on the mean of its readings from ``since`` to ``until``, taken
+        in free space (at rest, or moving slowly enough that the tool's inertia does not
+        count): what it read there is its bias now, and later readings are less it. The
+        bias is the sensor's, in its own frame, so it stays zeroed as the wrist turns."""
+
+    @abstractmethod
     def tip_pose(self) -> RigidTransform:
         """X_WT now, from the joint angles."""
 

@@ -10,7 +10,12 @@ import math
 
 from forcealign.control.probe import Probe, SurfaceBelief
 from forcealign.control.trajectory import PoseTrajectory, move_duration, tip_pose_over
+from forcealign.errors import ForcealignError
 from forcealign.scenario import PlanarPose
+
+
+class HeadInTheWay(ForcealignError, RuntimeError):
+    """The touch-off felt something too high to be the surface: the head, most likely."""
 
 
 def touch_surface(probe: Probe, at: PlanarPose, reach: float, speed: float, force_limit: float) -> SurfaceBelief:
@@ -20,7 +25,7 @@ def touch_surface(probe: Probe, at: PlanarPose, reach: float, speed: float, forc
     where the surface is believed to be; a force above ``force_limit`` aborts the descent.
     Returns the belief with the surface at the tip height of the contact; the next
     start moves on from there. Raises if nothing was felt, or if what was felt is too
-    high to be the surface (the head itself, most likely)."""
+    high to be the surface (:class:`HeadInTheWay`: the head itself, most likely)."""
     robot, belief, config = probe.robot, probe.belief, probe.scenario.probe
     X_start = tip_pose_over(at, belief.head_top + config.standoff)
     X_end = tip_pose_over(at, belief.surface_height - reach)
@@ -35,9 +40,9 @@ def touch_surface(probe: Probe, at: PlanarPose, reach: float, speed: float, forc
         if robot.wrench()[2] - baseline > rise:  # F_z > 0 pushes the bit up
             found = float(robot.tip_pose().translation()[2])
             if found > belief.surface_height + reach / 2.0:
-                raise RuntimeError(
+                raise HeadInTheWay(
                     f"the touch-off at ({at.x:.4f}, {at.y:.4f}) m felt something {1e3 * (found - belief.surface_height):.1f} mm "
-                    "above the believed surface: the head? (strategy.touch_off_offset)"
+                    "above the believed surface: the head? (strategy.touch_off_offsets)"
                 )
             return SurfaceBelief(found, belief.fastener, belief.engaged_depth_fraction)
     raise RuntimeError(f"the surface was not found within {reach * 1e3:.1f} mm below {belief.surface_height:.4f} m")

@@ -6,7 +6,7 @@ import math
 from collections.abc import Sequence
 from typing import Annotated, Literal, Union
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from forcealign.overrides import apply_dotted
 from forcealign.scenario import AxialForceConfig
@@ -58,24 +58,29 @@ class ScanTurnConfig(BaseModel):
     fine_range: float = Field(
         0.003, gt=0.0, le=0.015, description="m; the fine model is trusted for predicted offsets within this"
     )
-    tare_samples: int = Field(
-        0,
-        ge=0,
-        le=50,
+    trusted_turns: int = Field(
+        2,
+        ge=1,
+        le=10,
         description=(
-            "readings at the standoff, before each descent touches anything, averaged and subtracted from the "
-            "scan's readings (a bias that moved since the sensor was tared); 0 reads the sensor as it is"
+            "turns that fail in a row where the fine model put the bit before the next scan is judged by the "
+            "coarse model again (a bit resting far off on the head's edge can read like a centred one to the fine model)"
         ),
     )
     touch_off: bool = Field(
-        False,
+        True,
         description=(
-            "before the first descent, touch the work surface beside the head (touch_off_offset from the "
+            "before the first descent, touch the work surface beside the head (touch_off_offsets from the "
             "estimate) and judge engagement against the height found there, not the configured one"
         ),
     )
-    touch_off_offset: tuple[float, float] = Field(
-        (0.0, 0.04), description="m, W: where the surface is touched, from the first estimate; clear of any head in the noise range"
+    touch_off_offsets: tuple[tuple[float, float], ...] = Field(
+        ((0.0, 0.04), (0.0, -0.04), (0.04, 0.0), (-0.04, 0.0)),
+        min_length=1,
+        description=(
+            "m, W: where the surface is touched, from the first estimate, in turn until one is clear of the "
+            "head (40 mm clears it within the +-15 mm noise range; an estimate in the tails can put it there)"
+        ),
     )
     touch_off_reach: float = Field(0.006, gt=0.0, le=0.02, description="m below the configured surface to look for it")
     miss_offsets: tuple[tuple[float, float], ...] = Field(
@@ -119,6 +124,15 @@ class FasteningConfig(BaseModel):
     max_angular_speed: float = Field(1.0, gt=0.0, le=10.0, description="rad/s about the bit")
     max_angular_acceleration: float = Field(5.0, gt=0.0, le=100.0, description="rad/s^2")
     dwell: float = Field(0.2, ge=0.0, le=5.0, description="s at rest at the standoff before each descent")
+    tare_window: float = Field(
+        0.1,
+        ge=0.0,
+        le=5.0,
+        description=(
+            "s: at the end of the dwell, at rest in free space, the wrist sensor is zeroed on this much of its "
+            "readings before every descent (a bias that drifted since the cell's tare); 0 never re-tares"
+        ),
+    )
     force_limit: float = Field(40.0, gt=0.0, description="N; above it an attempt is aborted, not pushed through")
     poll_period: float = Field(0.05, gt=0.0, le=1.0, description="s between checks for a force-limit abort")
     max_correction: tuple[float, float] = Field(
@@ -127,3 +141,9 @@ class FasteningConfig(BaseModel):
     strategy: StrategyConfig = Field(
         PaperConfig(), description="what follows a descent that did not engage (fasten.registry names them)"
     )
+
+    @model_validator(mode="after")
+    def _tare_within_the_dwell(self) -> FasteningConfig:
+        if self.tare_window > self.dwell:
+            raise ValueError(f"tare_window = {self.tare_window} s must lie within dwell = {self.dwell} s (the rest before each descent)")
+        return self

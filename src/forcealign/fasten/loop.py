@@ -91,6 +91,15 @@ class FasteningLoop:
         robot, config, probe = self.robot, self.config, context.probe
         followed = probe.start(probe.plan(estimate), config.force_limit)  # the first attempt is a probe
         context.trial_started, descent_end = followed.start_time, followed.end_time
+        if config.tare_window > 0.0:
+            # The descent's first readings, in free space over the standoff, zero the sensor.
+            # (The simulation reads from where it picks the descent up, 2 mm over the head.)
+            descent_start = descent_end - probe.contact_duration
+            robot.advance_to(max(robot.time, descent_start) + config.tare_window)
+            first = robot.wrench_history(descent_start)[0]
+            if not len(first):
+                raise RuntimeError("no wrench readings at the start of the first descent to tare the sensor on")
+            robot.tare(float(first[0]), float(first[0]) + config.tare_window)
         for attempt in range(1, config.max_attempts + 1):
             result.attempts = attempt
             record, reading = self._attempt(context, estimate, descent_end)
@@ -160,6 +169,8 @@ class FasteningLoop:
         trajectory.then_move_to(X_end, probe.contact_duration)
         robot.follow(trajectory)
         robot.advance_to(trajectory.end_time - probe.contact_duration)
+        if config.tare_window > 0.0:  # at rest at the end of the dwell, in free space over the head
+            robot.tare(robot.time - config.tare_window, robot.time)
 
 
 def diagnose(trial: FasteningTrial, final_estimate: PlanarPose, fastener: FastenerConfig) -> FailureCause:

@@ -30,8 +30,9 @@ from forcealign.fasten.config import (
     strategy_config,
 )
 from forcealign.fasten.predictors import PREDICTORS, PredictorFactory, PredictorName
-from forcealign.fasten.scenarios import method_scenario
+from forcealign.fasten.scenarios import check_fastener, method_scenario
 from forcealign.fasten.strategies import PaperStrategy, ScanTurnStrategy, Strategy
+from forcealign.learn.io import training_scenario
 from forcealign.scenario import PlanarPose, ScenarioConfig
 
 STRATEGIES: dict[StrategyName, type[Strategy]] = {
@@ -122,5 +123,7 @@ def method(
     else:
         factory = predictor("zero")
     chosen = method_scenario(name, model, scenario=scenario, scenario_overrides=scenario_overrides)
+    if fine_model is not None:
+        check_fastener(fine_model, training_scenario(fine_model), chosen)
     loop = (fastening or FasteningConfig()).model_copy(update={"strategy": strategy.config})
     return Method(strategy, chosen, factory, loop)

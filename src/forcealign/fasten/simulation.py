@@ -26,7 +26,8 @@ class FasteningSimulator:
 
     def __init__(self, scenario: ScenarioConfig, config: FasteningConfig, predictor: Predictor, meshcat: Meshcat | None = None):
         self.scenario = scenario
-        self.robot = ProbeSimulator(scenario, meshcat=meshcat)
+        # The loop may zero the sensor before each descent (config.tare_window), so it reads a tareable model.
+        self.robot = ProbeSimulator(scenario, meshcat=meshcat, tareable=config.tare_window > 0.0)
         self.loop = FasteningLoop(self.robot, scenario, config, predictor)
 
     def run(self, trial: FasteningTrial) -> TrialResult:

@@ -21,11 +21,11 @@ from typing import ClassVar, Protocol
 import numpy as np
 from pydrake.math import RigidTransform, RotationMatrix
 
-from forcealign.control.probe import Probe
+from forcealign.control.probe import Probe, SurfaceBelief
 from forcealign.control.record import ProbeResult, in_frame_of
 from forcealign.control.robot import Robot
 from forcealign.control.search import ForceRegulated
-from forcealign.control.touch_off import touch_surface
+from forcealign.control.touch_off import HeadInTheWay, touch_surface
 from forcealign.control.trajectory import PoseTrajectory
 from forcealign.fasten.config import FasteningConfig, PaperConfig, ScanTurnConfig, StrategyConfig, StrategyName
 from forcealign.fasten.predictors import Predictor
@@ -172,10 +172,24 @@ class ScanTurnStrategy(Strategy):
     def start(self, context: TrialContext, first: PlanarPose) -> ScanTurnTrial:
         config = self.config
         if config.touch_off:
-            at = PlanarPose(x=first.x + config.touch_off_offset[0], y=first.y + config.touch_off_offset[1], theta=first.theta)
-            found = touch_surface(context.probe, at, config.touch_off_reach, config.axial.max_speed, context.config.force_limit)
-            context.probe = context.probe.believing(found)
+            context.probe = context.probe.believing(self._touch_off(context, first))
         return ScanTurnTrial(context, config, first)
+
+    def _touch_off(self, context: TrialContext, first: PlanarPose) -> SurfaceBelief:
+        """The surface as touched beside the head: each offset in turn until one is clear of it."""
+        config = self.config
+
+        def touch(offset: tuple[float, float]) -> SurfaceBelief:
+            at = PlanarPose(x=first.x + offset[0], y=first.y + offset[1], theta=first.theta)
+            return touch_surface(context.probe, at, config.touch_off_reach, config.axial.max_speed, context.config.force_limit)
+
+        *others, last = config.touch_off_offsets
+        for offset in others:
+            try:
+                return touch(offset)
+            except HeadInTheWay:
+                continue
+        return touch(last)
 
 
 @dataclass
@@ -190,6 +204,7 @@ class ScanTurnTrial:
     first: PlanarPose
     corners_tried: int = 0
     prior_radius: float = field(default=math.inf)
+    failed_turns: int = 0  # in a row, each after a scan that put the bit near the head
 
     def correct(self, estimate: PlanarPose, record: AttemptRecord, reading: ProbeResult) -> PlanarPose | None:
         strategy = self.config
@@ -200,11 +215,12 @@ class ScanTurnTrial:
             self.corners_tried += 1
             self.prior_radius = math.inf
             return PlanarPose(x=self.first.x + corner[0], y=self.first.y + corner[1], theta=self.first.theta)
-        head, offset = self._locate(estimate.theta, record, self.prior_radius)
+        prior = self._prior()
+        head, offset = self._locate(estimate.theta, record, prior)
         # After a re-alignment the head is near whatever the scan says: a wedged corner
         # (13-17 deg) reads like nothing the models saw, and a turn that fails costs
         # seconds, a wrong re-alignment a descent.
-        if strategy.turn and (offset <= strategy.turn_within or self.prior_radius <= strategy.fine_range):
+        if strategy.turn and (offset <= strategy.turn_within or prior <= strategy.fine_range):
             record.turned = True
             direction = -math.copysign(1.0, record.correction[2])
             # A turn that ends without the head dropping in turns back, which passes every
@@ -214,10 +230,21 @@ class ScanTurnTrial:
                 record.engaged = True
                 return estimate
             record.aborted = self._aborted()
+            self.failed_turns += 1
             if not record.aborted:
-                head, _ = self._locate(estimate.theta, record, strategy.fine_range)
+                head, _ = self._locate(estimate.theta, record, self._prior(strategy.fine_range))
         self.prior_radius = strategy.fine_range
         return PlanarPose(x=head.x, y=head.y, theta=estimate.theta)
+
+    def _prior(self, near: float | None = None) -> float:
+        """How far off the next scan may take the bit to be: ``near`` (default: what the last
+        re-alignment left), unless turns kept failing where the fine model put the bit; a
+        bit resting on the head's edge far off reads to it like a centred one, so then the
+        coarse model judges again, and the count starts over."""
+        if self.failed_turns >= self.config.trusted_turns:
+            self.failed_turns = 0
+            return math.inf
+        return self.prior_radius if near is None else near
 
     def judged(self, estimate: PlanarPose, true_pose: PlanarPose) -> PlanarPose:
         # Scan and turn never estimates the yaw (the turn finds it): its last estimate is
@@ -234,10 +261,9 @@ class ScanTurnTrial:
         probe = context.probe
         p_WT = context.robot.tip_pose().translation()
         bit = PlanarPose(x=float(p_WT[0]), y=float(p_WT[1]), theta=yaw)
-        tare = probe.free_space_reading(context.attempt_started, self.config.tare_samples) if self.config.tare_samples else None
         scan = probe.scenario.probe.scan
         assert scan is not None, "ScanTurnStrategy.check refuses a scenario without a scan"
-        features = fill_lost_tilts(probe.scan(yaw, scan, tare))
+        features = fill_lost_tilts(probe.scan(yaw, scan))
         said = context.predictor.estimate(
             {"scan": features, "estimated_pose": np.array(bit.as_tuple()), "prior_radius": np.asarray(prior_radius)}
         )

@@ -33,15 +33,48 @@ class PerturbationPreset(BaseModel):
     source: str = Field(min_length=1, description="where the realistic level comes from")
     realistic: LevelOverrides
     twice: LevelOverrides
+    combines: tuple[str, ...] = Field((), description="the perturbations whose overrides this one applies at once")
 
     def at(self, level: Level) -> LevelOverrides:
         return self.realistic if level == "realistic" else self.twice
 
 
+class CombinedEntry(BaseModel):
+    """A YAML entry that is other perturbations at once (``combines``): each level applies
+    every listed perturbation's overrides at that level, so they are drawn together per trial."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    description: str
+    source: str = Field(min_length=1)
+    combines: tuple[str, ...] = Field(min_length=2)
+
+
 @cache
 def perturbation_presets() -> dict[str, PerturbationPreset]:
     data = yaml.safe_load(PERTURBATIONS_FILE.read_text())["perturbations"]
-    return {name: PerturbationPreset.model_validate({"name": name, **entry}) for name, entry in data.items()}
+    presets = {
+        name: PerturbationPreset.model_validate({"name": name, **entry}) for name, entry in data.items() if "combines" not in entry
+    }
+    for name, entry in data.items():
+        if "combines" not in entry:
+            continue
+        combined = CombinedEntry.model_validate(entry)
+        unknown = [part for part in combined.combines if part not in presets]
+        if unknown:
+            raise ValueError(f"perturbation {name!r} combines {unknown[0]!r}, which is not a single perturbation of {PERTURBATIONS_FILE.name}")
+        parts = [presets[part] for part in combined.combines]
+        levels = {
+            level: LevelOverrides(
+                scenario=tuple(line for part in parts for line in part.at(level).scenario),
+                task=tuple(line for part in parts for line in part.at(level).task),
+            )
+            for level in LEVELS
+        }
+        presets[name] = PerturbationPreset(
+            name=name, description=combined.description, source=combined.source, combines=combined.combines, **levels
+        )
+    return presets
 
 
 def load_perturbation(name: str) -> PerturbationPreset:

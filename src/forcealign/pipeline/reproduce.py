@@ -51,7 +51,7 @@ from forcealign.provenance import package_versions
 from forcealign.scenario import PlanarAxis, PlanarPose, ScenarioConfig
 from forcealign.sim.episode import ProbeRequest, ProbeSimulator
 from forcealign.sim.sweep import sweep
-from forcealign.visualization import local_meshcat, write_recording
+from forcealign.visualization import head_top, local_meshcat, write_recording
 
 TASKS = ("fixed", "xy", "xyt")
 SEED = 0
@@ -376,7 +376,11 @@ def _record(out: Path, results: dict[str, dict[str, list[TrialResult]]]) -> list
         chosen = registry.method("paper", out / "models" / name) if method == "paper" else _scan_turn(out)
         meshcat = local_meshcat()
         simulator = FasteningSimulator(chosen.scenario, chosen.fastening, chosen.predictor(), meshcat=meshcat)
-        replayed = simulator.run(make_trial(load_task(name), evaluated.trial_id, SEED, chosen.scenario.scene.screw_pose))
-        path = write_recording(meshcat, out / "recordings" / f"fastening_{method}_{role}.html")
+        trial = make_trial(load_task(name), evaluated.trial_id, SEED, chosen.scenario.scene.screw_pose)
+        replayed = simulator.run(trial)
+        assert trial.true_pose is not None, "a simulated trial stands its screw somewhere"
+        path = write_recording(
+            meshcat, out / "recordings" / f"fastening_{method}_{role}.html", look_at=head_top(chosen.scenario, trial.true_pose)
+        )
         recordings.append(Recording(role, name, path, evaluated, replayed, method))
     return recordings

@@ -113,41 +113,64 @@ presets:
   # They run in the `scan` scenario preset: the default protocol with the scan, at the
   # 10 ms step a scan needs. Models trained on earlier scans keep what those recorded
   # (provenance.recorded_scenario).
+  # The scan models learn from scans taken in a realistic cell (domain randomisation): each
+  # scan in its own cell, drawn from presets/perturbations.yaml's realistic levels as the
+  # fastening loop meets them. Its sensor was tared at the start of the descent, so what is
+  # left of the bias is the tare's own error (0.1 N of noise over 10 readings, 0.03 N at 1
+  # sigma, U(+-0.05 N)) and the drift since; the touch-off found the surface, so its height
+  # is not drawn; the estimate's tails are the task's, not the cell's.
   scan-coarse:
     spec:
-      description: Tilt scans over the full misalignment range (coarse model, first descent).
+      description: Tilt scans over the full misalignment range (coarse model, first descent), each in a realistic cell.
       sampling: random
       seed: 11
       screw_poses: {kind: xyt, counts: [25, 1, 1]}
       misalignments: {counts: [100, 1, 1]}
       scenario: scan
+      overrides: &realistic-cell-after-tare
+        - perturbation.sensor.force_noise=0.1
+        - perturbation.sensor.torque_noise=0.005
+        - perturbation.sensor.force_bias=0.05
+        - perturbation.sensor.torque_bias=0.002
+        - perturbation.sensor.force_drift=0.017
+        - perturbation.sensor.torque_drift=0.0006
+        - perturbation.sensor.delay_steps=1
+        - "perturbation.world.friction=[0.45, 0.8]"
+        - "perturbation.world.modulus_scale=[0.5, 2.0]"
+        - "perturbation.world.head_across_flats_error=[-0.00027, 0.0]"
+        - "perturbation.world.socket_oversize=[0.0, 0.0003]"
+        - perturbation.world.screw_tilt=0.035
+        - perturbation.world.link_mass_error=0.1
 
   scan-fine:
     spec:
-      description: Tilt scans within 3 mm of the head (fine model, after a re-alignment).
+      description: Tilt scans within 3 mm of the head (fine model, after a re-alignment), each in a realistic cell.
       sampling: random
       seed: 12
       screw_poses: {kind: xyt, counts: [15, 1, 1]}
       misalignments: {counts: [100, 1, 1], dx_range: [-0.003, 0.003], dy_range: [-0.003, 0.003]}
       scenario: scan
+      overrides: *realistic-cell-after-tare
 
   scan-coarse-s:
     spec:
-      description: Held-out tilt scans over the full range (unseen data of the coarse model).
+      description: Held-out tilt scans over the full range (unseen data of the coarse model), each in a realistic cell.
       sampling: random
       seed: 13
       screw_poses: {kind: xyt, counts: [10, 1, 1]}
       misalignments: {counts: [40, 1, 1]}
       scenario: scan
+      overrides: *realistic-cell-after-tare
 
   scan-fine-s:
     spec:
-      description: Held-out tilt scans within 3 mm (unseen data of the fine model).
+      description: Held-out tilt scans within 3 mm (unseen data of the fine model), each in a realistic cell.
       sampling: random
       seed: 14
       screw_poses: {kind: xyt, counts: [10, 1, 1]}
       misalignments: {counts: [30, 1, 1], dx_range: [-0.003, 0.003], dy_range: [-0.003, 0.003]}
       scenario: scan
+      overrides: *realistic-cell-after-tare
 
   # The paper's method on x-y-theta under the same data budget (4,000 samples, random
   # over the same envelope as scan-coarse): the baseline beside scan-and-turn.

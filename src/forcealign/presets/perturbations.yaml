@@ -15,15 +15,21 @@ perturbations:
     twice:
       scenario: [perturbation.sensor.force_noise=0.2, perturbation.sensor.torque_noise=0.01]
   wrench-bias:
-    description: a bias left after taring, constant within a trial, per axis
+    description: >-
+      the sensor's bias: what is left since the cell's last tare (per trial, per axis of the sensor
+      frame), drifting on through the trial as a random walk
     source: >-
       no vendor drift figure found; a UR e-Series sensor drifted 4 N in 5 minutes unmoved
       (Universal_Robots_ROS_Driver 633), about 0.05 N per degree C on another (whole-body-estimators
-      PR 45): a sensor tared just before use keeps a fraction of a newton
+      PR 45): a sensor tared a few minutes before keeps a fraction of a newton. The walk is sized to
+      reach that fraction (0.3 N, 0.01 N m at 1 sigma) in 5 minutes: 0.017 N and 0.0006 N m per
+      square root of a second, a thirteenth of the UR sensor's warm-up drift
     realistic:
-      scenario: [perturbation.sensor.force_bias=0.3, perturbation.sensor.torque_bias=0.01]
+      scenario: [perturbation.sensor.force_bias=0.3, perturbation.sensor.torque_bias=0.01,
+                 perturbation.sensor.force_drift=0.017, perturbation.sensor.torque_drift=0.0006]
     twice:
-      scenario: [perturbation.sensor.force_bias=0.6, perturbation.sensor.torque_bias=0.02]
+      scenario: [perturbation.sensor.force_bias=0.6, perturbation.sensor.torque_bias=0.02,
+                 perturbation.sensor.force_drift=0.034, perturbation.sensor.torque_drift=0.0012]
   sensor-delay:
     description: the sensor's filter and transport lag, in readings of the simulation step (10 ms in the scan models' scenario)
     source: >-
@@ -91,3 +97,10 @@ perturbations:
       scenario: [perturbation.world.link_mass_error=0.1]
     twice:
       scenario: [perturbation.world.link_mass_error=0.2]
+  # Everything above at once, each drawn per trial from its own stream: a real cell is
+  # never off-nominal in one way at a time.
+  realistic-cell:
+    description: every perturbation above at once, each drawn per trial
+    source: the sources of each perturbation it combines (above)
+    combines: [wrench-noise, wrench-bias, sensor-delay, friction, contact-stiffness, head-tolerance, worn-socket, screw-tilt,
+               surface-height, estimate-tails, arm-mass]

@@ -587,6 +587,17 @@ class LcmRobot(Robot):
             contact_S = contact_S - self._tool_load_S(R_WS)
         return np.concatenate([R_WS @ contact_S[:3], R_WS @ contact_S[3:]])
 
+    def tare(self, since: float, until: float) -> None:
+        """Zero the sensor again, in software, on the readings from ``since`` to ``until`` (in
+        free space): their mean, turned into S, joins the bias taken at :meth:`connect`."""
+        times, wrenches = self._history.since(since)
+        wrenches = wrenches[times <= until + 1e-9]
+        if not len(wrenches) or self._bias_S is None:
+            raise RobotFault(f"no wrench readings from {since:.3f} s to {until:.3f} s to tare the F/T sensor on")
+        mean_W = wrenches.mean(axis=0)
+        R_WS = self._sensor_pose(self._latest.q).rotation().matrix()
+        self._bias_S = self._bias_S + np.concatenate([R_WS.T @ mean_W[:3], R_WS.T @ mean_W[3:]])
+
     def _raw_wrench(self) -> np.ndarray:
         """The latest valid reading, in S, as the sensor sent it."""
         if self._wrench_S is None:

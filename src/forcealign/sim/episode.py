@@ -34,7 +34,7 @@ from forcealign.control.trajectory import PoseTrajectory, Reference
 from forcealign.geometry.hexagon import circumradius
 from forcealign.scenario import PlanarPose, ScenarioConfig
 from forcealign.sim.scene import ProbeScene, build_probe_scene
-from forcealign.sim.world import ARM_LINKS, WorldDraw, draw_world, nominal_world
+from forcealign.sim.world import ARM_LINKS, SensorModel, WorldDraw, draw_world, nominal_world
 
 
 @dataclass(frozen=True)
@@ -46,13 +46,14 @@ class ProbeRequest:
 class ProbeSimulator(Robot):
     """Builds the probe diagram once; each :meth:`run` resets the context and simulates."""
 
-    def __init__(self, scenario: ScenarioConfig, meshcat: Meshcat | None = None):
+    def __init__(self, scenario: ScenarioConfig, meshcat: Meshcat | None = None, tareable: bool = False):
         self.scenario = scenario
+        self._tareable = tareable  # the sensor read through its model, so that tare() can zero it
         self.probe = Probe(self, scenario)  # a probe episode's motions, with the scenario's belief
         self._meshcat = meshcat
         # A single probe (simulate, sweep) runs in cell 0; a collection or an evaluation picks each one's cell.
         self._world = draw_world(scenario, 0)
-        self.scene: ProbeScene = build_probe_scene(scenario, meshcat, self._world)
+        self.scene: ProbeScene = build_probe_scene(scenario, meshcat, self._world, tareable)
         self._simulator = Simulator(self.scene.diagram)
         self._episodes = 0
         self._screw_pose = scenario.scene.screw_pose
@@ -62,7 +63,7 @@ class ProbeSimulator(Robot):
         """The cell the next episodes run in (``forcealign.sim.world.draw_world``); the
         plant is rebuilt only when its physics differ, the rest is set at each reset."""
         if world.build_key != self._world.build_key:
-            self.scene = build_probe_scene(self.scenario, self._meshcat, world)
+            self.scene = build_probe_scene(self.scenario, self._meshcat, world, self._tareable)
             self._simulator = Simulator(self.scene.diagram)
         self._world = world
         self._episodes = 0
@@ -136,6 +137,16 @@ class ProbeSimulator(Robot):
         reading = self.scene.reading
         return reading.get_output_port().Eval(reading.GetMyContextFromRoot(self._simulator.get_context())).copy()
 
+    def tare(self, since: float, until: float) -> None:
+        reading = self.scene.reading
+        if not isinstance(reading, SensorModel):
+            raise RuntimeError("this simulation reads an ideal sensor that cannot be tared: build it with tareable=True")
+        times, wrenches = self.wrench_history(since)
+        wrenches = wrenches[times <= until + 1e-9]
+        if not len(wrenches):
+            raise RuntimeError(f"no readings from {since:.3f} s to {until:.3f} s to tare the sensor on")
+        reading.tare(reading.GetMyMutableContextFromRoot(self._simulator.get_mutable_context()), wrenches.mean(axis=0))
+
     def tip_pose(self) -> RigidTransform:
         plant = self.scene.plant
         return self.scene.arm.tip_frame.CalcPoseInWorld(plant.GetMyContextFromRoot(self._simulator.get_context()))
@@ -194,7 +205,10 @@ class ProbeSimulator(Robot):
                 f"the reference starts at or below the real head top ({real_head_top:.4f} m): the surface is "
                 f"{(real_head_top - believed_head_top) * 1e3:+.1f} mm off the believed one, more than the standoff"
             )
-        if p_start[2] <= real_head_top + clearance:
+        p_end = trajectory.pose(trajectory.end_time).translation()
+        # A reference that never comes down to there (a hold in free space, to read the
+        # sensor) has nothing to skip to: it is simulated whole.
+        if p_start[2] <= real_head_top + clearance or p_end[2] > real_head_top + clearance:
             return trajectory.start_time
         step = self.scenario.simulation.time_step
         return step * math.floor(trajectory.time_at_height(real_head_top + clearance) / step + 1e-9)
@@ -210,6 +224,11 @@ class ProbeSimulator(Robot):
         context = self._simulator.get_mutable_context()
         # First, so that an episode that fails to start reports no force from the last one.
         scene.wrench_log.FindMutableLog(context).Clear()
+        # The sensor keeps its drift and its tare from one episode of a trial to the next.
+        reading = scene.reading
+        carried = None
+        if isinstance(reading, SensorModel) and self._episodes:
+            carried = reading.state(reading.GetMyContextFromRoot(context))
         t0 = self.pickup_time(trajectory, true_pose, self.probe.belief.head_top if believed_head_top is None else believed_head_top)
         tip_frame = scene.control_arm.tip_frame
         q0 = solve_tip_pose(scene.control_plant, tip_frame, trajectory.pose(t0), np.array(self.scenario.scene.arm_home))
@@ -225,10 +244,12 @@ class ProbeSimulator(Robot):
         if world.link_mass_scale != nominal_world(self.scenario).link_mass_scale:
             for name, mass, scale in zip(ARM_LINKS, self._link_masses, world.link_mass_scale):
                 scene.plant.GetBodyByName(name).SetMass(plant_context, mass * scale)
-        if scene.reading is not scene.sensor:
+        if isinstance(reading, SensorModel):
             self._episodes += 1
-            reading_context = scene.reading.GetMyMutableContextFromRoot(context)
-            scene.reading.set_episode(reading_context, world.sensor_bias, world.noise_seed, self._episodes)
+            reading_context = reading.GetMyMutableContextFromRoot(context)
+            reading.set_episode(reading_context, world.sensor_bias, world.noise_seed, self._episodes)
+            if carried is not None:
+                reading.restore(reading_context, carried)
         scene.accommodation.reset(self.accommodation_context, trajectory, force_limit)
         self._simulator.Initialize()
 

@@ -113,17 +113,22 @@ def add_probe_world(builder: DiagramBuilder, scenario: ScenarioConfig, screw_til
     return ProbeWorld(plant, scene_graph, arm, screw, screw_joint, sensor)
 
 
-def build_probe_scene(scenario: ScenarioConfig, meshcat: Meshcat | None = None, world_draw: WorldDraw | None = None) -> ProbeScene:
+def build_probe_scene(
+    scenario: ScenarioConfig, meshcat: Meshcat | None = None, world_draw: WorldDraw | None = None, tareable: bool = False
+) -> ProbeScene:
     """The probe diagram: the controller from ``scenario`` (what the controller believes),
-    the plant from ``world_draw`` (a perturbed trial's cell; default: the same scenario)."""
+    the plant from ``world_draw`` (a perturbed trial's cell; default: the same scenario).
+    ``tareable`` reads the sensor through its model even when it is nominal, so the
+    controller can zero it (``SensorModel.tare``); a perturbed sensor always is."""
     builder = DiagramBuilder()
     drawn = world_draw or nominal_world(scenario)
     world = add_probe_world(builder, drawn.scenario, drawn.screw_tilt)
     plant, scene_graph, arm, sensor = world.plant, world.scene_graph, world.arm, world.sensor
-    reading = sensor
-    if not scenario.perturbation.sensor.nominal:
-        reading = builder.AddSystem(SensorModel(scenario.simulation.time_step, scenario.perturbation.sensor))
-        builder.Connect(sensor.get_output_port(), reading.get_input_port())
+    reading: WristForceTorqueSensor | SensorModel = sensor
+    if tareable or not scenario.perturbation.sensor.nominal:
+        reading = builder.AddSystem(SensorModel(scenario.simulation.time_step, scenario.perturbation.sensor, int(arm.tool.index())))
+        builder.Connect(sensor.get_output_port(), reading.get_input_port(0))
+        builder.Connect(plant.get_body_poses_output_port(), reading.body_poses_input())
 
     control_plant, control_arm = build_control_plant(scenario.fastener)
     controller = add_controller(

@@ -14,6 +14,7 @@ from typing import Literal
 
 import numpy as np
 from pydrake.common.value import AbstractValue
+from pydrake.math import RigidTransform
 from pydrake.systems.framework import BasicVector, Context, LeafSystem
 
 from forcealign.scenario import ScenarioConfig, SensorPerturbation, apply_overrides
@@ -29,7 +30,7 @@ class WorldDraw:
     scenario: ScenarioConfig  # what the plant is built from
     screw_tilt: tuple[float, float] = (0.0, 0.0)  # rad, rotation vector (about x, about y in W) of the screw axis
     link_mass_scale: tuple[float, ...] = (1.0,) * len(ARM_LINKS)
-    sensor_bias: tuple[float, ...] = (0.0,) * 6  # N, N m, in W
+    sensor_bias: tuple[float, ...] = (0.0,) * 6  # N, N m, in the sensor frame S: left after the cell's last tare
     noise_seed: int = 0
 
     @property
@@ -82,41 +83,99 @@ def draw_world(scenario: ScenarioConfig, index: int, purpose: Purpose = "trial")
 
 
 class SensorModel(LeafSystem):
-    """The wrist sensor's reading of the contact wrench: delayed by ``delay_steps``
-    readings, plus the trial's bias and white noise, one draw per reading (period
-    ``period``) from a stream of the trial's seed and the episode's number, so each
-    descent of a trial hears new noise and a rerun hears the same."""
+    """The wrist sensor's reading of the contact wrench, as a real strain-gauge sensor
+    gives it: delayed by ``delay_steps`` readings, plus its bias and white noise.
 
-    def __init__(self, period: float, sensor: SensorPerturbation):
+    The bias lives in the sensor frame S and turns with the wrist: what was left after
+    the cell's last tare (the trial's draw), plus a random walk that drifts on through
+    the trial (``force_drift``, ``torque_drift``), less what the controller zeroed since
+    (:meth:`tare`). The noise is one draw per reading (period ``period``) from a stream
+    of the trial's seed and the episode's number, so each descent of a trial hears new
+    noise and a rerun hears the same. :meth:`state` and :meth:`restore` carry the drift
+    and the tare from one episode of a trial to the next, as the sensor keeps them.
+    ``tool_pose`` is the plant's body-pose index of the body S is fixed in."""
+
+    def __init__(self, period: float, sensor: SensorPerturbation, tool_pose: int):
         super().__init__()
         self._period = period
         self._std = np.array([sensor.force_noise] * 3 + [sensor.torque_noise] * 3)
+        self._walk = np.array([sensor.force_drift] * 3 + [sensor.torque_drift] * 3) * math.sqrt(period)
         self._delay = sensor.delay_steps
+        self._tool_pose = tool_pose
         self._input = self.DeclareVectorInputPort("wrench", 6)
-        self._draw = self.DeclareAbstractParameter(AbstractValue.Make((np.zeros(6), 0, 0)))  # (bias, seed, episode)
+        self._poses = self.DeclareAbstractInputPort("body_poses", AbstractValue.Make([RigidTransform()]))
+        self._draw = self.DeclareAbstractParameter(AbstractValue.Make((np.zeros(6), 0, 0)))  # (bias_S, seed, episode)
+        self._tare = self.DeclareNumericParameter(BasicVector(np.zeros(6)))  # S: what the controller zeroed
+        groups = []
         if self._delay:
             self._buffer = self.DeclareDiscreteState(6 * self._delay)
-            self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._shift)
-            calc, prerequisites = self._delayed, {self.xd_ticket(), self.all_parameters_ticket()}
+            groups.append(self._buffer)
+        self._drift = self.DeclareDiscreteState(6) if self._walk.any() else None
+        if self._drift is not None:
+            groups.append(self._drift)
+        if groups:
+            self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
+        inputs = {self._poses.ticket(), self.all_parameters_ticket(), self.time_ticket()}
+        if self._delay:
+            calc, prerequisites = self._delayed, {self.xd_ticket(), *inputs}
         else:
-            calc, prerequisites = self._direct, {self.all_input_ports_ticket(), self.time_ticket(), self.all_parameters_ticket()}
+            calc, prerequisites = self._direct, {self._input.ticket(), self.xd_ticket(), *inputs}
         self.DeclareVectorOutputPort("wrench", 6, calc, prerequisites_of_calc=prerequisites)
 
-    def set_episode(self, context: Context, bias: tuple[float, ...], seed: int, episode: int) -> None:
-        context.get_mutable_abstract_parameter(self._draw).set_value((np.asarray(bias, dtype=float), int(seed), int(episode)))
+    def body_poses_input(self):
+        return self._poses
 
-    def _noise(self, context: Context) -> np.ndarray:
-        bias, seed, episode = context.get_abstract_parameter(self._draw).get_value()
-        step = int(round(context.get_time() / self._period))
-        return bias + self._std * np.random.default_rng([seed, episode, step]).standard_normal(6)
+    def set_episode(self, context: Context, bias_S: tuple[float, ...], seed: int, episode: int) -> None:
+        context.get_mutable_abstract_parameter(self._draw).set_value((np.asarray(bias_S, dtype=float), int(seed), int(episode)))
+
+    def tare(self, context: Context, reading_W: np.ndarray) -> None:
+        """Zero the sensor on ``reading_W`` (F_So_W, what it read at rest in free space)."""
+        R_WS = self._R_WS(context)
+        offset_S = np.concatenate([R_WS.T @ reading_W[:3], R_WS.T @ reading_W[3:]])
+        tare = context.get_mutable_numeric_parameter(self._tare)
+        tare.SetFromVector(tare.get_value() + offset_S)
+
+    def state(self, context: Context) -> tuple[np.ndarray, np.ndarray]:
+        """(drift_S, tare_S) now."""
+        drift = context.get_discrete_state(self._drift).get_value().copy() if self._drift is not None else np.zeros(6)
+        return drift, context.get_numeric_parameter(self._tare).get_value().copy()
+
+    def restore(self, context: Context, state: tuple[np.ndarray, np.ndarray]) -> None:
+        drift, tare = state
+        if self._drift is not None:
+            context.get_mutable_discrete_state(self._drift).SetFromVector(drift)
+        context.get_mutable_numeric_parameter(self._tare).SetFromVector(tare)
+
+    def _R_WS(self, context: Context) -> np.ndarray:
+        return self._poses.Eval(context)[self._tool_pose].rotation().matrix()
+
+    def _offset(self, context: Context) -> np.ndarray:
+        """The bias now (in W), less the tare, plus this reading's noise."""
+        bias_S, seed, episode = context.get_abstract_parameter(self._draw).get_value()
+        offset_S = bias_S - context.get_numeric_parameter(self._tare).get_value()
+        if self._drift is not None:
+            offset_S = offset_S + context.get_discrete_state(self._drift).get_value()
+        R_WS = self._R_WS(context)
+        offset = np.concatenate([R_WS @ offset_S[:3], R_WS @ offset_S[3:]])
+        if self._std.any():
+            step = int(round(context.get_time() / self._period))
+            offset = offset + self._std * np.random.default_rng([seed, episode, step]).standard_normal(6)
+        return offset
 
     def _direct(self, context: Context, output: BasicVector) -> None:
-        output.SetFromVector(self._input.Eval(context) + self._noise(context))
+        output.SetFromVector(self._input.Eval(context) + self._offset(context))
 
     def _delayed(self, context: Context, output: BasicVector) -> None:
         oldest = context.get_discrete_state(self._buffer).get_value()[:6]
-        output.SetFromVector(oldest + self._noise(context))
+        output.SetFromVector(oldest + self._offset(context))
 
-    def _shift(self, context: Context, state) -> None:
-        buffer = context.get_discrete_state(self._buffer).get_value()
-        state.set_value(self._buffer, np.concatenate([buffer[6:], self._input.Eval(context)]))
+    def _update(self, context: Context, state) -> None:
+        if self._delay:
+            buffer = context.get_discrete_state(self._buffer).get_value()
+            state.set_value(self._buffer, np.concatenate([buffer[6:], self._input.Eval(context)]))
+        if self._drift is not None:
+            _, seed, episode = context.get_abstract_parameter(self._draw).get_value()
+            step = int(round(context.get_time() / self._period))
+            # Its own stream (the trailing 1), apart from the readings' noise.
+            increment = self._walk * np.random.default_rng([seed, episode, step, 1]).standard_normal(6)
+            state.set_value(self._drift, context.get_discrete_state(self._drift).get_value() + increment)

@@ -1,0 +1,153 @@
+"""``forcealign fit``: scan and turn's two models for one fastener, from one command.
+
+It collects the scan sets (``scan-coarse`` and ``scan-fine`` of ``presets/datasets.yaml``,
+domain-randomised as shipped) with the fastener's head and socket, trains the coarse and
+the fine model (training preset ``scan``), fastens a short check on the x-y-theta task
+with them, and writes ``fit.json``: the card that says what the models were fitted for
+and how the check went. Every stage resumes (collections skip stored samples; a model
+whose data did not change is not trained again), so rerunning the same command finishes
+an interrupted fit. The models refuse, in one line, a scenario with another fastener
+(``forcealign.fasten.scenarios.check_fastener``).
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable
+from pathlib import Path
+from typing import Literal
+
+from pydantic import BaseModel, ConfigDict, Field
+
+from forcealign.data import collect, preset
+from forcealign.data.info import read_info
+from forcealign.data.storage import write_text_atomic
+from forcealign.evaluate import EvaluationSummary, evaluate, read_results
+from forcealign.fasten import registry
+from forcealign.learn import load_training_config
+from forcealign.learn.report import REPORT_FILE, TrainingReport
+from forcealign.parallel import Backend
+from forcealign.pipeline.fasteners import fastener_overrides
+from forcealign.pipeline.stages import StageLog
+from forcealign.scenario import FastenerConfig
+
+CARD_FILE = "fit.json"
+SETS: tuple[Literal["scan-coarse"], Literal["scan-fine"]] = ("scan-coarse", "scan-fine")
+CHECK_TASK = "xyt"
+
+
+class FitConfig(BaseModel):
+    """What is fitted, and at what size."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    fastener_name: str = Field(min_length=1, description="the preset's name, or 'custom' for dimensions given")
+    fastener: FastenerConfig
+    scale: float = Field(1.0, gt=0.0, le=1.0, description="every scan set's counts shrunk by this (1: the shipped sizes)")
+    epochs: int | None = Field(None, ge=1, le=100_000, description="training epochs (default: the scan preset's)")
+    ensemble: int = Field(3, ge=1, le=20)
+    check_trials: int = Field(20, ge=0, le=10_000, description="x-y-theta trials fastened with the models (seed 0)")
+
+
+class FitCheck(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    task: str
+    trials: int
+    success_rate: float
+    mean_realignments: float | None
+    max_peak_force: float | None
+
+
+class FitCard(BaseModel):
+    """``fit.json``: the fastener, the data and models made for it, and the check."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    format: Literal["forcealign.fastener-fit"] = "forcealign.fastener-fit"
+    format_version: Literal[1] = 1
+    config: FitConfig
+    datasets: dict[str, int]  # rows of each scan set
+    models: dict[str, str]  # role -> folder, relative to the card
+    check: FitCheck | None
+    stage_seconds: dict[str, float]  # the compute of the run that did each stage's work
+
+    def describe(self) -> str:
+        fastener = self.config.fastener
+        lines = [
+            f"fitted for {self.config.fastener_name}: head {fastener.head_across_flats * 1e3:g} mm across flats, "
+            f"{fastener.head_height * 1e3:g} mm high; socket {fastener.socket_across_flats * 1e3:g} mm",
+            "scan sets: " + ", ".join(f"{name} {rows:,}" for name, rows in self.datasets.items()),
+        ]
+        if self.check is not None:
+            check = self.check
+            realign = "-" if check.mean_realignments is None else f"{check.mean_realignments:.2f}"
+            lines.append(f"check on {check.task}: {check.success_rate:.1%} of {check.trials} trials, {realign} re-alignments")
+        lines.append(f"compute: {sum(self.stage_seconds.values()) / 60:.1f} min (" + ", ".join(
+            f"{name} {seconds:.0f} s" for name, seconds in self.stage_seconds.items()) + ")")
+        return "\n".join(lines)
+
+
+def run(
+    *, config: FitConfig, out: Path, workers: int = 2, backend: Backend = "process", address: str | None = None,
+    progress: bool = True, log: Callable[[str], None] | None = None,
+) -> FitCard:
+    """Fit (or finish fitting) ``config`` into ``out``; returns the card it wrote."""
+    say = log or (lambda _: None)
+    out.mkdir(parents=True, exist_ok=True)
+    stages = StageLog(out, {"name": "fit", **config.model_dump(mode="json", exclude={"check_trials"})}, file="fit-stages.json")
+    overrides = fastener_overrides(config.fastener)
+    rows: dict[str, int] = {}
+    for name in SETS:
+        spec = preset(name, config.scale).with_overrides(overrides)
+        folder = out / "data" / name
+        say(f"[collect] {name}: {spec.sample_count:,} scans into {folder}")
+
+        def collected(spec=spec, folder=folder):
+            report = collect(spec, folder, workers=workers, backend=backend, address=address, progress=progress)
+            return report, report.simulated > 0
+
+        report = stages.run(f"collect {name}", None, collected)
+        if not report.complete:
+            raise RuntimeError(f"{folder}: the collection is incomplete ({report.failed} failed); rerun to resume")
+        rows[name] = read_info(folder).counts.ok
+    training = load_training_config("scan", overrides=[] if config.epochs is None else [f"epochs={config.epochs}"])
+    models = {}
+    for name in SETS:
+        data, model_dir = out / "data" / name, out / name
+        inputs = {"data": read_info(data).spec.model_dump(mode="json"), "config": training.model_dump(mode="json"), "ensemble": config.ensemble}
+        say(f"[train] {model_dir}")
+
+        def trained(data=data, model_dir=model_dir, inputs=inputs, name=name):
+            if stages.unchanged(f"train {name}", inputs) and (model_dir / REPORT_FILE).is_file():
+                return TrainingReport.model_validate_json((model_dir / REPORT_FILE).read_text()), False
+            from forcealign.learn.train import train  # torch loads only when a model is trained
+
+            return train(data, model_dir, training, ensemble=config.ensemble, task=name, progress=progress, log=None), True
+
+        stages.run(f"train {name}", None, trained, inputs=inputs)
+        models[name] = name
+    check = None
+    if config.check_trials:
+        method = registry.method("scan-turn", out / SETS[0], out / SETS[1])
+        say(f"[check] {config.check_trials} {CHECK_TASK} trials into {out / 'check'}")
+
+        def checked():
+            before = len(read_results(out / "check")) if (out / "check").exists() else 0
+            summary = evaluate(method.predictor, CHECK_TASK, out / "check", trials=config.check_trials, workers=workers,
+                               scenario=method.scenario, fastening=method.fastening, progress=progress, log=None)
+            return summary, before < config.check_trials
+
+        summary: EvaluationSummary = stages.run("check", None, checked)
+        check = FitCheck(task=summary.task, trials=summary.trials, success_rate=summary.success_rate,
+                         mean_realignments=summary.mean_realignments, max_peak_force=summary.max_peak_force)
+    card = FitCard(
+        config=config, datasets=rows, models=models, check=check,
+        stage_seconds={name: float(entry["seconds"]) for name, entry in stages.stages.items()},
+    )
+    write_text_atomic(out / CARD_FILE, json.dumps(card.model_dump(mode="json"), indent=2) + "\n")
+    return card
+
+
+def read_card(out: Path) -> FitCard:
+    return FitCard.model_validate_json((out / CARD_FILE).read_text())
