@@ -13,7 +13,7 @@ from figure_checks import assert_figure
 from forcealign.control.record import ProbeResult
 from forcealign.fasten.config import FasteningConfig
 from forcealign.pipeline.records import read_probes, write_probes
-from forcealign.pipeline.scales import ReproduceScale, ScanTurnScale, XyStudyScale, load_scale, scale_names
+from forcealign.pipeline.scales import ReproduceScale, RobustnessScale, ScanTurnScale, XyStudyScale, load_scale, scale_names
 from forcealign.pipeline.stages import STATE_FILE, StageLog
 from forcealign.pipeline.xy_study import XyStudyConfig
 from forcealign.reports.report import Code, Heading, Image, Link, Paragraph, Table, render_html, render_markdown
@@ -96,6 +96,7 @@ MICRO = ReproduceScale(
         sizes=(10, "all"), ablation_size="all", ablations={"wrench only": ("wrench",)}, trials=2, ceiling_ks=(1, 2),
         fastening=FasteningConfig(max_attempts=2))),
     scan_turn=ScanTurnScale(ablation_trials=1),
+    robustness=RobustnessScale(trials=1),
     overrides=("probe.descent_duration=1.0", "probe.settle_duration=0.5"),
 )
 
@@ -121,8 +122,10 @@ def test_micro_reproduction_writes_the_report_and_resumes(tmp_path):
     for text in ("Table I", "Table II", "Table III", "97.5 %", "1.02", "2.64e-06", "drake", "torch",
                  "forcealign evaluate --model", "The x-y row, taken apart", "Input ablation", "one settled wrench",
                  "| scan and turn |", "forcealign evaluate --strategy scan-turn", "what each ingredient buys",
-                 "| no-turn |", "scan-coarse-s"):
+                 "| no-turn |", "scan-coarse-s", "Robustness: a perturbed cell", "| realistic-cell | realistic | paper | 1 |",
+                 "| realistic-cell | realistic | scan-turn | 1 |", "forcealign robustness --out"):
         assert text in markdown, text
+    assert [(row.perturbation, row.method) for row in first.robustness] == [("realistic-cell", "paper"), ("realistic-cell", "scan-turn")]
     table_iii = [line for line in markdown.splitlines() if line.startswith("| Unfixed (X-Y-theta) |")]
     # Table III's two rows, then the ablation's four (the full strategy, the paper's method and two variants)
     assert [line.split("|")[2].strip() for line in table_iii] == [
@@ -136,7 +139,7 @@ def test_micro_reproduction_writes_the_report_and_resumes(tmp_path):
 
     second = run(scale=MICRO, out=out, workers=2, progress=False, log=None)
     stages = json.loads((out / STATE_FILE).read_text())["stages"]
-    assert all(stages[name]["reused"] for name in stages if name.split()[0] in ("collect", "train", "evaluate"))
+    assert all(stages[name]["reused"] for name in stages if name.split()[0] in ("collect", "train", "evaluate", "robustness"))
     assert stages["figures 2-3"]["reused"] and stages["scan figure"]["reused"]  # the figures' probes, read back
     assert second.methods == first.methods and second.ablation == first.ablation
     assert second.figures.probe.wrench == first.figures.probe.wrench

@@ -18,6 +18,7 @@ from forcealign.data.storage import write_text_atomic
 from forcealign.evaluate import EvaluationSummary
 from forcealign.fasten.records import TrialResult
 from forcealign.learn import TrainingReport
+from forcealign.pipeline.robustness import Row
 from forcealign.pipeline.scales import ReproduceScale
 from forcealign.pipeline.xy_study import WrenchMap, XyStudy
 from forcealign.scenario import FastenerConfig
@@ -80,6 +81,7 @@ class Reproduction:
     ablation: dict[str, EvaluationSummary] = field(default_factory=dict)  # variant -> x-y-theta row
     study: XyStudy | None = None
     study_wrench_map: WrenchMap | None = None  # the study's wrench map, for its figures
+    robustness: list[Row] = field(default_factory=list)  # both methods in perturbed cells
 
     @property
     def summaries(self) -> dict[str, EvaluationSummary]:

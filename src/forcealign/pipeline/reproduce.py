@@ -43,7 +43,9 @@ from forcealign.learn.plots import CURVES_JSON
 from forcealign.learn.report import REPORT_FILE
 from forcealign.parallel import Backend
 from forcealign.pipeline.records import FigureData, Recording, Reproduction, read_probes, write_probes
-from forcealign.pipeline.scales import ReproduceScale, ScanTurnScale, XyStudyScale, load_scale
+from forcealign.pipeline.robustness import MethodSetup, Row
+from forcealign.pipeline.robustness import run as run_robustness
+from forcealign.pipeline.scales import ReproduceScale, RobustnessScale, ScanTurnScale, XyStudyScale, load_scale
 from forcealign.pipeline.stages import StageLog
 from forcealign.pipeline.xy_study import XyStudy, load_wrench_map
 from forcealign.pipeline.xy_study import run as run_xy_study
@@ -130,6 +132,7 @@ def run(
     scan_scenario = None
     if ctx.scale.scan_turn is not None:
         methods["scan-turn"], ablation, scan_scenario = _scan_and_turn(ctx, ctx.scale.scan_turn, collected, trained)
+    robustness = [] if ctx.scale.robustness is None else _robustness(ctx, ctx.scale.robustness)
     study = None if ctx.scale.xy_study is None else _xy_study(ctx, ctx.scale.xy_study, collected)
     figures = _figure_data(ctx, scan_scenario)
     ctx.log("[recordings] fastening trials of each method")
@@ -138,7 +141,7 @@ def run(
     return Reproduction(
         scale=ctx.scale, out_dir=ctx.out, command=ctx.command, versions=package_versions(), stages=ctx.stages.stages,
         collected=collected, trained=trained, methods=methods, results=results, recordings=recordings, figures=figures,
-        ablation=ablation, study=study, study_wrench_map=None if study is None else load_wrench_map(study),
+        ablation=ablation, study=study, study_wrench_map=None if study is None else load_wrench_map(study), robustness=robustness,
     )
 
 
@@ -209,6 +212,28 @@ def _train_model(ctx: RunContext, model: str, train_set: str, unseen_set: str, t
         return train(data, model_dir, config, unseen=unseen, task=model, progress=ctx.progress, log=None), True
 
     return ctx.stages.run(name, command, work, inputs=inputs)
+
+
+def _robustness(ctx: RunContext, chosen: RobustnessScale) -> list[Row]:
+    """Both methods' x-y-theta models (the paper's, scan and turn's two) in each perturbed cell, on the same trials."""
+    models, out = ctx.out / "models", ctx.out / "robustness"
+    methods = [MethodSetup("paper", models / "xyt"), MethodSetup("scan-turn", models / "scan-coarse", models / "scan-fine")]
+    names = " ".join(f"--perturb {name}" for name in chosen.perturbations)
+    command = (
+        f"forcealign robustness --out {out} --paper-model {models / 'xyt'} --scan-model {models / 'scan-coarse'} "
+        f"--scan-fine-model {models / 'scan-fine'} {names} --level {chosen.level} --trials {chosen.trials} "
+        f"--twice-trials {chosen.trials} --workers {ctx.workers} --seed {SEED}"
+    )
+
+    def work():
+        before = {path.parent: len(read_results(path.parent)) for path in out.glob("*/*/*/trials.jsonl")}
+        rows = run_robustness(out=out, methods=methods, perturbations=list(chosen.perturbations), levels=(chosen.level,),
+                              task="xyt", trials=chosen.trials, twice_trials=chosen.trials, workers=ctx.workers, seed=SEED,
+                              progress=ctx.progress, log=ctx.log)
+        folders = [out / row.perturbation / row.level / row.method for row in rows]
+        return rows, any(before.get(folder, 0) < chosen.trials for folder in folders)
+
+    return ctx.stages.run("robustness", command, work)
 
 
 def _xy_study(ctx: RunContext, chosen: XyStudyScale, collected: dict[str, CollectReport]) -> XyStudy:

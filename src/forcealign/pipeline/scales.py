@@ -6,8 +6,9 @@ from functools import cache
 from pathlib import Path
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from forcealign.pipeline.perturbations import Level, load_perturbation
 from forcealign.pipeline.study_config import XyStudyConfig
 
 SCALES_FILE = Path(__file__).parents[1] / "presets" / "reproduce.yaml"
@@ -43,6 +44,17 @@ class ScanTurnScale(BaseModel):
         return (self.coarse, self.coarse_unseen, self.fine, self.fine_unseen)
 
 
+class RobustnessScale(BaseModel):
+    """The robustness rows of a reproduction: both methods' x-y-theta models, on the same
+    trials, in perturbed cells of ``presets/perturbations.yaml`` (``pipeline.robustness``)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    perturbations: tuple[str, ...] = Field(("realistic-cell",), min_length=1, description="perturbation presets, one row each")
+    level: Level = "realistic"
+    trials: int = Field(100, ge=1, le=100_000, description="trials per row")
+
+
 class ReproduceScale(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
@@ -57,6 +69,16 @@ class ReproduceScale(BaseModel):
     trials: int = Field(200, ge=1, le=100_000)
     xy_study: XyStudyScale | None = Field(None, description="the x-y row taken apart; None: not run")
     scan_turn: ScanTurnScale | None = Field(None, description="scan and turn beside the paper's method; None: not run")
+    robustness: RobustnessScale | None = Field(None, description="both methods in perturbed cells (needs scan_turn); None: not run")
+
+    @model_validator(mode="after")
+    def _robustness_needs_both_methods(self) -> ReproduceScale:
+        if self.robustness is not None:
+            if self.scan_turn is None:
+                raise ValueError(f"scale {self.name!r}: robustness rows compare both methods, so they need scan_turn")
+            for name in self.robustness.perturbations:
+                load_perturbation(name)
+        return self
 
     def dataset_scale(self, preset: str) -> float:
         return self.datasets.get(preset, 1.0)

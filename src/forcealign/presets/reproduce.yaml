@@ -8,10 +8,13 @@
 # scan_turn: scan and turn beside the paper's method (pipeline.scales.ScanTurnScale): its scan
 # sets (scan-coarse, scan-fine and their held-out sets, at the factors under datasets), its
 # two models, the same trials on every task, and the ablation on x-y-theta's first trials.
+# robustness: both methods' x-y-theta models in perturbed cells (pipeline.scales.RobustnessScale;
+# default the realistic cell of presets/perturbations.yaml), on the same trials.
 #
-# Cost on an idle 2-core x86_64 machine: `make demo` from a fresh clone takes 13.4 min of
+# Cost on an idle 2-core x86_64 machine: `make demo` from a fresh clone took 13.4 min of
 # wall time, installation included (stages 711 s: collection 6.8 min, training 1.0 min,
-# evaluation and ablation 3.8 min, figures and recordings 15 s).
+# evaluation and ablation 3.8 min, figures and recordings 15 s), before its scan sets were
+# collected in realistic cells and before the robustness rows; not measured since.
 
 scales:
   demo:
@@ -36,6 +39,7 @@ scales:
     ensemble: 3
     trials: 20
     scan_turn: {ablation_trials: 10}
+    robustness: {trials: 10}   # the realistic cell, both methods
 
   small:
     description: >-
@@ -48,6 +52,7 @@ scales:
     ensemble: 3
     trials: 100
     scan_turn: {ablation_trials: 100}   # the full scan sets: 2,500 + 1,500 scans
+    robustness: {trials: 50}
     xy_study:                  # 3 x 3 screw poses x 7^3
       dataset: unfixed-xy-xyt-l
       study: {sizes: [1000, all], ablation_size: all, trials: 100}
@@ -60,6 +65,7 @@ scales:
     ensemble: 3
     trials: 200
     scan_turn: {ablation_trials: 100}
+    robustness: {trials: 200}
     xy_study:                  # the x-y row read as 9 poses x 21^3 (83,349), the reading its 11 h fit
       dataset: unfixed-xy-xyt-l9
       study: {sizes: [3000, 10000, 30000, all], ablation_size: all, trials: 200}

@@ -17,6 +17,7 @@ from forcealign.pipeline.records import Reproduction
 from forcealign.reports.figures import loss_figure
 from forcealign.reports.plots import plot_descent_histogram, plot_offsets_by_descents, plot_scans, plot_sweep, plot_wrench_series
 from forcealign.reports.report import Block, Code, Heading, Image, Link, Paragraph, Table, render_html, render_markdown
+from forcealign.reports.robustness import table_markdown as robustness_table
 from forcealign.reports.xy_study import study_blocks, study_figures
 
 # Table II's rows by task.
@@ -145,6 +146,21 @@ def _ablation_section(r: Reproduction) -> list[Block]:
     ]
 
 
+def _robustness_section(r: Reproduction) -> list[Block]:
+    if not r.robustness:
+        return []
+    names = ", ".join(dict.fromkeys(row.perturbation for row in r.robustness))
+    return [
+        Heading("Robustness: a perturbed cell"),
+        Paragraph(
+            f"Both methods' x-y-theta models on the same trials (seed 0), in cells drawn per trial from {names} "
+            "(presets/perturbations.yaml; the realistic cell is every perturbation at once: sensor noise, bias and "
+            "drift, delay, friction, stiffness, head and socket tolerances, tilt, surface height, estimate tails, arm mass)."
+        ),
+        _markdown_table(robustness_table(r.robustness)),
+    ]
+
+
 def _image(r: Reproduction, path: Path, caption: str) -> Image:
     return Image(path.relative_to(r.out_dir).as_posix(), caption)
 
@@ -216,6 +232,7 @@ def build_report(r: Reproduction, figures: dict[str, Path], study: dict[str, Pat
         Paragraph(INTERVAL_NOTE + " Paper: 200 trials per task."),
         failure_table(r.methods),
         *_ablation_section(r),
+        *_robustness_section(r),
         Heading("Figures"),
         _image(r, figures["figure2"], "Figure 2: contact wrench over one probe, dx = 3 mm"),
         _image(r, figures["figure3"], "Figure 3: settled contact wrench against the x offset"),

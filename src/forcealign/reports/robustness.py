@@ -28,6 +28,16 @@ def write_report(rows: Sequence[Row], out: Path) -> tuple[Path, Path]:
 
 
 def to_markdown(rows: Sequence[Row]) -> str:
+    """The table, then each perturbation's realistic level and its source."""
+    lines = [table_markdown(rows), "Levels and their sources:", ""]
+    for name, preset in {row.perturbation: load_perturbation(row.perturbation) for row in rows}.items():
+        realistic = ", ".join((*preset.realistic.scenario, *preset.realistic.task))
+        lines.append(f"- **{name}**: {preset.description}. Realistic: `{realistic}`. Source: {preset.source}")
+    return "\n".join(lines) + "\n"
+
+
+def table_markdown(rows: Sequence[Row]) -> str:
+    """One line per row: success with its interval, descents and re-alignments, peak force."""
     lines = [
         "| perturbation | level | method | trials | success (95 % CI) | descents / re-alignments | max peak force |",
         "|---|---|---|---|---|---|---|",
@@ -41,9 +51,4 @@ def to_markdown(rows: Sequence[Row]) -> str:
             f"| {row.perturbation} | {row.level} | {row.method} | {s.trials} | {100 * s.success_rate:.1f} % "
             f"({100 * low:.1f}-{100 * high:.1f}) | {descents} | {peak} |"
         )
-    sources = {row.perturbation: load_perturbation(row.perturbation) for row in rows}
-    lines += ["", "Levels and their sources:", ""]
-    for name, preset in sources.items():
-        realistic = ", ".join((*preset.realistic.scenario, *preset.realistic.task))
-        lines.append(f"- **{name}**: {preset.description}. Realistic: `{realistic}`. Source: {preset.source}")
     return "\n".join(lines) + "\n"
