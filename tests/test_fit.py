@@ -30,7 +30,8 @@ def test_the_iso_presets_carry_the_standards_heads_in_sockets_that_fit_them():
 def test_fit_collects_trains_checks_resumes_and_its_models_refuse_another_fastener(tmp_path):
     """About a minute: 4 + 4 scans of an M10 head, five epochs, one check trial."""
     from forcealign.fasten import registry
-    from forcealign.pipeline.fit import CARD_FILE, FitConfig, read_card, run
+    from forcealign.pipeline.fasteners import FitConfig
+    from forcealign.pipeline.fit import CARD_FILE, read_card, run
 
     config = FitConfig(fastener_name="M10", fastener=load_fastener("M10").fastener, scale=0.04, epochs=5, ensemble=1, check_trials=1)
     card = run(config=config, out=tmp_path, workers=1, progress=False)

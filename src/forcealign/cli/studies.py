@@ -19,7 +19,7 @@ from forcealign.parallel import Backend
 from forcealign.pipeline.perturbations import LEVELS, Level, load_perturbation, perturbation_presets
 
 if TYPE_CHECKING:
-    from forcealign.pipeline.fit import FitConfig
+    from forcealign.pipeline.fasteners import FitConfig
     from forcealign.pipeline.study_config import Size, XyStudyConfig
 
 
@@ -99,8 +99,7 @@ def fit_config(
     socket_depth: float | None, scale: float, epochs: int | None, ensemble: int, check_trials: int,
 ) -> FitConfig:
     """The fit ``forcealign fit`` asks for: a preset's fastener, or one of the dimensions given."""
-    from forcealign.pipeline.fasteners import load_fastener
-    from forcealign.pipeline.fit import FitConfig
+    from forcealign.pipeline.fasteners import FitConfig, load_fastener
     from forcealign.scenario import FastenerConfig
 
     dimensions = {"--head-across-flats": head_across_flats, "--head-height": head_height, "--socket-across-flats": socket_across_flats}

@@ -17,7 +17,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict
 
 from forcealign.data import collect, preset
 from forcealign.data.info import read_info
@@ -27,26 +27,12 @@ from forcealign.fasten import registry
 from forcealign.learn import load_training_config
 from forcealign.learn.report import REPORT_FILE, TrainingReport
 from forcealign.parallel import Backend
-from forcealign.pipeline.fasteners import fastener_overrides
+from forcealign.pipeline.fasteners import FitConfig, fastener_overrides
 from forcealign.pipeline.stages import StageLog
-from forcealign.scenario import FastenerConfig
 
 CARD_FILE = "fit.json"
 SETS: tuple[Literal["scan-coarse"], Literal["scan-fine"]] = ("scan-coarse", "scan-fine")
 CHECK_TASK = "xyt"
-
-
-class FitConfig(BaseModel):
-    """What is fitted, and at what size."""
-
-    model_config = ConfigDict(extra="forbid", frozen=True)
-
-    fastener_name: str = Field(min_length=1, description="the preset's name, or 'custom' for dimensions given")
-    fastener: FastenerConfig
-    scale: float = Field(1.0, gt=0.0, le=1.0, description="every scan set's counts shrunk by this (1: the shipped sizes)")
-    epochs: int | None = Field(None, ge=1, le=100_000, description="training epochs (default: the scan preset's)")
-    ensemble: int = Field(3, ge=1, le=20)
-    check_trials: int = Field(20, ge=0, le=10_000, description="x-y-theta trials fastened with the models (seed 0)")
 
 
 class FitCheck(BaseModel):
