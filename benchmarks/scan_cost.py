@@ -18,7 +18,7 @@ import argparse
 import numpy as np
 
 from _common import core_seconds, machine, print_report
-from forcealign.analysis.fidelity import ScanFidelityTolerance, compare_scans
+from forcealign.analysis.fidelity import ScanFidelityTolerance, compare_scans, reference_scan_scenario
 from forcealign.scenario import PlanarPose, load_scenario
 
 GOAL = 33.0
@@ -42,7 +42,7 @@ def main() -> None:
     print(f"machine: {machine()}; {args.samples} misalignments")
     paper_cost, _ = core_seconds(load_scenario("paper"), misalignments)
     print(f"{'paper protocol, plain probe (TAMSI, 1 ms)':<44} {paper_cost:6.3f} core-s/sample")
-    reference_cost, reference = core_seconds(load_scenario("reference", ["probe.scan={}"]), misalignments)
+    reference_cost, reference = core_seconds(reference_scan_scenario(), misalignments)
     print(f"{'reference scan (SAP, 1 ms, 4 s + 2 s + scan)':<44} {reference_cost:6.3f} core-s/sample  "
           f"{paper_cost / reference_cost:5.2f}x cheaper than the paper protocol")
     scenario = load_scenario("scan")

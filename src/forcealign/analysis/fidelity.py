@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from forcealign.control.record import ProbeResult
+from forcealign.scenario import ScenarioConfig, load_scenario
 
 
 @dataclass(frozen=True)
@@ -156,3 +157,10 @@ def compare_scans(candidate: list[ProbeResult], reference: list[ProbeResult], to
         failures=failures,
         worst_force_margin=float((d_force / allowed).max()),
     )
+
+
+def reference_scan_scenario() -> ScenarioConfig:
+    """The reference protocol (1 ms) with the ``scan`` preset's tilt scan: what a scan at the
+    preset's step is held to, the same scan (tilts, holds, readings averaged) at the fine step."""
+    reference = load_scenario("reference")
+    return reference.model_copy(update={"probe": reference.probe.model_copy(update={"scan": load_scenario("scan").probe.scan})})
