@@ -39,6 +39,8 @@ CASES = {
     "robustness, an unknown level": (["robustness", "--out", "o", "--paper-model", "m", "--level", "thrice"], "--level"),
     "robustness, an unknown perturbation": (["robustness", "--out", "o", "--paper-model", "m", "--perturb", "rain"], "unknown perturbation 'rain'"),
     "reproduce, an unknown scale": (["reproduce", "--scale", "huge", "--out", "o"], "huge"),
+    "robustness, a page to update that is missing": (
+        ["robustness", "--out", "o", "--paper-model", "m", "--update", "missing.md"], "--update missing.md: no such file"),
     "collect, two sources": (["collect", "--out", "o", "--preset", "fixed-xyt-s", "--spec", "s.yaml"], "give exactly one of --preset NAME or --spec"),
     "sweep, one step": (["sweep", "--steps", "1"], "--steps 1: must be >= 2"),
     "fit, an unknown fastener": (["fit", "--out", "o", "--fastener", "M9"], "unknown fastener 'M9'; the fasteners are: paper-9/16, M8"),

@@ -228,6 +228,22 @@ def test_the_robustness_study_runs_both_rows_on_the_same_trials_and_resumes(tmp_
     assert "| wrench-bias | realistic | paper | 2 |" in table and "| estimate-tails | realistic | paper | 2 |" in table
     assert "Source:" in table
     assert_figure(tmp_path / "robustness.png")
+    # A hand-written page's marked block takes the table; the rest of the page stays.
+    from forcealign.reports.document import TABLE_BEGIN, TABLE_END
+    from forcealign.reports.robustness import update_document
+
+    page = tmp_path / "page.md"
+    page.write_text(f"# Notes\n\nbefore\n{TABLE_BEGIN}\n| old | table |\n{TABLE_END}\nafter\n")
+    update_document(page, rows)
+    written = page.read_text()
+    assert written.startswith("# Notes\n\nbefore\n") and written.endswith(f"{TABLE_END}\nafter\n") and "| old |" not in written
+    assert "| wrench-bias | realistic | paper | 2 |" in written and "Source:" not in written
+    update_document(page, rows)
+    assert page.read_text() == written  # rewriting it again changes nothing
+    page.write_text("no block here\n")
+    with pytest.raises(ValueError, match="needs one block from the line"):
+        update_document(page, rows)
+    assert page.read_text() == "no block here\n"  # a refused page is left as it was
     journal = (tmp_path / "wrench-bias" / "realistic" / "paper" / "trials.jsonl").read_text()
     assert run(**kwargs)[0].summary == rows[0].summary  # resumed: nothing new to run
     assert (tmp_path / "wrench-bias" / "realistic" / "paper" / "trials.jsonl").read_text() == journal

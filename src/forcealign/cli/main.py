@@ -345,6 +345,7 @@ def robustness(
     seed: Annotated[int, _option("Seed of the trials.")] = 0,
     scan_set: Annotated[Optional[list[str]], _option("Scenario override for scan and turn's rows only (a fix under test).")] = None,
     scan_strategy_set: Annotated[Optional[list[str]], _option("Strategy override for scan and turn, e.g. turn_within=0.002.")] = None,
+    update: Annotated[Optional[list[Path]], _option("A Markdown page whose marked robustness table is rewritten with the rows (repeatable).")] = None,
     progress: ProgressOption = True,
 ) -> None:
     """Both methods under each perturbation at its realistic level and twice it (presets/perturbations.yaml):
@@ -358,7 +359,8 @@ def robustness(
 
     typer.echo(run_robustness(out=out, paper_model=paper_model, scan_model=scan_model, scan_fine_model=scan_fine_model,
                               perturbations=perturb, levels=level, task=task, trials=trials, twice_trials=twice_trials, workers=workers,
-                              seed=seed, scan_overrides=scan_set or [], scan_strategy_overrides=scan_strategy_set or [], progress=progress))
+                              seed=seed, scan_overrides=scan_set or [], scan_strategy_overrides=scan_strategy_set or [], progress=progress,
+                              update=update))
 
 
 @app.command()

@@ -56,10 +56,15 @@ def run_xy_study(
 def run_robustness(
     *, out: Path, paper_model: Path | None, scan_model: Path | None, scan_fine_model: Path | None, perturbations: list[str] | None,
     levels: list[str] | None, task: str, trials: int, twice_trials: int, workers: int, seed: int, scan_overrides: list[str],
-    scan_strategy_overrides: list[str], progress: bool,
+    scan_strategy_overrides: list[str], progress: bool, update: list[Path] | None = None,
 ) -> str:
     """Every row of the robustness study (both methods that have a model); the table and
-    figure are redrawn after each row, and the table printed at the end."""
+    figure are redrawn after each row, and the table printed at the end. ``update``: pages
+    whose marked table block is rewritten with the rows (checked before anything runs)."""
+    from forcealign.reports.document import check_document
+
+    for page in update or ():
+        check_document(page)
     unknown = [name for name in levels or () if name not in LEVELS]
     if unknown:
         raise UsageError(f"--level {unknown[0]}: the levels are {', '.join(LEVELS)}")
@@ -68,7 +73,7 @@ def run_robustness(
         load_perturbation(name)  # an unknown name is refused now, not after the rows before it
     from forcealign.pipeline.robustness import MethodSetup
     from forcealign.pipeline.robustness import run as run_study
-    from forcealign.reports.robustness import write_report
+    from forcealign.reports.robustness import update_document, write_report
 
     methods = []
     if paper_model is not None:
@@ -79,6 +84,8 @@ def run_robustness(
     rows = run_study(out=out, methods=methods, perturbations=names, levels=chosen_levels, task=task, trials=trials,
                      twice_trials=twice_trials, workers=workers, seed=seed, progress=progress, log=typer.echo,
                      on_rows=lambda finished: write_report(finished, out))
+    for page in update or ():
+        update_document(page, rows)
     return (out / "robustness.md").read_text() if rows else "no rows"
 
 

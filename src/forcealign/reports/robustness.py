@@ -7,9 +7,15 @@ from pathlib import Path
 
 from forcealign.pipeline.perturbations import load_perturbation
 from forcealign.pipeline.robustness import Row
+from forcealign.reports.document import check_document, with_table
 from forcealign.reports.plots import plot_robustness
 
 TABLE_FILE, FIGURE_FILE = "robustness.md", "robustness.png"
+def update_document(path: Path, rows: Sequence[Row]) -> Path:
+    """Rewrite the table block of ``path`` (``reports.document``) with the rows' table,
+    leaving the rest of the page as it is."""
+    path.write_text(with_table(check_document(path), table_markdown(rows)))
+    return path
 
 
 def write_report(rows: Sequence[Row], out: Path) -> tuple[Path, Path]:
