@@ -111,7 +111,7 @@ def test_a_re_tare_takes_out_a_bias_that_moved_since_connecting_and_holds_as_the
     robot = LcmRobot(SCENARIO, CONFIG, bus)
     robot.connect()
     drift_S = np.array([0.3, -0.2, 0.25, 0.01, -0.008, 0.004])
-    station._sensor_message._bias = BIAS + drift_S  # the sensor's bias moved after the tare at connect
+    station.set_sensor_bias(BIAS + drift_S)  # the sensor's bias moved after the tare at connect
 
     def hold(X, duration=0.1):
         robot.start(PoseTrajectory(X).then_hold(duration))

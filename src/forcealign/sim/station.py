@@ -50,6 +50,11 @@ class ForceTorqueMessage(LeafSystem):
         self._poses = self.DeclareAbstractInputPort("body_poses", plant.get_body_poses_output_port().Allocate())
         self.DeclareAbstractOutputPort("message", lambda: AbstractValue.Make(lcmt_force_torque()), self._calc)
 
+    def set_bias(self, bias: np.ndarray) -> None:
+        if self._tared:
+            raise ValueError("a tared sensor adds no bias: build the station with tared=False to move its bias")
+        self._bias = np.asarray(bias, dtype=float)
+
     def wrench_input(self):
         return self._wrench
 
@@ -147,6 +152,10 @@ class SimulatedStation:
         world.screw_joint.Unlock(context)
         world.plant.SetPositions(context, world.screw, np.array(pose.as_tuple()))
         world.screw_joint.Lock(context)
+
+    def set_sensor_bias(self, bias_S: np.ndarray) -> None:
+        """What the untared sensor adds from now on, in S (N, N m): a bias that moved since the controller's tare."""
+        self._sensor_message.set_bias(bias_S)
 
     def reset(self, q: np.ndarray | None = None) -> None:
         """Time 0, the arm at rest at ``q`` (default: the scenario's home), no command yet."""
