@@ -61,23 +61,35 @@ def test_a_protocol_that_changes_the_contact_phase_fails_the_guard(reference):
     assert not compare(fast, reference, FidelityTolerance()).passes(FidelityTolerance())
 
 
+@pytest.fixture(scope="module")
+def preset_scans():
+    return _run(load_scenario("scan"), SCAN_MISALIGNMENTS)
+
+
 # The scan guard simulates four scans at 1 ms (about 30 core-s): make test-slow runs it.
+@pytest.mark.slow
+def test_the_scan_presets_contact_offsets_match_the_reference_scan_within_tolerance(preset_scans, reference_scans):
+    tolerance = ScanFidelityTolerance()
+    report = compare_scans(preset_scans, reference_scans, tolerance)
+    lines = "\n".join(report.lines(tolerance))
+    assert report.offset_median <= tolerance.offset_median and report.offset_p90 <= tolerance.offset_p90, lines
+    assert report.tip_z <= tolerance.tip_z and report.located_mismatches == 0 and report.failures == 0, lines
+    assert load_scenario("scan").simulation.time_step >= 10 * load_scenario("reference").simulation.time_step
+
+
 @pytest.mark.slow
 @pytest.mark.xfail(
     strict=True,
     reason=(
         "probe.scan.read_samples counts readings, not seconds: the scan preset averages 15 readings (150 ms at 10 ms), "
-        "the 1 ms reference 15 ms, and the axial force differs by 0.30 N (allowed 0.20); offsets pass (median 0.05 mm, "
-        "p90 0.33 mm). The fix, an averaging window in seconds, changes the probe's code and waits until the scan sets "
-        "in collection are complete (docs/robustness.md)"
+        "the 1 ms reference 15 ms, and the axial force differs by 0.30 N (allowed 0.20). The fix, an averaging window "
+        "in seconds, changes the probe's code and waits until the scan sets in collection are complete (docs/robustness.md)"
     ),
 )
-def test_the_scan_preset_matches_the_reference_scan_within_tolerance(reference_scans):
-    scans = _run(load_scenario("scan"), SCAN_MISALIGNMENTS)
+def test_the_scan_presets_axial_force_matches_the_reference_scan_within_tolerance(preset_scans, reference_scans):
     tolerance = ScanFidelityTolerance()
-    report = compare_scans(scans, reference_scans, tolerance)
-    assert report.passes(tolerance), "\n".join(report.lines(tolerance))
-    assert load_scenario("scan").simulation.time_step >= 10 * load_scenario("reference").simulation.time_step
+    report = compare_scans(preset_scans, reference_scans, tolerance)
+    assert report.worst_force_margin <= 1.0, "\n".join(report.lines(tolerance))
 
 
 @pytest.mark.slow

@@ -103,14 +103,16 @@ def test_the_bias_drifts_as_a_random_walk_that_a_tare_restarts_from_zero():
         endpoints.append(simulator.wrench()[:3])
     # After 4 s each force axis has walked 0.05 N x sqrt(4 s) = 0.1 N (1 sigma).
     assert np.std(endpoints) == pytest.approx(0.1, rel=0.35)
-    # Tared, the sensor reads only what drifted since: less than 4 s of walk after 1 s.
+    # Tared, the sensor reads only what drifted since: 0.05 N x sqrt(0.07 s), about 0.013 N, where it read 8 s of walk.
+    _free_space_mean(simulator, 0.0, duration=4.0)  # 8 s of walk by now: about 0.14 N per axis
+    untared = simulator.wrench().copy()
     simulator.tare(simulator.time - 0.05, simulator.time)
-    _free_space_mean(simulator, 0.0, duration=1.0)
-    assert np.abs(simulator.wrench()[:3]).max() < 0.2
-    # The walk goes on from where the last episode left it, not from zero.
-    before = simulator.wrench().copy()
     _free_space_mean(simulator, 0.0, duration=0.02)
-    assert np.abs(simulator.wrench()[:3] - before[:3]).max() < 0.05
+    assert np.abs(untared[:3]).max() > 0.1 and np.abs(simulator.wrench()[:3]).max() < 0.04
+    # The walk goes on from where the last episode left it, not from zero: a second later it has moved on by about 0.05 N.
+    before = simulator.wrench().copy()
+    _free_space_mean(simulator, 0.0, duration=1.0)
+    assert 0.005 < np.abs(simulator.wrench()[:3] - before[:3]).max() < 0.2
 
 
 def test_an_ideal_sensor_refuses_a_tare():

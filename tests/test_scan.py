@@ -11,7 +11,7 @@ from forcealign.control.record import in_frame_of
 from forcealign.scenario import SCAN_COLUMNS, SCAN_DIRECTIONS, PlanarPose, ScenarioConfig, apply_overrides, load_scenario
 from forcealign.sim.episode import ProbeRequest, ProbeSimulator
 
-SCENARIO = load_scenario("scan")  # the protocol the scan models learned
+SCENARIO = load_scenario("scan")  # the protocol of the scan presets' models
 
 
 @pytest.fixture(scope="module")

@@ -16,7 +16,7 @@ from forcealign.learn import Estimate
 from forcealign.scenario import PlanarPose, ScenarioConfig, load_scenario
 from forcealign.sim import episode as probe_episode
 
-SCENARIO = load_scenario("scan")  # the protocol the scan models learned
+SCENARIO = load_scenario("scan")  # the protocol of the scan presets' models
 SCREW = SCENARIO.scene.screw_pose + PlanarPose(x=0.02, y=-0.03, theta=math.radians(20.0))
 
 
@@ -129,3 +129,31 @@ def test_coarse_to_fine_asks_the_fine_model_only_when_the_head_must_be_near():
     assert CoarseToFine(coarse, None, 0.003).estimate(near).mean[0] == 0.010
     with pytest.raises(ValueError, match="needs 'misalignment_E'"):
         CoarseToFine(_Fixed([0, 0, 0], target="misalignment"), None, 0.003)
+
+
+class _Recording:
+    """A stand-in model that always puts the head 1 mm from the bit, and notes how far off
+    the controller said the bit could be before each scan."""
+
+    def __init__(self):
+        self.priors: list[float] = []
+
+    def estimate(self, features):
+        self.priors.append(float(features["prior_radius"]))
+        return Estimate(mean=np.array([0.001, 0.0, 0.0]), std=np.zeros(3), spread=np.float64(0), mahalanobis=np.float64(0),
+                        ood=np.bool_(False))
+
+
+@pytest.mark.parametrize("trusted_turns", [2, 10])
+def test_turns_that_keep_failing_where_the_fine_model_put_the_bit_hand_the_next_scan_back(trusted_turns):
+    """The head 8 mm away and a model that says 1 mm: every turn fails. After ``trusted_turns``
+    of them where the bit had been re-aligned, the next scan is asked with no prior again."""
+    model = _Recording()
+    # Short turns: the test counts them, it does not need them to seat a head.
+    strategy = ScanTurnConfig(trusted_turns=trusted_turns, touch_off=False, turn_duration=1.0, drop_duration=0.2)
+    simulator = FasteningSimulator(SCENARIO, FasteningConfig(strategy=strategy, max_attempts=3), model)
+    result = simulator.run(FasteningTrial(0, SCREW, SCREW + PlanarPose(x=-0.008)))
+    assert not result.success and result.attempts == 3 and all(a.turned for a in result.attempt_log)
+    priors = model.priors
+    assert priors[0] == math.inf and strategy.fine_range in priors  # the first scan knows nothing; re-aligned, the fine range
+    assert (math.inf in priors[1:]) == (trusted_turns == 2), priors

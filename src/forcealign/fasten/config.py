@@ -129,8 +129,9 @@ class FasteningConfig(BaseModel):
         ge=0.0,
         le=5.0,
         description=(
-            "s: at the end of the dwell, at rest in free space, the wrist sensor is zeroed on this much of its "
-            "readings before every descent (a bias that drifted since the cell's tare); 0 never re-tares"
+            "s of readings in free space the wrist sensor is zeroed on before every descent (a bias that drifted "
+            "since the cell's tare): the first descent's first readings, moving slowly over the head, then the end "
+            "of the dwell at rest at the standoff; 0 never re-tares"
         ),
     )
     force_limit: float = Field(40.0, gt=0.0, description="N; above it an attempt is aborted, not pushed through")

@@ -204,7 +204,7 @@ class ScanTurnTrial:
     first: PlanarPose
     corners_tried: int = 0
     prior_radius: float = field(default=math.inf)
-    failed_turns: int = 0  # in a row, each after a scan that put the bit near the head
+    failed_turns: int = 0  # turns in a row that failed where the fine model had put the bit
 
     def correct(self, estimate: PlanarPose, record: AttemptRecord, reading: ProbeResult) -> PlanarPose | None:
         strategy = self.config
@@ -213,7 +213,7 @@ class ScanTurnTrial:
                 return None
             corner = strategy.miss_offsets[self.corners_tried]
             self.corners_tried += 1
-            self.prior_radius = math.inf
+            self.prior_radius, self.failed_turns = math.inf, 0
             return PlanarPose(x=self.first.x + corner[0], y=self.first.y + corner[1], theta=self.first.theta)
         prior = self._prior()
         head, offset = self._locate(estimate.theta, record, prior)
@@ -230,7 +230,7 @@ class ScanTurnTrial:
                 record.engaged = True
                 return estimate
             record.aborted = self._aborted()
-            self.failed_turns += 1
+            self.failed_turns += int(prior <= strategy.fine_range)  # a turn where the fine model had put the bit
             if not record.aborted:
                 head, _ = self._locate(estimate.theta, record, self._prior(strategy.fine_range))
         self.prior_radius = strategy.fine_range

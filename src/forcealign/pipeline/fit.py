@@ -22,6 +22,7 @@ from pydantic import BaseModel, ConfigDict
 from forcealign.data import collect, preset
 from forcealign.data.info import read_info
 from forcealign.data.storage import write_text_atomic
+from forcealign.errors import RunError
 from forcealign.evaluate import EvaluationSummary, evaluate, read_results
 from forcealign.fasten import registry
 from forcealign.learn import load_training_config
@@ -95,7 +96,7 @@ def run(
 
         report = stages.run(f"collect {name}", None, collected)
         if not report.complete:
-            raise RuntimeError(f"{folder}: the collection is incomplete ({report.failed} failed); rerun to resume")
+            raise RunError(f"{folder}: the collection is incomplete ({report.failed} probes failed); rerun the same command to resume")
         rows[name] = read_info(folder).counts.ok
     training = load_training_config("scan", overrides=[] if config.epochs is None else [f"epochs={config.epochs}"])
     models = {}

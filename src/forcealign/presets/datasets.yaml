@@ -115,7 +115,7 @@ presets:
   # (provenance.recorded_scenario).
   # The scan models learn from scans taken in a realistic cell (domain randomisation): each
   # scan in its own cell, drawn from presets/perturbations.yaml's realistic levels as the
-  # fastening loop meets them. Its sensor was tared at the start of the descent, so what is
+  # fastening loop meets them. The loop re-tares the sensor before every descent, so what is
   # left of the bias is the tare's own error (0.1 N of noise over 10 readings, 0.03 N at 1
   # sigma, U(+-0.05 N)) and the drift since; the touch-off found the surface, so its height
   # is not drawn; the estimate's tails are the task's, not the cell's.

@@ -11,9 +11,14 @@ from forcealign.reports.document import check_document, with_table
 from forcealign.reports.plots import plot_robustness
 
 TABLE_FILE, FIGURE_FILE = "robustness.md", "robustness.png"
+
+
 def update_document(path: Path, rows: Sequence[Row]) -> Path:
     """Rewrite the table block of ``path`` (``reports.document``) with the rows' table,
-    leaving the rest of the page as it is."""
+    leaving the rest of the page as it is: the whole block, so a run of fewer rows than the
+    page held leaves only those."""
+    if not rows:
+        raise ValueError(f"--update {path}: no rows to write")
     path.write_text(with_table(check_document(path), table_markdown(rows)))
     return path
 

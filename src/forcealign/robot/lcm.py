@@ -589,10 +589,13 @@ class LcmRobot(Robot):
 
     def tare(self, since: float, until: float) -> None:
         """Zero the sensor again, in software, on the readings from ``since`` to ``until`` (in
-        free space): their mean, turned into S, joins the bias taken at :meth:`connect`."""
+        free space): their mean, turned into S, joins the bias taken at :meth:`connect`. The
+        readings already in the history keep what they were; the next cycle's is the first tared anew."""
         times, wrenches = self._history.since(since)
         wrenches = wrenches[times <= until + 1e-9]
-        if not len(wrenches) or self._bias_S is None:
+        if self._bias_S is None:
+            raise RobotSetupError("the F/T sensor is not tared yet: call connect() first")
+        if not len(wrenches):
             raise RobotFault(f"no wrench readings from {since:.3f} s to {until:.3f} s to tare the F/T sensor on")
         mean_W = wrenches.mean(axis=0)
         R_WS = self._sensor_pose(self._latest.q).rotation().matrix()
