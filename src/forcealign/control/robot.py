@@ -84,6 +84,11 @@ class Robot(ABC):
     def wrench_history(self, since: float) -> tuple[np.ndarray, np.ndarray]:
         """Sample times (s) and F_So_W rows (N x 6) from ``since`` on, within this trial."""
 
+    def readings_between(self, since: float, until: float) -> np.ndarray:
+        """The F_So_W rows of :meth:`wrench_history` from ``since`` to ``until`` (both included)."""
+        times, wrenches = self.wrench_history(since)
+        return wrenches[times <= until + 1e-9]
+
     def recording(self) -> AbstractContextManager[None]:
         """Record what runs inside (a Meshcat animation), where the robot can; by default nothing."""
         return nullcontext()

@@ -81,6 +81,12 @@ def weight_wrench(weight: np.ndarray, p_SoScm: np.ndarray) -> np.ndarray:
     return np.concatenate([weight, _cross(p_SoScm, weight)])
 
 
+def rotate_wrench(R_AB: np.ndarray, F_B: np.ndarray) -> np.ndarray:
+    """A wrench (force then torque) expressed in frame B, re-expressed in A (R_AB a 3x3 matrix).
+    The moment point stays where it was: only the components turn."""
+    return np.concatenate([R_AB @ F_B[:3], R_AB @ F_B[3:]])
+
+
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """a x b for 3-vectors; np.cross costs ~20x more per call, and this runs every step."""
     return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])

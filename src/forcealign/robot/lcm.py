@@ -45,7 +45,7 @@ from forcealign.control.controller import add_controller
 from forcealign.control.robot import Robot
 from forcealign.control.trajectory import PoseTrajectory, Reference, move_time, rotation_error
 from forcealign.errors import RunError
-from forcealign.models.arm import JOINTS, build_control_plant, weight_wrench
+from forcealign.models.arm import JOINTS, build_control_plant, rotate_wrench, weight_wrench
 from forcealign.robot.config import RobotConfig
 from forcealign.scenario import ScenarioConfig
 
@@ -585,21 +585,19 @@ class LcmRobot(Robot):
         contact_S = self._raw_wrench() - self._bias_S
         if self.config.tare == "software":
             contact_S = contact_S - self._tool_load_S(R_WS)
-        return np.concatenate([R_WS @ contact_S[:3], R_WS @ contact_S[3:]])
+        return rotate_wrench(R_WS, contact_S)
 
     def tare(self, since: float, until: float) -> None:
         """Zero the sensor again, in software, on the readings from ``since`` to ``until`` (in
         free space): their mean, turned into S, joins the bias taken at :meth:`connect`. The
         readings already in the history keep what they were; the next cycle's is the first tared anew."""
-        times, wrenches = self._history.since(since)
-        wrenches = wrenches[times <= until + 1e-9]
+        wrenches = self.readings_between(since, until)
         if self._bias_S is None:
             raise RobotSetupError("the F/T sensor is not tared yet: call connect() first")
         if not len(wrenches):
             raise RobotFault(f"no wrench readings from {since:.3f} s to {until:.3f} s to tare the F/T sensor on")
-        mean_W = wrenches.mean(axis=0)
         R_WS = self._sensor_pose(self._latest.q).rotation().matrix()
-        self._bias_S = self._bias_S + np.concatenate([R_WS.T @ mean_W[:3], R_WS.T @ mean_W[3:]])
+        self._bias_S = self._bias_S + rotate_wrench(R_WS.T, wrenches.mean(axis=0))
 
     def _raw_wrench(self) -> np.ndarray:
         """The latest valid reading, in S, as the sensor sent it."""

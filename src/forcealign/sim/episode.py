@@ -141,8 +141,7 @@ class ProbeSimulator(Robot):
         reading = self.scene.reading
         if not isinstance(reading, SensorModel):
             raise RuntimeError("this simulation reads an ideal sensor that cannot be tared: build it with tareable=True")
-        times, wrenches = self.wrench_history(since)
-        wrenches = wrenches[times <= until + 1e-9]
+        wrenches = self.readings_between(since, until)
         if not len(wrenches):
             raise RuntimeError(f"no readings from {since:.3f} s to {until:.3f} s to tare the sensor on")
         reading.tare(reading.GetMyMutableContextFromRoot(self._simulator.get_mutable_context()), wrenches.mean(axis=0))

@@ -27,7 +27,7 @@ from pydrake.systems.framework import BasicVector, Context, DiagramBuilder, Leaf
 from pydrake.systems.lcm import LcmInterfaceSystem, LcmPublisherSystem, LcmSubscriberSystem
 from pydrake.systems.primitives import Gain
 
-from forcealign.models.arm import JOINTS, build_control_plant, weight_wrench
+from forcealign.models.arm import JOINTS, build_control_plant, rotate_wrench, weight_wrench
 from forcealign.robot.config import RobotConfig
 from forcealign.scenario import PlanarPose, ScenarioConfig, apply_overrides
 from forcealign.sim.scene import add_probe_world
@@ -64,7 +64,7 @@ class ForceTorqueMessage(LeafSystem):
     def _calc(self, context: Context, output) -> None:
         R_SW = self._poses.Eval(context)[self._body_index].rotation().inverse().matrix()
         wrench_W = self._wrench.Eval(context)
-        reading = np.concatenate([R_SW @ wrench_W[:3], R_SW @ wrench_W[3:]])
+        reading = rotate_wrench(R_SW, wrench_W)
         if not self._tared:
             weight_S = R_SW @ self._weight_W
             reading = reading + weight_wrench(weight_S, self._p_SoScm_S) + self._bias

@@ -17,6 +17,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import BasicVector, Context, LeafSystem
 
+from forcealign.models.arm import rotate_wrench
 from forcealign.scenario import ScenarioConfig, SensorPerturbation, apply_overrides
 
 ARM_LINKS = tuple(f"iiwa_link_{i}" for i in range(1, 8))
@@ -106,14 +107,10 @@ class SensorModel(LeafSystem):
         self._poses = self.DeclareAbstractInputPort("body_poses", AbstractValue.Make([RigidTransform()]))
         self._draw = self.DeclareAbstractParameter(AbstractValue.Make((np.zeros(6), 0, 0)))  # (bias_S, seed, episode)
         self._tare = self.DeclareNumericParameter(BasicVector(np.zeros(6)))  # S: what the controller zeroed
-        groups = []
         if self._delay:
             self._buffer = self.DeclareDiscreteState(6 * self._delay)
-            groups.append(self._buffer)
         self._drift = self.DeclareDiscreteState(6) if self._walk.any() else None
-        if self._drift is not None:
-            groups.append(self._drift)
-        if groups:
+        if self._delay or self._drift is not None:
             self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
         inputs = {self._poses.ticket(), self.all_parameters_ticket(), self.time_ticket()}
         if self._delay:
@@ -130,10 +127,8 @@ class SensorModel(LeafSystem):
 
     def tare(self, context: Context, reading_W: np.ndarray) -> None:
         """Zero the sensor on ``reading_W`` (F_So_W, what it read at rest in free space)."""
-        R_WS = self._R_WS(context)
-        offset_S = np.concatenate([R_WS.T @ reading_W[:3], R_WS.T @ reading_W[3:]])
         tare = context.get_mutable_numeric_parameter(self._tare)
-        tare.SetFromVector(tare.get_value() + offset_S)
+        tare.SetFromVector(tare.get_value() + rotate_wrench(self._R_WS(context).T, reading_W))
 
     def state(self, context: Context) -> tuple[np.ndarray, np.ndarray]:
         """(drift_S, tare_S) now."""
@@ -155,8 +150,7 @@ class SensorModel(LeafSystem):
         offset_S = bias_S - context.get_numeric_parameter(self._tare).get_value()
         if self._drift is not None:
             offset_S = offset_S + context.get_discrete_state(self._drift).get_value()
-        R_WS = self._R_WS(context)
-        offset = np.concatenate([R_WS @ offset_S[:3], R_WS @ offset_S[3:]])
+        offset = rotate_wrench(self._R_WS(context), offset_S)
         if self._std.any():
             step = int(round(context.get_time() / self._period))
             offset = offset + self._std * np.random.default_rng([seed, episode, step]).standard_normal(6)
