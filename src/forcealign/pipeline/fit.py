@@ -23,12 +23,11 @@ from forcealign.data import collect, preset
 from forcealign.data.info import read_info
 from forcealign.data.storage import write_text_atomic
 from forcealign.errors import RunError
-from forcealign.evaluate import EvaluationSummary, evaluate, read_results
 from forcealign.fasten import registry
 from forcealign.learn import load_training_config
-from forcealign.learn.report import REPORT_FILE, TrainingReport
 from forcealign.parallel import Backend
 from forcealign.pipeline.fasteners import FitConfig, fastener_overrides
+from forcealign.pipeline.stage_runs import evaluation_stage, train_stage
 from forcealign.pipeline.stages import StageLog
 
 CARD_FILE = "fit.json"
@@ -98,34 +97,19 @@ def run(
         if not report.complete:
             raise RunError(f"{folder}: the collection is incomplete ({report.failed} probes failed); rerun the same command to resume")
         rows[name] = read_info(folder).counts.ok
-    training = load_training_config("scan", overrides=[] if config.epochs is None else [f"epochs={config.epochs}"])
+    epochs = [] if config.epochs is None else [f"epochs={config.epochs}"]
+    training = load_training_config("scan", overrides=[*epochs, f"ensemble={config.ensemble}"])
     models = {}
     for name in SETS:
-        data, model_dir = out / "data" / name, out / name
-        inputs = {"data": read_info(data).spec.model_dump(mode="json"), "config": training.model_dump(mode="json"), "ensemble": config.ensemble}
-        say(f"[train] {model_dir}")
-
-        def trained(data=data, model_dir=model_dir, inputs=inputs, name=name):
-            if stages.unchanged(f"train {name}", inputs) and (model_dir / REPORT_FILE).is_file():
-                return TrainingReport.model_validate_json((model_dir / REPORT_FILE).read_text()), False
-            from forcealign.learn.train import train  # torch loads only when a model is trained
-
-            return train(data, model_dir, training, ensemble=config.ensemble, task=name, progress=progress, log=None), True
-
-        stages.run(f"train {name}", None, trained, inputs=inputs)
+        say(f"[train] {out / name}")
+        train_stage(stages, f"train {name}", None, out / "data" / name, out / name, training, task=name, progress=progress)
         models[name] = name
     check = None
     if config.check_trials:
         method = registry.method("scan-turn", out / SETS[0], out / SETS[1])
         say(f"[check] {config.check_trials} {CHECK_TASK} trials into {out / 'check'}")
-
-        def checked():
-            before = len(read_results(out / "check")) if (out / "check").exists() else 0
-            summary = evaluate(method.predictor, CHECK_TASK, out / "check", trials=config.check_trials, workers=workers,
-                               scenario=method.scenario, fastening=method.fastening, progress=progress, log=None)
-            return summary, before < config.check_trials
-
-        summary: EvaluationSummary = stages.run("check", None, checked)
+        summary = evaluation_stage(stages, "check", None, method, CHECK_TASK, out / "check", trials=config.check_trials,
+                                   workers=workers, seed=0, progress=progress, log=None)
         check = FitCheck(task=summary.task, trials=summary.trials, success_rate=summary.success_rate,
                          mean_realignments=summary.mean_realignments, max_peak_force=summary.max_peak_force)
     card = FitCard(

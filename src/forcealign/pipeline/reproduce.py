@@ -32,20 +32,19 @@ from typing import Any
 
 from forcealign.control.record import ProbeResult
 from forcealign.data import CollectReport, collect, preset
-from forcealign.data.info import read_info
-from forcealign.evaluate import EvaluationSummary, evaluate, read_results, summarise_first
+from forcealign.evaluate import EvaluationSummary, read_results, summarise_first
 from forcealign.fasten import registry
 from forcealign.fasten.records import TrialResult
 from forcealign.fasten.simulation import FasteningSimulator
 from forcealign.fasten.tasks import TaskSpec, load_task, make_trial
 from forcealign.learn import TrainingReport, load_training_config
 from forcealign.learn.plots import CURVES_JSON
-from forcealign.learn.report import REPORT_FILE
 from forcealign.parallel import Backend
 from forcealign.pipeline.records import FigureData, Recording, Reproduction, read_probes, write_probes
 from forcealign.pipeline.robustness import MethodSetup, Row
 from forcealign.pipeline.robustness import run as run_robustness
 from forcealign.pipeline.scales import ReproduceScale, RobustnessScale, ScanTurnScale, XyStudyScale, load_scale
+from forcealign.pipeline.stage_runs import evaluation_stage, train_stage
 from forcealign.pipeline.stages import StageLog
 from forcealign.pipeline.xy_study import XyStudy, load_wrench_map
 from forcealign.pipeline.xy_study import run as run_xy_study
@@ -199,19 +198,9 @@ def _train_model(ctx: RunContext, model: str, train_set: str, unseen_set: str, t
     model_dir = ctx.out / "models" / model
     overrides = ctx.scale.training_overrides(training)
     config = load_training_config(training, overrides=overrides)
-    inputs = {"train": _identity(data), "unseen": _identity(unseen), "config": config.model_dump(mode="json")}
     sets = "".join(f" --set {o}" for o in overrides)
     command = f"forcealign train --data {data} --unseen {unseen} --out {model_dir} --preset {training}{sets}"
-    name = f"train {model}"
-
-    def work():
-        if ctx.stages.unchanged(name, inputs) and (model_dir / REPORT_FILE).is_file():
-            return TrainingReport.model_validate_json((model_dir / REPORT_FILE).read_text()), False
-        from forcealign.learn.train import train  # torch loads only when a model is trained
-
-        return train(data, model_dir, config, unseen=unseen, task=model, progress=ctx.progress, log=None), True
-
-    return ctx.stages.run(name, command, work, inputs=inputs)
+    return train_stage(ctx.stages, f"train {model}", command, data, model_dir, config, unseen=unseen, task=model, progress=ctx.progress)
 
 
 def _robustness(ctx: RunContext, chosen: RobustnessScale) -> list[Row]:
@@ -253,27 +242,15 @@ def _xy_study(ctx: RunContext, chosen: XyStudyScale, collected: dict[str, Collec
     )
 
 
-def _identity(folder: Path) -> dict:
-    """What a training run read: the dataset's spec and how many rows it held."""
-    info = read_info(folder)
-    return {"spec": info.spec.model_dump(mode="json"), "counts": info.counts.model_dump(mode="json")}
-
-
 def _evaluation_folder(out: Path, method: str, task: str) -> Path:
     return out / "evaluations" / (task if method == "paper" else f"{task}-{method}")
 
 
 def _run_evaluation(ctx: RunContext, stage: str, command: str | None, method: registry.Method, task: TaskSpec, folder: Path,
                     trials: int) -> EvaluationSummary:
-    """One evaluation as a stage: it did work if the folder lacked some of the ``trials``."""
-
-    def work():
-        before = len(read_results(folder)) if folder.exists() else 0
-        summary = evaluate(method.predictor, task, folder, trials=trials, workers=ctx.workers, seed=SEED, scenario=method.scenario,
-                           fastening=method.fastening, progress=ctx.progress, log=ctx.log)
-        return summary, before < trials
-
-    return ctx.stages.run(stage, command, work)
+    """One evaluation of this reproduction as a stage (seed :data:`SEED`)."""
+    return evaluation_stage(ctx.stages, stage, command, method, task, folder, trials=trials, workers=ctx.workers, seed=SEED,
+                            progress=ctx.progress, log=ctx.log)
 
 
 def _evaluate(ctx: RunContext, task: TaskSpec) -> EvaluationSummary:
