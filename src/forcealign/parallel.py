@@ -43,8 +43,14 @@ def imap_unordered(
                 if not in_flight:
                     return
                 done, in_flight = wait(in_flight, return_when=FIRST_COMPLETED)
+                # Every finished result first, then the first failure: `done` is a set, and
+                # under load a result and a failure can finish in the same wait.
+                failed = [future for future in done if future.exception() is not None]
                 for future in done:
-                    yield future.result()
+                    if future.exception() is None:
+                        yield future.result()
+                if failed:
+                    failed[0].result()
         finally:
             for future in in_flight:
                 future.cancel()
