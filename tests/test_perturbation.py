@@ -375,3 +375,16 @@ def test_a_tare_at_the_start_of_the_descent_takes_the_bias_out_of_the_scan():
     tared_error = np.nanmax(np.abs(offsets(tared) - offsets(nominal)))
     assert raw_error > 0.002  # 0.3 N on a 0.1 m bit is millimetres of contact offset
     assert tared_error < 0.05 * raw_error, (raw_error, tared_error)
+
+
+def test_a_probe_of_its_own_starts_from_the_cells_draw_not_from_the_last_episodes_drift():
+    # A sweep runs probe after probe in one cell: each must read the bias drawn for the
+    # cell, not the walk the earlier probes left behind.
+    scenario = apply_overrides(ScenarioConfig(), ["perturbation.sensor.force_drift=0.5"])
+    simulator = ProbeSimulator(scenario)
+    _free_space_mean(simulator, 0.0, duration=8.0)
+    walked = simulator.wrench()[:3].copy()  # 0.5 N x sqrt(8 s): about 1.4 N per axis
+    result = simulator.run(ProbeRequest(PlanarPose()))
+    first = np.asarray(result.series_wrench)[0, :3]  # in free space, above the head
+    assert np.abs(walked).max() > 0.5
+    assert np.abs(first).max() < 0.3, (walked, first)

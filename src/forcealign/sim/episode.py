@@ -82,7 +82,7 @@ class ProbeSimulator(Robot):
         )
         probe = self.probe
         try:
-            self.reset(true_pose, probe.plan(estimate))
+            self.reset(true_pose, probe.plan(estimate), carry_sensor=False)
             with self.recording():
                 self.advance_to(self.scenario.probe.descent_duration)
                 probe.settle(probe.duration)
@@ -213,20 +213,26 @@ class ProbeSimulator(Robot):
         return step * math.floor(trajectory.time_at_height(real_head_top + clearance) / step + 1e-9)
 
     def reset(
-        self, true_pose: PlanarPose, trajectory: PoseTrajectory, force_limit: float = math.inf, believed_head_top: float | None = None
+        self,
+        true_pose: PlanarPose,
+        trajectory: PoseTrajectory,
+        force_limit: float = math.inf,
+        believed_head_top: float | None = None,
+        carry_sensor: bool = True,
     ) -> None:
         """Screw at ``true_pose``; the arm on the reference at :meth:`pickup_time`, moving
         with it (at rest where the reference is). ``believed_head_top``: where the
         controller takes the head top to be (default: the scenario's), for the error of a
-        reference that starts inside the real head."""
+        reference that starts inside the real head. ``carry_sensor``: the sensor keeps its
+        drift and tare from the last episode (the descents of one trial); a probe of its
+        own (:meth:`run`: a sweep point, a collected row) starts from the cell's draw."""
         scene = self.scene
         context = self._simulator.get_mutable_context()
         # First, so that an episode that fails to start reports no force from the last one.
         scene.wrench_log.FindMutableLog(context).Clear()
-        # The sensor keeps its drift and its tare from one episode of a trial to the next.
         reading = scene.reading
         carried = None
-        if isinstance(reading, SensorModel) and self._episodes:
+        if isinstance(reading, SensorModel) and self._episodes and carry_sensor:
             carried = reading.state(reading.GetMyContextFromRoot(context))
         t0 = self.pickup_time(trajectory, true_pose, self.probe.belief.head_top if believed_head_top is None else believed_head_top)
         tip_frame = scene.control_arm.tip_frame
