@@ -78,14 +78,6 @@ def test_the_scan_presets_contact_offsets_match_the_reference_scan_within_tolera
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(
-    strict=True,
-    reason=(
-        "probe.scan.read_samples counts readings, not seconds: the scan preset averages 15 readings (150 ms at 10 ms), "
-        "the 1 ms reference 15 ms, and the axial force differs by 0.30 N (allowed 0.20). The fix, an averaging window "
-        "in seconds, changes the probe's code and waits until the scan sets in collection are complete (docs/robustness.md)"
-    ),
-)
 def test_the_scan_presets_axial_force_matches_the_reference_scan_within_tolerance(preset_scans, reference_scans):
     tolerance = ScanFidelityTolerance()
     report = compare_scans(preset_scans, reference_scans, tolerance)

@@ -185,7 +185,7 @@ class ScanConfig(_Config):
     axial: AxialForceConfig = AxialForceConfig()
     min_contact_force: float = Field(0.5, gt=0.0, description="N of F_z below which a contact is not located")
     read_samples: int = Field(
-        1, ge=1, le=100, description="readings averaged at the end of each hold (1: the last alone; more beat sensor noise down)"
+        1, ge=1, le=1000, description="readings averaged at the end of each hold (1: the last alone; more beat sensor noise down)"
     )
 
 

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from forcealign.control.record import ProbeResult
-from forcealign.scenario import ScenarioConfig, load_scenario
+from forcealign.scenario import ScanConfig, ScenarioConfig, load_scenario
 
 
 @dataclass(frozen=True)
@@ -161,6 +161,13 @@ def compare_scans(candidate: list[ProbeResult], reference: list[ProbeResult], to
 
 def reference_scan_scenario() -> ScenarioConfig:
     """The reference protocol (1 ms) with the ``scan`` preset's tilt scan: what a scan at the
-    preset's step is held to, the same scan (tilts, holds, readings averaged) at the fine step."""
-    reference = load_scenario("reference")
-    return reference.model_copy(update={"probe": reference.probe.model_copy(update={"scan": load_scenario("scan").probe.scan})})
+    preset's step is held to, the same scan (tilts, holds) at the fine step, its readings
+    averaged over the same time. ``read_samples`` counts readings, so at a tenth of the step
+    the reference averages ten times as many."""
+    preset, reference = load_scenario("scan"), load_scenario("reference")
+    scan = preset.probe.scan
+    assert scan is not None, "the scan preset sets probe.scan"
+    window = scan.read_samples * preset.simulation.time_step
+    samples = max(1, round(window / reference.simulation.time_step))
+    probe = reference.probe.model_copy(update={"scan": ScanConfig.model_validate({**scan.model_dump(), "read_samples": samples})})
+    return reference.model_copy(update={"probe": probe})
