@@ -129,3 +129,33 @@ def test_compare_scans_reads_offsets_forces_heights_and_lost_contacts():
 
     failed = compare_scans([_scan_result(base, status="failed")], [_scan_result(base)], tolerance)
     assert failed.failures == 1 and not failed.passes(tolerance)
+
+
+# A chamfered entry lets a bit up to about the chamfer beyond the play slide onto the head:
+# the cases that need it (1.2 and 1.5 mm off, matched and turned), beside the aligned one.
+CHAMFER = ["fastener.socket_chamfer=0.001"]
+CHAMFER_MISALIGNMENTS = [
+    PlanarPose(),
+    PlanarPose(x=0.0012),
+    PlanarPose(x=-0.001, y=0.001, theta=math.radians(3.0)),
+    PlanarPose(y=0.0015, theta=math.radians(-2.0)),
+    PlanarPose(x=0.006, y=-0.004, theta=0.2),
+]
+
+
+@pytest.mark.slow
+def test_a_chamfered_socket_at_10_ms_matches_its_reference_within_tolerance():
+    # The default protocol at the step scan and turn runs in (the scan preset, without its scan).
+    at_10_ms = _run(apply_overrides(ScenarioConfig(), [*CHAMFER, "simulation.time_step=0.01"]), CHAMFER_MISALIGNMENTS)
+    reference = _run(load_scenario("reference", CHAMFER), CHAMFER_MISALIGNMENTS)
+    tolerance = FidelityTolerance()
+    report = compare(at_10_ms, reference, tolerance)
+    assert report.passes(tolerance), "\n".join(report.lines(tolerance))
+    # The chamfer is what seats the bits beyond the play (0.75 mm either side of the head);
+    # 1.5 mm off across a corner (y) is past it.
+    assert [r.engaged for r in reference] == [True, True, True, False, False]
+
+
+def test_a_chamfered_socket_refuses_a_step_longer_than_its_guard_holds():
+    with pytest.raises(ValueError, match=r"simulation.time_step = 0.02 s is too long for a chamfered socket"):
+        apply_overrides(ScenarioConfig(), CHAMFER)

@@ -8,7 +8,7 @@ import math
 import pytest
 
 from forcealign.pipeline.fasteners import fastener_overrides, fastener_presets, load_fastener
-from forcealign.scenario import FastenerConfig, ScenarioConfig, apply_overrides
+from forcealign.scenario import FastenerConfig, ScenarioConfig, apply_overrides, load_scenario
 
 ISO_4017 = {"M8": (0.013, 0.0053), "M10": (0.016, 0.0064), "M12": (0.018, 0.0075)}  # s, k (m)
 
@@ -22,8 +22,19 @@ def test_the_iso_presets_carry_the_standards_heads_in_sockets_that_fit_them():
         assert 0.0 < fastener.clearance <= 0.0015 + 1e-12 and fastener.socket_depth < fastener.head_height
         # The overrides give a scenario exactly this fastener.
         assert apply_overrides(ScenarioConfig(), fastener_overrides(fastener)).fastener == fastener
-    with pytest.raises(ValueError, match="unknown fastener 'M9'; the fasteners are: paper-9/16, M8, M10, M12"):
+    with pytest.raises(ValueError, match="unknown fastener 'M9'; the fasteners are: paper-9/16, paper-9/16-standard, "
+                       "paper-9/16-standard-sharp, M8, M10, M12"):
         load_fastener("M9")
+
+
+def test_the_standard_sockets_are_tight_and_differ_only_in_their_chamfer():
+    standard, sharp = (load_fastener(name).fastener for name in ("paper-9/16-standard", "paper-9/16-standard-sharp"))
+    assert 0.0 < standard.clearance < 0.00035 and standard.socket_chamfer > 0.0 and sharp.socket_chamfer == 0.0
+    assert standard.model_copy(update={"socket_chamfer": 0.0}) == sharp
+    # A chamfered socket runs at the scan scenario's 10 ms, and the 20 ms default refuses it.
+    assert load_scenario("scan", fastener_overrides(standard)).fastener == standard
+    with pytest.raises(ValueError, match="too long for a chamfered socket"):
+        apply_overrides(ScenarioConfig(), fastener_overrides(standard))
 
 
 @pytest.mark.slow

@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from forcealign.scenario import PlanarPose, ScenarioConfig
+from forcealign.scenario import PlanarPose, ScenarioConfig, apply_overrides
 from forcealign.sim.episode import ProbeRequest, ProbeSimulator
 
 OFFSETS = (-0.010, -0.005, 0.005, 0.010)
@@ -118,3 +118,14 @@ def test_picking_the_descent_up_near_contact_changes_no_feature(results):
 def test_a_pickup_above_the_standoff_is_refused_with_both_values():
     with pytest.raises(ValueError, match=r"probe.pickup_clearance = 0.005 m must be below probe.standoff = 0.003 m"):
         ScenarioConfig(probe={"pickup_clearance": 0.005})
+
+
+def test_a_chamfered_entry_seats_a_bit_a_sharp_socket_leaves_on_the_head():
+    # 1.2 mm off along a flat: past the 0.75 mm either side the play leaves, within the chamfer.
+    off = PlanarPose(x=0.0012)
+    step = ["simulation.time_step=0.01"]
+    sharp = ProbeSimulator(apply_overrides(ScenarioConfig(), step)).run(ProbeRequest(off))
+    chamfered = ProbeSimulator(apply_overrides(ScenarioConfig(), [*step, "fastener.socket_chamfer=0.001"])).run(ProbeRequest(off))
+    head_top = ScenarioConfig().fastener.head_height
+    assert not sharp.engaged and sharp.tip_position[2] > head_top - 0.0005  # resting on the head top
+    assert chamfered.engaged and chamfered.tip_position[2] < head_top - 0.002  # over the head, past half its depth

@@ -50,6 +50,15 @@ class FastenerConfig(_Config):
         description="m; cavity depth. Shallower than the head so a seated bit rests on the head top.",
     )
     socket_wall_thickness: float = Field(0.003, gt=0.0, lt=0.05, description="m")
+    socket_chamfer: float = Field(
+        0.0,
+        ge=0.0,
+        lt=0.05,
+        description=(
+            "m; the socket's entry chamfer: the inner edge at the tip bevelled at 45 degrees, this much "
+            "radially and axially (0: a sharp edge)"
+        ),
+    )
     bit_length: float = Field(0.10, gt=0.01, lt=0.5, description="m; sensor face to socket tip")
     bit_mass: float = Field(0.25, gt=0.0, lt=10.0, description="kg; tool below the F/T sensor")
 
@@ -65,6 +74,11 @@ class FastenerConfig(_Config):
                 f"fastener.socket_across_flats = {self.socket_across_flats} m must exceed "
                 f"fastener.head_across_flats = {self.head_across_flats} m: the clearance "
                 f"{self.clearance:+.4g} m must be > 0 (the paper's is 0.0015 m)"
+            )
+        if self.socket_chamfer >= min(self.socket_wall_thickness, self.socket_depth):
+            raise ValueError(
+                f"fastener.socket_chamfer = {self.socket_chamfer} m must be less than the socket's wall "
+                f"({self.socket_wall_thickness} m) and depth ({self.socket_depth} m)"
             )
         if self.socket_depth >= self.head_height:
             raise ValueError(
@@ -389,6 +403,10 @@ class PerturbationConfig(_Config):
 # tilts' 0.15 s moves are 7.5 steps and the contact offsets miss it by ten times as much
 # (benchmarks/README.md, "Scan cost and fidelity").
 SCAN_MAX_TIME_STEP = 0.01
+# A bit that slides down a chamfered entry can jam part-way between chamfer and head, held
+# by friction; how far down it jams depends on the step: 0.36 mm off the 1 ms reference at
+# 20 ms, 0.10 mm at 10 ms (tests/test_fidelity.py), so chamfered sockets run at 10 ms or less.
+CHAMFER_MAX_TIME_STEP = 0.01
 
 
 class ScenarioConfig(_Config):
@@ -410,6 +428,12 @@ class ScenarioConfig(_Config):
                 f"simulation.time_step = {self.simulation.time_step} s is too long for a tilt scan (probe.scan is set): "
                 f"scans are simulated at {SCAN_MAX_TIME_STEP} s or less, where they match the 1 ms reference scan "
                 "(the scan scenario preset)"
+            )
+        if self.fastener.socket_chamfer > 0.0 and self.simulation.time_step > CHAMFER_MAX_TIME_STEP + 1e-12:
+            raise ValueError(
+                f"simulation.time_step = {self.simulation.time_step} s is too long for a chamfered socket "
+                f"(fastener.socket_chamfer = {self.fastener.socket_chamfer} m): it is simulated at "
+                f"{CHAMFER_MAX_TIME_STEP} s or less, where a bit jammed on the chamfer matches the 1 ms reference"
             )
         return self
 

@@ -422,11 +422,12 @@ def reproduce(
 @one_line_errors
 def fit(
     out: Annotated[Path, _option("Folder for the scan sets, both models, the check and fit.json; rerun to resume.")],
-    fastener: Annotated[Optional[str], _option("A fastener preset of presets/fasteners.yaml (paper-9/16, M8, M10, M12).")] = None,
+    fastener: Annotated[Optional[str], _option("A fastener preset of presets/fasteners.yaml, e.g. M10 or paper-9/16-standard.")] = None,
     head_across_flats: Annotated[Optional[float], _option("m; instead of --fastener, with --head-height and --socket-across-flats.")] = None,
     head_height: Annotated[Optional[float], _option("m, the hex head's height.")] = None,
     socket_across_flats: Annotated[Optional[float], _option("m, the socket's opening across flats.")] = None,
     socket_depth: Annotated[Optional[float], _option("m (default: two thirds of the head height).")] = None,
+    socket_chamfer: Annotated[Optional[float], _option("m, the socket's 45 degree entry chamfer (default: none).")] = None,
     scale: Annotated[float, _option("Shrink the scan sets' counts by this factor (1: 2,500 + 1,500 scans).")] = 1.0,
     epochs: Annotated[Optional[int], _option("Training epochs (default: the scan preset's 1000).")] = None,
     ensemble: Annotated[int, _option("Networks per model.")] = 3,
@@ -442,7 +443,7 @@ def fit(
     from forcealign.cli.studies import fit_config, run_fit
 
     config = fit_config(fastener=fastener, head_across_flats=head_across_flats, head_height=head_height,
-                        socket_across_flats=socket_across_flats, socket_depth=socket_depth, scale=scale, epochs=epochs,
+                        socket_across_flats=socket_across_flats, socket_depth=socket_depth, socket_chamfer=socket_chamfer, scale=scale, epochs=epochs,
                         ensemble=ensemble, check_trials=check_trials)
     typer.echo(run_fit(config=config, out=out, workers=workers, backend=backend, address=address, progress=progress))
 

@@ -104,6 +104,7 @@ def run_reproduce(*, scale: str, out: Path, workers: int, backend: Backend, addr
 def fit_config(
     *, fastener: str | None, head_across_flats: float | None, head_height: float | None, socket_across_flats: float | None,
     socket_depth: float | None, scale: float, epochs: int | None, ensemble: int, check_trials: int,
+    socket_chamfer: float | None = None,
 ) -> FitConfig:
     """The fit ``forcealign fit`` asks for: a preset's fastener, or one of the dimensions given."""
     from forcealign.pipeline.fasteners import FitConfig, load_fastener
@@ -111,7 +112,7 @@ def fit_config(
 
     dimensions = {"--head-across-flats": head_across_flats, "--head-height": head_height, "--socket-across-flats": socket_across_flats}
     given = [option for option, value in dimensions.items() if value is not None]
-    if fastener is not None and (given or socket_depth is not None):
+    if fastener is not None and (given or socket_depth is not None or socket_chamfer is not None):
         raise UsageError(f"--fastener {fastener} names the dimensions: give it or {', '.join(dimensions)}, not both")
     if fastener is not None:
         name, chosen = fastener, load_fastener(fastener).fastener
@@ -122,7 +123,8 @@ def fit_config(
         assert head_across_flats is not None and head_height is not None and socket_across_flats is not None
         depth = socket_depth if socket_depth is not None else 2.0 * head_height / 3.0
         name, chosen = "custom", FastenerConfig(
-            head_across_flats=head_across_flats, head_height=head_height, socket_across_flats=socket_across_flats, socket_depth=depth
+            head_across_flats=head_across_flats, head_height=head_height, socket_across_flats=socket_across_flats, socket_depth=depth,
+            socket_chamfer=socket_chamfer or 0.0,
         )
     return FitConfig(fastener_name=name, fastener=chosen, scale=scale, epochs=epochs, ensemble=ensemble, check_trials=check_trials)
 

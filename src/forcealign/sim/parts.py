@@ -55,10 +55,13 @@ class SocketGeometry:
 def register_socket(
     plant: MultibodyPlant, tool: Body, fastener: FastenerConfig, contact: ContactConfig
 ) -> SocketGeometry:
-    """A hex socket at the +z end of ``tool``: six wall boxes and a hexagonal floor.
+    """A hex socket at the +z end of ``tool``: six walls and a hexagonal floor.
 
     The tool frame's origin is the sensor face and the socket tip is at
     z = bit_length; the socket's flats face 0, 60, ... 300 degrees about tool z.
+    Without a chamfer each wall is a box; with one (``fastener.socket_chamfer``) each
+    is a convex prism mitred at 30 degrees to meet its neighbours, its inner edge at
+    the tip bevelled at 45 degrees.
     """
     props = compliant_properties(contact)
     tip = fastener.bit_length
@@ -78,7 +81,10 @@ def register_socket(
                 tip - wall_height / 2.0,
             ],
         )
-        shape = Box(wall, wall_length, wall_height)
+        shape: Box | Convex = Box(wall, wall_length, wall_height)
+        if fastener.socket_chamfer > 0.0:
+            shape = Convex(_chamfered_wall_vertices(apothem, wall, tip, wall_height, fastener.socket_chamfer, angle), f"socket_wall_{k}")
+            X_TW = RigidTransform()
         ids.append(plant.RegisterCollisionGeometry(tool, X_TW, shape, f"socket_wall_{k}", props))
         plant.RegisterVisualGeometry(tool, X_TW, shape, f"socket_wall_{k}", DARK_STEEL)
     floor_top = tip - fastener.socket_depth
@@ -94,6 +100,25 @@ def register_socket(
         STEEL,
     )
     return SocketGeometry(tuple(ids))
+
+
+def _chamfered_wall_vertices(apothem: float, wall: float, tip: float, height: float, chamfer: float, angle: float) -> np.ndarray:
+    """(3, 10) vertices, in the tool frame, of the wall whose inner face is the flat at
+    ``angle``: its cross-section (radius r, height z) swept along the flat between the
+    30-degree mitres, so at radius r the wall spans r tan(30 deg) either side."""
+    section = [
+        (apothem, tip - height),
+        (apothem + wall, tip - height),
+        (apothem + wall, tip),
+        (apothem + chamfer, tip),
+        (apothem, tip - chamfer),
+    ]
+    half = math.tan(math.radians(30.0))
+    c, s = math.cos(angle), math.sin(angle)
+    points = [
+        (r * c - side * r * half * s, r * s + side * r * half * c, z) for r, z in section for side in (-1.0, 1.0)
+    ]
+    return np.array(points).T
 
 
 def register_screw(
