@@ -62,7 +62,8 @@ class FitCard(BaseModel):
         fastener = self.config.fastener
         lines = [
             f"fitted for {self.config.fastener_name}: head {fastener.head_across_flats * 1e3:g} mm across flats, "
-            f"{fastener.head_height * 1e3:g} mm high; socket {fastener.socket_across_flats * 1e3:g} mm",
+            f"{fastener.head_height * 1e3:g} mm high; socket {fastener.socket_across_flats * 1e3:g} mm"
+            + (f", {fastener.socket_chamfer * 1e3:g} mm entry chamfer" if fastener.socket_chamfer > 0.0 else ""),
             "scan sets: " + ", ".join(f"{name} {rows:,}" for name, rows in self.datasets.items()),
         ]
         if self.check is not None:
