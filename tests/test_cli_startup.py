@@ -43,7 +43,7 @@ CASES = {
         ["robustness", "--out", "o", "--paper-model", "m", "--update", "missing.md"], "--update missing.md: no such file"),
     "collect, two sources": (["collect", "--out", "o", "--preset", "fixed-xyt-s", "--spec", "s.yaml"], "give exactly one of --preset NAME or --spec"),
     "sweep, one step": (["sweep", "--steps", "1"], "--steps 1: must be >= 2"),
-    "fit, an unknown fastener": (["fit", "--out", "o", "--fastener", "M9"], "unknown fastener 'M9'; the fasteners are: paper-9/16, M8"),
+    "fit, an unknown fastener": (["fit", "--out", "o", "--fastener", "M9"], "unknown fastener 'M9'; the fasteners are: paper-9/16, paper-9/16-standard"),
     "fit, a dimension missing": (["fit", "--out", "o", "--head-across-flats", "0.016"], "--head-height, --socket-across-flats missing"),
     "fit, a socket smaller than its head": (
         ["fit", "--out", "o", "--head-across-flats", "0.016", "--head-height", "0.006", "--socket-across-flats", "0.015"],
