@@ -124,8 +124,9 @@ def test_a_chamfered_entry_seats_a_bit_a_sharp_socket_leaves_on_the_head():
     # 1.2 mm off along a flat: past the 0.75 mm either side the play leaves, within the chamfer.
     off = PlanarPose(x=0.0012)
     step = ["simulation.time_step=0.01"]
-    sharp = ProbeSimulator(apply_overrides(ScenarioConfig(), step)).run(ProbeRequest(off))
+    sharp_simulator = ProbeSimulator(apply_overrides(ScenarioConfig(), step))
+    sharp = sharp_simulator.run(ProbeRequest(off))
     chamfered = ProbeSimulator(apply_overrides(ScenarioConfig(), [*step, "fastener.socket_chamfer=0.001"])).run(ProbeRequest(off))
-    head_top = ScenarioConfig().fastener.head_height
+    head_top = sharp_simulator.probe.belief.head_top
     assert not sharp.engaged and sharp.tip_position[2] > head_top - 0.0005  # resting on the head top
     assert chamfered.engaged and chamfered.tip_position[2] < head_top - 0.002  # over the head, past half its depth

@@ -68,23 +68,26 @@ def register_socket(
     apothem = fastener.socket_across_flats / 2.0
     wall = fastener.socket_wall_thickness
     wall_height = fastener.socket_depth + FLOOR_THICKNESS
-    # Long enough to close the outer corners; the overlap lies inside the next wall.
+    # A box wall is long enough to close the outer corners; the overlap lies inside the next wall.
     wall_length = 2.0 * (apothem + wall) * math.tan(math.radians(30.0))
     ids: list[GeometryId] = []
     for k in range(6):
         angle = math.radians(60.0 * k)
-        X_TW = RigidTransform(
-            RotationMatrix.MakeZRotation(angle),
-            [
-                (apothem + wall / 2.0) * math.cos(angle),
-                (apothem + wall / 2.0) * math.sin(angle),
-                tip - wall_height / 2.0,
-            ],
-        )
-        shape: Box | Convex = Box(wall, wall_length, wall_height)
+        shape: Box | Convex
         if fastener.socket_chamfer > 0.0:
-            shape = Convex(_chamfered_wall_vertices(apothem, wall, tip, wall_height, fastener.socket_chamfer, angle), f"socket_wall_{k}")
+            # Its vertices are in the tool frame already.
             X_TW = RigidTransform()
+            shape = Convex(_chamfered_wall_vertices(apothem, wall, tip, wall_height, fastener.socket_chamfer, angle), f"socket_wall_{k}")
+        else:
+            X_TW = RigidTransform(
+                RotationMatrix.MakeZRotation(angle),
+                [
+                    (apothem + wall / 2.0) * math.cos(angle),
+                    (apothem + wall / 2.0) * math.sin(angle),
+                    tip - wall_height / 2.0,
+                ],
+            )
+            shape = Box(wall, wall_length, wall_height)
         ids.append(plant.RegisterCollisionGeometry(tool, X_TW, shape, f"socket_wall_{k}", props))
         plant.RegisterVisualGeometry(tool, X_TW, shape, f"socket_wall_{k}", DARK_STEEL)
     floor_top = tip - fastener.socket_depth
