@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from forcealign.control.probe import Probe
+from forcealign.control.probe import Probe, SurfaceBelief
 from forcealign.control.touch_off import touch_surface
 from forcealign.fasten.config import FasteningConfig
 from forcealign.fasten.predictors import OraclePredictor
@@ -326,6 +326,29 @@ def test_touching_off_the_surface_finds_its_real_height_and_fastens_where_the_co
         # A bit seated on the real head: the configured surface misjudges it, the touched one does not.
         seated = real_surface + fastener.head_height - fastener.socket_depth
         assert not configured.belief.is_engaged(seated) and touched.is_engaged(seated)
+
+
+def test_a_scan_reads_the_tip_height_from_the_surface_it_believes_in_so_a_touched_off_surface_reads_as_the_configured_one():
+    # The scan models were trained on the configured surface; a touch-off that found the
+    # surface 1.5 mm low must hand them the same tip height as a nominal cell would.
+    configured = load_scenario("scan")
+    low = -0.0015
+    cell = apply_overrides(configured, [f"scene.surface_height={low}"])
+    true = configured.scene.screw_pose
+    estimate = true + PlanarPose(x=0.004, y=-0.002)
+
+    def tip_height(scenario, believed):
+        simulator = ProbeSimulator(scenario)
+        probe = Probe(simulator, configured, SurfaceBelief.of(configured, believed))
+        simulator.reset(true, probe.plan(estimate))
+        simulator.advance_to(configured.probe.descent_duration)
+        probe.settle(probe.duration)
+        return probe.scan(estimate.theta, configured.probe.scan)[0]
+
+    nominal = tip_height(configured, None)
+    assert tip_height(cell, low) == pytest.approx(nominal, abs=0.1e-3)
+    # Believing the configured surface instead, the scan reads the real 1.5 mm drop.
+    assert tip_height(cell, None) == pytest.approx(nominal + low, abs=0.2e-3)
 
 
 def test_a_touch_off_that_meets_the_head_touches_the_next_side_instead():

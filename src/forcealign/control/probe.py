@@ -28,7 +28,7 @@ from forcealign.scenario import SCAN_DIRECTIONS, FastenerConfig, PlanarPose, Sca
 @dataclass(frozen=True)
 class SurfaceBelief:
     """The work surface at ``surface_height`` (m in W) as the controller believes it, with
-    the fastener and the engaged window of the scenario."""
+    the fastener, the engaged window and the surface height of the scenario."""
 
     surface_height: float
     fastener: FastenerConfig
@@ -37,8 +37,16 @@ class SurfaceBelief:
     @classmethod
     def of(cls, scenario: ScenarioConfig, surface_height: float | None = None) -> SurfaceBelief:
         """The scenario's belief; ``surface_height`` where a touch-off found the surface elsewhere."""
-        height = scenario.scene.surface_height if surface_height is None else surface_height
-        return cls(height, scenario.fastener, scenario.probe.engaged_depth_fraction)
+        configured = scenario.scene.surface_height
+        height = configured if surface_height is None else surface_height
+        return cls(height, scenario.fastener, scenario.probe.engaged_depth_fraction, configured)
+
+    configured_surface_height: float  # m in W: the scenario's surface, where the models' scans were taken
+
+    def configured_z(self, z: float) -> float:
+        """A height ``z`` (m in W) as it would read over the configured surface: the same
+        height above the surface as believed."""
+        return z - (self.surface_height - self.configured_surface_height)
 
     @property
     def head_top(self) -> float:
@@ -152,7 +160,12 @@ class Probe:
         """A tilt scan from rest: tilt about the horizontal axis at yaw + k 60 degrees,
         hold, read where the contact sits, level again, for each k. Returns
         :data:`forcealign.scenario.SCAN_COLUMNS`: the tip height before the scan, then per tilt the contact
-        offset from the bit axis in the frame at ``yaw`` and the axial force."""
+        offset from the bit axis in the frame at ``yaw`` and the axial force.
+
+        The tip height is measured from the surface as believed and given at the
+        configured surface height (:meth:`SurfaceBelief.configured_z`), so a scan of a
+        head on a surface the touch-off found 2 mm off reads as the models' training
+        scans, collected on the configured surface, read."""
         robot = self.robot
         X_level = robot.commanded_pose()
         trajectory = PoseTrajectory(X_level, start_time=robot.time)
@@ -166,7 +179,7 @@ class Probe:
             trajectory.then_move_to(X_tilted, config.move_duration).then_hold(config.hold_duration)
             read_times.append(trajectory.end_time)
             trajectory.then_move_to(X_level, config.move_duration)
-        features = [robot.tip_pose().translation()[2]]
+        features = [self.belief.configured_z(float(robot.tip_pose().translation()[2]))]
         robot.follow(ForceRegulated(trajectory, config.axial))
         bit_length = self.scenario.fastener.bit_length
         frame = PlanarPose(theta=yaw)

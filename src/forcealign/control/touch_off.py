@@ -6,6 +6,7 @@ fastening trial (scan and turn's ``touch_off``); no probe a dataset records runs
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 from forcealign.control.probe import Probe, SurfaceBelief
@@ -44,5 +45,5 @@ def touch_surface(probe: Probe, at: PlanarPose, reach: float, speed: float, forc
                     f"the touch-off at ({at.x:.4f}, {at.y:.4f}) m felt something {1e3 * (found - belief.surface_height):.1f} mm "
                     "above the believed surface: the head? (strategy.touch_off_offsets)"
                 )
-            return SurfaceBelief(found, belief.fastener, belief.engaged_depth_fraction)
+            return dataclasses.replace(belief, surface_height=found)
     raise RuntimeError(f"the surface was not found within {reach * 1e3:.1f} mm below {belief.surface_height:.4f} m")
