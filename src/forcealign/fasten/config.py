@@ -134,6 +134,15 @@ class FasteningConfig(BaseModel):
             "of the dwell at rest at the standoff; 0 never re-tares"
         ),
     )
+    free_space_lag: float = Field(
+        0.001,
+        gt=0.0,
+        le=0.01,
+        description=(
+            "m: the re-tare at the standoff is taken only where the tip is within this of its command (free space; "
+            "a few tenths of a millimetre at rest); a bit further off is held by the head, and the last tare stands"
+        ),
+    )
     force_limit: float = Field(40.0, gt=0.0, description="N; above it an attempt is aborted, not pushed through")
     poll_period: float = Field(0.05, gt=0.0, le=1.0, description="s between checks for a force-limit abort")
     max_correction: tuple[float, float] = Field(

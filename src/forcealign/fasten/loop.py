@@ -169,8 +169,19 @@ class FasteningLoop:
         trajectory.then_move_to(X_end, probe.contact_duration)
         robot.follow(trajectory)
         robot.advance_to(trajectory.end_time - probe.contact_duration)
-        if config.tare_window > 0.0:  # at rest at the end of the dwell, in free space over the head
+        # At rest at the end of the dwell, in free space over the head: the tare. A bit
+        # that wedged on the head (a tilted head can hold a socket part-way down at a wrong
+        # yaw) is dragged along below its command instead, held against the arm's pull; a
+        # tare there would zero that pull (13 N measured), and the next force-regulated
+        # motion would climb away from the head. So the tare is taken only where the tip
+        # follows its command within free_space_lag, and the last one stands otherwise.
+        if config.tare_window > 0.0 and _lag(robot) <= config.free_space_lag:
             robot.tare(robot.time - config.tare_window, robot.time)
+
+
+def _lag(robot: Robot) -> float:
+    """How far (m) the tip is from its command: a few tenths of a millimetre at rest in free space."""
+    return float(((robot.tip_pose().translation() - robot.commanded_pose().translation()) ** 2).sum() ** 0.5)
 
 
 def diagnose(trial: FasteningTrial, final_estimate: PlanarPose, fastener: FastenerConfig) -> FailureCause:
