@@ -411,3 +411,33 @@ def test_a_probe_of_its_own_starts_from_the_cells_draw_not_from_the_last_episode
     first = np.asarray(result.series_wrench)[0, :3]  # in free space, above the head
     assert np.abs(walked).max() > 0.5
     assert np.abs(first).max() < 0.3, (walked, first)
+
+
+def test_the_re_tare_is_skipped_where_something_holds_the_bit_off_its_command():
+    # The loop believes the configured surface. Where the real one is 7 mm higher, the
+    # standoff (3 mm over the believed head top) lies 4 mm inside the head: the bit rests
+    # on it there (4 mm off centre: the rim on the head top), off its command, and a tare
+    # would zero the contact force.
+    from forcealign.control.trajectory import PoseTrajectory, tip_pose_over
+    from forcealign.fasten.config import ScanTurnConfig
+    from forcealign.fasten.loop import FasteningLoop
+    from forcealign.fasten.predictors import ZeroPredictor
+
+    configured = apply_overrides(load_scenario("scan"), ["perturbation.sensor.force_bias=0.3"])
+    true = configured.scene.screw_pose
+    config = FasteningConfig(strategy=ScanTurnConfig())
+
+    def after_the_dwell(surface_height):
+        simulator = ProbeSimulator(apply_overrides(configured, [f"scene.surface_height={surface_height}"]), tareable=True)
+        simulator.place_screw(true)
+        probe = Probe(simulator, configured)
+        probe.start(PoseTrajectory(tip_pose_over(true, probe.belief.head_top + 0.02)))
+        simulator.advance_to(0.5)
+        FasteningLoop(simulator, configured, config, ZeroPredictor())._reposition(probe, true + PlanarPose(x=0.004))
+        lag = np.linalg.norm(simulator.tip_pose().translation() - simulator.commanded_pose().translation())
+        return lag, np.linalg.norm(simulator.wrench()[:3])
+
+    free_lag, free_force = after_the_dwell(0.0)
+    held_lag, held_force = after_the_dwell(0.007)
+    assert free_lag < config.free_space_lag and free_force < 0.15  # tared: the 0.3 N bias is gone
+    assert held_lag > config.free_space_lag and held_force > 1.0, (held_lag, held_force)  # not tared away
