@@ -144,10 +144,11 @@ class _Recording:
                         ood=np.bool_(False))
 
 
-@pytest.mark.parametrize("trusted_turns", [2, 10])
+@pytest.mark.parametrize("trusted_turns", [2, None])
 def test_turns_that_keep_failing_where_the_fine_model_put_the_bit_hand_the_next_scan_back(trusted_turns):
     """The head 8 mm away and a model that says 1 mm: every turn fails. After ``trusted_turns``
-    of them where the bit had been re-aligned, the next scan is asked with no prior again."""
+    of them where the bit had been re-aligned, the next scan is asked with no prior again;
+    with none (the default), the fine model keeps judging."""
     model = _Recording()
     # Short turns: the test counts them, it does not need them to seat a head.
     strategy = ScanTurnConfig(trusted_turns=trusted_turns, touch_off=False, turn_duration=1.0, drop_duration=0.2)

@@ -58,13 +58,14 @@ class ScanTurnConfig(BaseModel):
     fine_range: float = Field(
         0.003, gt=0.0, le=0.015, description="m; the fine model is trusted for predicted offsets within this"
     )
-    trusted_turns: int = Field(
-        2,
+    trusted_turns: int | None = Field(
+        None,
         ge=1,
         le=10,
         description=(
             "turns that fail in a row where the fine model put the bit before the next scan is judged by the "
-            "coarse model again (a bit resting far off on the head's edge can read like a centred one to the fine model)"
+            "coarse model again (a bit resting far off on the head's edge can read like a centred one to the fine "
+            "model); null: never, since the coarse model reads a bit within 4 mm of the head as 4-8 mm off"
         ),
     )
     touch_off: bool = Field(

@@ -238,10 +238,11 @@ class ScanTurnTrial:
 
     def _prior(self, near: float | None = None) -> float:
         """How far off the next scan may take the bit to be: ``near`` (default: what the last
-        re-alignment left), unless turns kept failing where the fine model put the bit; a
-        bit resting on the head's edge far off reads to it like a centred one, so then the
-        coarse model judges again, and the count starts over."""
-        if self.failed_turns >= self.config.trusted_turns:
+        re-alignment left), unless ``trusted_turns`` turns in a row failed where the fine
+        model put the bit; a bit resting on the head's edge far off reads to it like a
+        centred one, so then the coarse model judges again, and the count starts over."""
+        trusted = self.config.trusted_turns
+        if trusted is not None and self.failed_turns >= trusted:
             self.failed_turns = 0
             return math.inf
         return self.prior_radius if near is None else near
