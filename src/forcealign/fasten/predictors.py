@@ -99,14 +99,7 @@ class CoarseToFine:
         if float(features.get("prior_radius", np.inf)) <= self.fine_range:
             # The head must be near: the fine model answers, flagged or not. The coarse
             # one is worse there than a flagged fine answer: near the head its error reaches 10 mm.
-            import os
-            sat = float(os.environ.get("FA_SAT", "0"))
-            fine = self.fine.estimate(features)
-            if sat > 0 and self._radius(fine) >= sat:
-                coarse = self.coarse.estimate(features)
-                if self._radius(coarse) > self._radius(fine):
-                    return coarse
-            return fine
+            return self.fine.estimate(features)
         # Nothing known: the coarse model decides the regime; near the head its error
         # stays below twice the fine range on the held-out scans.
         coarse = self.coarse.estimate(features)
