@@ -169,6 +169,14 @@ class ControllerConfig(_Config):
         8.0, ge=0.0, description="N m s/rad; about critical for the elbow's ~1 kg m^2 null-space inertia"
     )
     accommodation_gain: float = Field(0.15, ge=0.0, le=10.0, description="K_a, 1/N")
+    compensate_joint_damping: bool = Field(
+        False,
+        description=(
+            "add the arm model's joint damping (D v) to the commanded torque. About the bit axis the task-space "
+            "inertia is about 6e-4 kg m^2, so the model's 0.5 N m s/rad, uncompensated, slows the tool's yaw to a "
+            "time constant near 0.9 s. Off: the controller every dataset so far was collected with"
+        ),
+    )
 
     @field_validator("translational_stiffness", "rotational_stiffness")
     @classmethod

@@ -58,6 +58,12 @@ class CartesianImpedanceController(LeafSystem):
         self._isotropic = bool(np.all(self._K[:3] == self._K[0]) and np.all(self._K[3:] == self._K[3]))
         self._k_posture = config.nullspace_stiffness
         self._d_posture = config.nullspace_damping
+        # The model's viscous joint damping, cancelled by feedforward where configured.
+        self._joint_damping = np.zeros(self._n)
+        if config.compensate_joint_damping:
+            for actuator in _actuators(plant):
+                joint = actuator.joint()
+                self._joint_damping[joint.velocity_start()] = joint.default_damping()
         self._q_posture = np.asarray(q_posture, dtype=float)
         self._compensate_gravity = compensate_gravity
         self._torque_limit = torque_limit_fraction * np.array([a.effort_limit() for a in _actuators(plant)])
@@ -109,7 +115,7 @@ class CartesianImpedanceController(LeafSystem):
         # projector N^T = I - J^T Lambda J M^-1, folded into one 6x6 solve.
         tau_posture = self._k_posture * (self._q_posture - q) - self._d_posture * v
         task = _spd_solve(Lambda_inv, F - M_inv_JT.T @ tau_posture)
-        tau = J.T @ task + tau_posture + plant.CalcBiasTerm(ctx)
+        tau = J.T @ task + tau_posture + plant.CalcBiasTerm(ctx) + self._joint_damping * v
         if self._compensate_gravity:
             tau -= plant.CalcGravityGeneralizedForces(ctx)
         output.SetFromVector(np.minimum(np.maximum(tau, -self._torque_limit), self._torque_limit))

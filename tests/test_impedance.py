@@ -1,0 +1,40 @@
+"""The impedance controller (paper Eq. 2) about the bit axis, where the task-space inertia is small."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+from pydrake.math import RigidTransform, RotationMatrix
+
+from forcealign.control.probe import Probe
+from forcealign.control.trajectory import PoseTrajectory, tip_pose_over
+from forcealign.scenario import PlanarPose, apply_overrides, load_scenario
+from forcealign.sim.episode import ProbeSimulator
+
+
+def _yaw(R: RotationMatrix) -> float:
+    m = R.matrix()
+    return math.atan2(m[1, 0], m[0, 0])
+
+
+@pytest.mark.parametrize("compensate", [False, True])
+def test_the_tools_yaw_follows_its_command_when_the_joint_damping_is_compensated(compensate):
+    # A 20 degree yaw command over 0.3 s in free air, 20 mm over the head. About the bit
+    # axis the task-space inertia is ~6e-4 kg m^2, so the model's 0.5 N m s/rad of joint
+    # damping, uncompensated, leaves the yaw with a time constant near a second.
+    scenario = apply_overrides(load_scenario("scan"), [f"controller.compensate_joint_damping={str(compensate).lower()}"])
+    simulator = ProbeSimulator(scenario)
+    simulator.place_screw(scenario.scene.screw_pose)
+    probe = Probe(simulator, scenario)
+    probe.start(PoseTrajectory(tip_pose_over(scenario.scene.screw_pose + PlanarPose(theta=0.3), probe.belief.head_top + 0.02)))
+    simulator.advance_to(0.5)
+    X = simulator.commanded_pose()
+    X_turned = RigidTransform(RotationMatrix.MakeZRotation(math.radians(-20.0)).multiply(X.rotation()), X.translation())
+    simulator.follow(PoseTrajectory(X, start_time=simulator.time).then_move_to(X_turned, 0.3).then_hold(1.0))
+    simulator.advance_to(1.5)  # 1 s after the command started
+    behind = math.degrees(abs(_yaw(simulator.tip_pose().rotation()) - _yaw(X_turned.rotation())))
+    if compensate:
+        assert behind < 1.0, behind
+    else:
+        assert behind > 5.0, behind
