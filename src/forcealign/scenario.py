@@ -174,7 +174,8 @@ class ControllerConfig(_Config):
         description=(
             "add the arm model's joint damping (D v) to the commanded torque. About the bit axis the task-space "
             "inertia is about 6e-4 kg m^2, so the model's 0.5 N m s/rad, uncompensated, slows the tool's yaw to a "
-            "time constant near 0.9 s. Off: the controller every dataset so far was collected with"
+            "time constant near 0.9 s. On a real arm only where its own damping is that of the model. Off: the "
+            "controller every dataset so far was collected with"
         ),
     )
 
