@@ -38,3 +38,13 @@ def test_the_tools_yaw_follows_its_command_when_the_joint_damping_is_compensated
         assert behind < 1.0, behind
     else:
         assert behind > 5.0, behind
+
+
+def test_the_robot_refuses_joint_damping_compensation_before_it_connects():
+    # Feeding the model's damping forward is positive velocity feedback on an arm damped less.
+    from forcealign.robot.config import RobotConfig
+    from forcealign.robot.lcm import LcmRobot
+
+    scenario = apply_overrides(load_scenario("scan"), ["controller.compensate_joint_damping=true"])
+    with pytest.raises(ValueError, match="compensate_joint_damping = true"):
+        LcmRobot(scenario, RobotConfig(), bus=None)  # type: ignore[arg-type]

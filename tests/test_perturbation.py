@@ -433,11 +433,12 @@ def test_the_re_tare_is_skipped_where_something_holds_the_bit_off_its_command():
         probe = Probe(simulator, configured)
         probe.start(PoseTrajectory(tip_pose_over(true, probe.belief.head_top + 0.02)))
         simulator.advance_to(0.5)
-        FasteningLoop(simulator, configured, config, ZeroPredictor())._reposition(probe, true + PlanarPose(x=0.004))
+        tared = FasteningLoop(simulator, configured, config, ZeroPredictor())._reposition(probe, true + PlanarPose(x=0.004))
         lag = np.linalg.norm(simulator.tip_pose().translation() - simulator.commanded_pose().translation())
-        return lag, np.linalg.norm(simulator.wrench()[:3])
+        return tared, lag, np.linalg.norm(simulator.wrench()[:3])
 
-    free_lag, free_force = after_the_dwell(0.0)
-    held_lag, held_force = after_the_dwell(0.007)
-    assert free_lag < config.free_space_lag and free_force < 0.15  # tared: the 0.3 N bias is gone
-    assert held_lag > config.free_space_lag and held_force > 1.0, (held_lag, held_force)  # not tared away
+    free_tared, free_lag, free_force = after_the_dwell(0.0)
+    held_tared, held_lag, held_force = after_the_dwell(0.007)
+    assert free_tared and free_lag < config.free_space_lag and free_force < 0.15  # tared: the 0.3 N bias is gone
+    # Not tared away, and said so (the next attempt's record carries it as tare_skipped).
+    assert not held_tared and held_lag > config.free_space_lag and held_force > 1.0, (held_lag, held_force)

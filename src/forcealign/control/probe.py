@@ -33,6 +33,7 @@ class SurfaceBelief:
     surface_height: float
     fastener: FastenerConfig
     engaged_depth_fraction: float
+    configured_surface_height: float  # m in W: the scenario's surface, where the models' scans were taken
 
     @classmethod
     def of(cls, scenario: ScenarioConfig, surface_height: float | None = None) -> SurfaceBelief:
@@ -40,8 +41,6 @@ class SurfaceBelief:
         configured = scenario.scene.surface_height
         height = configured if surface_height is None else surface_height
         return cls(height, scenario.fastener, scenario.probe.engaged_depth_fraction, configured)
-
-    configured_surface_height: float  # m in W: the scenario's surface, where the models' scans were taken
 
     def configured_z(self, z: float) -> float:
         """A height ``z`` (m in W) as it would read over the configured surface: the same

@@ -100,9 +100,11 @@ class FasteningLoop:
             if not len(first):
                 raise RuntimeError("no wrench readings at the start of the first descent to tare the sensor on")
             robot.tare(float(first[0]), float(first[0]) + config.tare_window)
+        tare_skipped = False
         for attempt in range(1, config.max_attempts + 1):
             result.attempts = attempt
             record, reading = self._attempt(context, estimate, descent_end)
+            record.tare_skipped = tare_skipped
             result.attempt_log.append(record)
             if not (record.engaged or record.aborted):
                 corrected = strategy.correct(estimate, record, reading)
@@ -116,7 +118,7 @@ class FasteningLoop:
                 break
             result.final_estimate = estimate.as_tuple()
             if attempt < config.max_attempts:
-                self._reposition(context.probe, estimate)
+                tare_skipped = not self._reposition(context.probe, estimate)
                 descent_end = robot.time + context.probe.contact_duration
         return estimate
 
@@ -145,9 +147,9 @@ class FasteningLoop:
         )
         return record, reading
 
-    def _reposition(self, probe: Probe, estimate: PlanarPose) -> None:
+    def _reposition(self, probe: Probe, estimate: PlanarPose) -> bool:
         """Up, across and down to the standoff over ``estimate``, then the contact phase
-        is queued. Planned in two parts: the command only follows the reference's
+        is queued; False where a re-tare was due and skipped (the bit held off its command). Planned in two parts: the command only follows the reference's
         displacements, so the second part starts from wherever the rise really ended."""
         robot, config = self.robot, self.config
         X_now = robot.commanded_pose()
@@ -175,8 +177,12 @@ class FasteningLoop:
         # tare there would zero that pull (13 N measured), and the next force-regulated
         # motion would climb away from the head. So the tare is taken only where the tip
         # follows its command within free_space_lag, and the last one stands otherwise.
-        if config.tare_window > 0.0 and _lag(robot) <= config.free_space_lag:
-            robot.tare(robot.time - config.tare_window, robot.time)
+        if config.tare_window == 0.0:
+            return True
+        if _lag(robot) > config.free_space_lag:
+            return False
+        robot.tare(robot.time - config.tare_window, robot.time)
+        return True
 
 
 def _lag(robot: Robot) -> float:

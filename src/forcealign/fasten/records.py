@@ -42,6 +42,7 @@ class AttemptRecord:
     ood: bool = False
     landed: Landing = ""  # where the descent came to rest
     turned: bool = False  # the bit turned in place after this descent (scan-and-turn)
+    tare_skipped: bool = False  # the re-tare before this descent was skipped: the tip was held off its command
 
 
 @dataclass

@@ -226,6 +226,12 @@ class LcmRobot(Robot):
     (or leave a ``with`` block) when done."""
 
     def __init__(self, scenario: ScenarioConfig, config: RobotConfig, bus: Bus):
+        if scenario.controller.compensate_joint_damping:
+            # Positive velocity feedback on the model's damping: unstable on an arm damped less.
+            raise ValueError(
+                "controller.compensate_joint_damping = true feeds the model's joint damping forward, which a real "
+                "arm's own damping is not known to match; the robot takes false"
+            )
         self.scenario = scenario
         self.config = config
         self.bus = bus
