@@ -103,8 +103,7 @@ def run_reproduce(*, scale: str, out: Path, workers: int, backend: Backend, addr
 
 def fit_config(
     *, fastener: str | None, head_across_flats: float | None, head_height: float | None, socket_across_flats: float | None,
-    socket_depth: float | None, scale: float, epochs: int | None, ensemble: int, check_trials: int,
-    socket_chamfer: float | None = None,
+    socket_depth: float | None, socket_chamfer: float | None, scale: float, epochs: int | None, ensemble: int, check_trials: int,
 ) -> FitConfig:
     """The fit ``forcealign fit`` asks for: a preset's fastener, or one of the dimensions given."""
     from forcealign.pipeline.fasteners import FitConfig, load_fastener

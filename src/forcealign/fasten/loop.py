@@ -149,8 +149,9 @@ class FasteningLoop:
 
     def _reposition(self, probe: Probe, estimate: PlanarPose) -> bool:
         """Up, across and down to the standoff over ``estimate``, then the contact phase
-        is queued; False where a re-tare was due and skipped (the bit held off its command). Planned in two parts: the command only follows the reference's
-        displacements, so the second part starts from wherever the rise really ended."""
+        is queued. Planned in two parts: the command only follows the reference's
+        displacements, so the second part starts from wherever the rise really ended.
+        Returns False where a re-tare was due and skipped (the bit held off its command)."""
         robot, config = self.robot, self.config
         X_now = robot.commanded_pose()
         X_raised = RigidTransform(X_now.rotation(), [*X_now.translation()[:2], probe.belief.head_top + config.raise_height])
@@ -187,7 +188,7 @@ class FasteningLoop:
 
 def _lag(robot: Robot) -> float:
     """How far (m) the tip is from its command: a few tenths of a millimetre at rest in free space."""
-    return float(((robot.tip_pose().translation() - robot.commanded_pose().translation()) ** 2).sum() ** 0.5)
+    return math.dist(robot.tip_pose().translation(), robot.commanded_pose().translation())
 
 
 def diagnose(trial: FasteningTrial, final_estimate: PlanarPose, fastener: FastenerConfig) -> FailureCause:
