@@ -33,6 +33,9 @@ CASES = {
     "fasten, a bad strategy value": (
         ["fasten", "--strategy", "scan-turn", "--reference", "zero", "--strategy-set", "turn_within=0.5"], "strategy.turn_within"),
     "fasten, a remote station": (["fasten", "--robot", "udpm://239.255.76.67:7667", "--station", "--dry-run"], "needs --robot memq://"),
+    "station, an in-process bus": (["station", "--robot", "memq://"], "a memq:// bus lives inside one process"),
+    "station, a negative delay": (
+        ["station", "--robot", "udpm://239.255.76.67:7667?ttl=0", "--status-delay-periods", "-1"], "--status-delay-periods = -1: give 0 to 100"),
     "evaluate, a fine model for the paper's method": (
         ["evaluate", "--model", "m", "--task", "fixed", "--out", "o", "--fine-model", "f"], "--fine-model is for a scan strategy"),
     "robustness, no model": (["robustness", "--out", "o"], "give --paper-model, --scan-model or both"),

@@ -131,11 +131,12 @@ def crashing_runner(scenario):
     return run
 
 
-def run_without_network(script: str, timeout_s: float = 600.0) -> subprocess.CompletedProcess:
+def run_without_network(script: str, timeout_s: float = 600.0, multicast: bool = False) -> subprocess.CompletedProcess:
     """Run a Python ``script`` in a fresh network namespace where loopback is the only
     interface (``unshare -n``, then lo up): a local Ray listens on every interface and probes
-    an outside address at start-up, so nothing that starts Ray runs outside one. Skips where
-    the namespace cannot be made (it needs root or user namespaces)."""
+    an outside address at start-up, so nothing that starts Ray runs outside one. With
+    ``multicast``, multicast routes to lo too (LCM's ``udpm://`` between processes of the
+    script). Skips where the namespace cannot be made (it needs root or user namespaces)."""
     if shutil.which("unshare") is None or shutil.which("ip") is None:
         pytest.skip("needs unshare and ip (util-linux, iproute2) for a network namespace")
     probe = subprocess.run(["unshare", "-n", "true"], capture_output=True)
@@ -143,5 +144,6 @@ def run_without_network(script: str, timeout_s: float = 600.0) -> subprocess.Com
         pytest.skip(f"cannot make a network namespace here: {probe.stderr.decode().strip()}")
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([os.path.dirname(__file__), os.environ.get("PYTHONPATH", "")]),
            "RAY_USAGE_STATS_ENABLED": "0"}
-    command = f"ip link set lo up && exec {shlex.quote(sys.executable)} -c {shlex.quote(script)}"
+    route = " && ip route add 224.0.0.0/4 dev lo" if multicast else ""
+    command = f"ip link set lo up{route} && exec {shlex.quote(sys.executable)} -c {shlex.quote(script)}"
     return subprocess.run(["unshare", "-n", "sh", "-c", command], env=env, capture_output=True, text=True, timeout=timeout_s)

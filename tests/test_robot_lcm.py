@@ -360,3 +360,46 @@ def test_a_touch_off_through_lcm_finds_the_surface_and_fastens():
     at = trial.estimate + PlanarPose(x=strategy.touch_off_offsets[0][0], y=strategy.touch_off_offsets[0][1])
     touched = touch_surface(Probe(robot, scenario), at, strategy.touch_off_reach, strategy.axial.max_speed, fastening.force_limit)
     assert touched.surface_height == pytest.approx(scenario.scene.surface_height, abs=2e-4)
+
+
+def test_a_braked_station_holds_the_arm_whatever_is_commanded():
+    station, bus, robot = _started()
+    robot.advance_to(robot.time + 0.1)
+    station.brake()
+    q_braked = station.joint_positions()
+    robot.advance_to(robot.time + 0.1)  # the robot still commands; the locked joints do not move
+    assert np.abs(station.joint_velocities()).max() == 0.0
+    assert np.abs(station.joint_positions() - q_braked).max() < 1e-12
+
+
+def _command(utime):
+    message = lcmt_iiwa_command()
+    message.utime, message.num_joints, message.num_torques = utime, 0, 7
+    message.joint_position, message.joint_torque = [], [0.0] * 7
+    return message.encode()
+
+
+def test_the_wall_clock_station_delays_statuses_and_brakes_when_they_go_unanswered():
+    from forcealign.sim.faults import StationFaults
+    from forcealign.sim.wall_clock import WallClockStation
+
+    bus = DrakeLcm("memq://")
+    station = WallClockStation(SCENARIO, CONFIG, bus, SCENARIO.scene.screw_pose, StationFaults(status_delay_periods=2), log=lambda _: None)
+    heard = []
+    bus.Subscribe(CONFIG.status_channel, lambda data: heard.append(lcmt_iiwa_status.decode(data).utime))
+    for _ in range(5):
+        station.step()
+        bus.HandleSubscriptions(0)
+    # Five periods measured, the last two still held back: each status reaches the bus two periods late.
+    assert heard == [5000, 10000, 15000]
+    bus.Publish(CONFIG.command_channel, _command(heard[-1]))
+    for _ in range(4):  # the command, then three statuses without an answer: still within the driver's patience
+        station.step()
+        bus.HandleSubscriptions(0)
+    assert not station.station.braked and station.report.commands == 1
+    station.step()  # a fourth unanswered status: the driver brakes
+    station.step()
+    assert station.station.braked and "4 statuses went unanswered (more than 3)" in station.report.braked_why
+    bus.Publish(CONFIG.command_channel, _command(heard[-1]))
+    station.step()
+    assert station.report.ignored_commands == 1 and station.report.commands == 1

@@ -55,8 +55,11 @@ def check(request: FastenRequest) -> None:
         raise UsageError("--dry-run and --station go with --robot URL")
     if robot is not None and request.record is not None:
         raise UsageError("--record records the simulation; with --robot there is nothing to record")
-    if robot is not None and not request.station and request.screw_offset != PlanarPose():
-        raise UsageError("--screw-x/--screw-y/--screw-theta place the simulated screw: with a robot, only a --station has one")
+    if robot is not None and not request.station and request.reference != "oracle" and request.screw_offset != PlanarPose():
+        raise UsageError(
+            "--screw-x/--screw-y/--screw-theta place the simulated screw: with a robot, only a --station has one "
+            "(or, for --reference oracle, a station in its own process: where its screw stands)"
+        )
     if robot is not None and request.station and not robot.startswith("memq://"):
         raise UsageError(f"--station runs the simulated station in this process: it needs --robot memq://, not {robot!r}")
     if not request.dry_run and (request.model is None) == (request.reference is None):
@@ -65,8 +68,6 @@ def check(request: FastenRequest) -> None:
         raise UsageError("--fine-model goes with --model: a reference needs no scan models")
     if request.fine_model is not None and request.strategy != "scan-turn":
         raise UsageError(f"--fine-model is for a scan strategy (scan-turn), not --strategy {request.strategy}")
-    if robot is not None and request.reference == "oracle" and not (request.station or request.dry_run):
-        raise UsageError("--reference oracle needs the true screw pose, which only a --station rehearsal has")
     strategy_config(request.strategy, request.strategy_overrides)  # a bad --strategy-set value
 
 
@@ -84,8 +85,10 @@ def run(request: FastenRequest) -> str:
     scenario = method_scenario(request.strategy, request.model, scenario=given, scenario_overrides=scenario_overrides)
     from forcealign.fasten import registry  # Drake, from here on
 
-    # In the simulation the true pose is the nominal one moved; on a robot only a station has one.
-    true_pose = scenario.scene.screw_pose + request.screw_offset if request.robot is None or request.station else None
+    # In the simulation the true pose is the nominal one moved; on a robot only a station has one
+    # (in this process, or in its own, started with the same --screw-x/--screw-y/--screw-theta).
+    known = request.robot is None or request.station or request.reference == "oracle"
+    true_pose = scenario.scene.screw_pose + request.screw_offset if known else None
     method = None
     if request.model is not None or request.reference is not None:  # a dry run needs neither
         method = registry.method(
@@ -129,21 +132,23 @@ def _on_robot(
     from forcealign.cli.probe import write_json
     from forcealign.fasten.loop import FasteningLoop
     from forcealign.fasten.records import FasteningTrial
-    from forcealign.robot.lcm import LcmBus, LcmRobot
+    from forcealign.robot.lcm import LcmRobot
+    from forcealign.robot.process import RobotProcess
     from forcealign.sim.station import SimulatedStation, StationBus
 
     if not scenario.perturbation.nominal:
         raise UsageError("scenario.perturbation perturbs the simulated cell; on a robot (or its station) the cell is what it is")
     # Loaded before connecting: once the robot is being commanded, nothing may stall the loop.
     predictor = None if request.dry_run or method is None else method.predictor()
-    if request.station:
+    robot: LcmRobot | RobotProcess
+    if request.station:  # lockstep, in this process
         assert station_screw is not None
         station = SimulatedStation(scenario, robot_config, DrakeLcm(robot_config.url))
         station.place_screw(station_screw)
-        bus: StationBus | LcmBus = StationBus(station)
-    else:
-        bus = LcmBus(robot_config.url)
-    with LcmRobot(scenario, robot_config, bus) as robot:
+        robot = LcmRobot(scenario, robot_config, StationBus(station))
+    else:  # on the wall clock: the command cycle in a process of its own, out of the strategy's way
+        robot = RobotProcess(scenario, robot_config)
+    with robot:
         robot.connect()
         if request.dry_run or method is None or predictor is None:
             return describe_robot(robot)
@@ -151,9 +156,11 @@ def _on_robot(
         result = FasteningLoop(robot, scenario, method.fastening, predictor).run(FasteningTrial(0, station_screw, estimate))
     check_probe(result.status == "ok", result.error, "the estimate")
     stats = robot.stats.summary()
+    rate = robot_config.realtime_rate
+    wall = "" if rate == 1.0 or request.station else f" ({robot_config.status_period / rate * 1e3:g} ms of wall time)"
     lines = [
         summarize_trial(result),
-        f"{stats['cycles']} control cycles of {robot_config.status_period * 1e3:g} ms: status to command "
+        f"{stats['cycles']} control cycles of {robot_config.status_period * 1e3:g} ms{wall}: status to command "
         f"{stats['latency_median_s'] * 1e3:.2f} ms median, {stats['latency_p99_s'] * 1e3:.2f} ms p99; computing between "
         f"commands {stats['compute_between_p99_s'] * 1e3:.2f} ms p99, {stats['compute_between_max_s'] * 1e3:.1f} ms at most",
     ]

@@ -301,6 +301,34 @@ def fasten(
 
 @app.command()
 @one_line_errors
+def station(
+    robot: Annotated[str, _option("The LCM URL to publish on, e.g. udpm://239.255.76.67:7667?ttl=0 (--set robot.FIELD=VALUE sets "
+                                  "channels and the driver period).")],
+    config: ConfigOption = None,
+    set_: SetOption = None,
+    screw_x: ScrewXOption = 0.0,
+    screw_y: ScrewYOption = 0.0,
+    screw_theta: ScrewThetaOption = 0.0,
+    duration: Annotated[float, _option("Stop after this many s of station time (default: when interrupted).")] = math.inf,
+    status_delay_periods: Annotated[int, _option("A fault: publish every status this many driver periods late.")] = 0,
+    stall_wrench_after: Annotated[float, _option("A fault: the F/T sensor goes quiet this many s after the first command.")] = math.inf,
+    command_timeout_periods: Annotated[int, _option("Once commanded, brake the arm when more statuses than this went unanswered.")] = 3,
+    report: Annotated[Optional[Path], _option("Write what the station saw as JSON when it stops.")] = None,
+) -> None:
+    """The simulated iiwa driver and wrist F/T sensor as their own process, on the wall clock, for `fasten --robot URL`
+    in another: status and wrench every driver period, the latest command applied, the arm braked when commands stop."""
+    from forcealign.cli.station import StationRequest, run
+
+    _output_files(report=report)
+    request = StationRequest(
+        robot, config, tuple(set_ or ()), _pose({"--screw-x": screw_x, "--screw-y": screw_y, "--screw-theta": screw_theta}, "m, m, rad"),
+        duration, status_delay_periods, stall_wrench_after, command_timeout_periods, report,
+    )
+    typer.echo(run(request, log=typer.echo))
+
+
+@app.command()
+@one_line_errors
 def evaluate(
     model: Annotated[Path, _option("Trained model folder (`forcealign train --out`); the coarse scan model for scan-turn.")],
     task: Annotated[str, _option("fixed, xy or xyt (presets/tasks.yaml), or a task YAML.")],

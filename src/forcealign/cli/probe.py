@@ -96,5 +96,7 @@ def _settled(result: ProbeResult) -> dict:
 
 def write_json(path: Path, payload: dict) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(payload, indent=1, allow_nan=True))
+    partial = path.with_name(path.name + ".partial")  # a stop mid-write leaves no half a file at path
+    partial.write_text(json.dumps(payload, indent=1, allow_nan=True))
+    partial.replace(path)
     return path

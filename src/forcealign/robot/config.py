@@ -72,6 +72,16 @@ class RobotConfig(BaseModel):
         0.03, gt=0.0, le=1.0, description="s without a valid wrench before the robot stops (3 readings of a 100 Hz sensor)"
     )
     connect_timeout: float = Field(2.0, gt=0.0, le=60.0, description="s to wait for the first status and wrench")
+    realtime_rate: float = Field(
+        1.0,
+        gt=0.0,
+        le=1.0,
+        description=(
+            "the robot's seconds per wall-clock second: 1 for a robot. Below 1 only for a simulated station in its "
+            "own process (forcealign station) that cannot step its contact in real time: both it and the "
+            "controller then stretch every wall-clock period, timeout and wait by 1/realtime_rate"
+        ),
+    )
     tare: Tare = Field(
         "software",
         description=(

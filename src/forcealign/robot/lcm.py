@@ -20,15 +20,31 @@ counted and dropped; it never crashes the loop and never becomes a command. A va
 status past a safety limit (joint limits, speeds, external torques, the wrench)
 stops the robot: no further command is sent, and the driver holds the arm. So does a
 status or wrench stream that goes quiet for ``watchdog_periods`` periods.
+
+On a real bus (:class:`LcmBus`, the wall clock) the cycle runs in a thread of its own
+from the first :meth:`LcmRobot.start` on: it answers every status with a command from
+the last reference it was handed, whatever the caller is computing (a prediction,
+planning a scan), and the primitives hand it references and read what it measured
+under one lock. A driver that goes unanswered for a few periods faults or jerks the
+arm, so the cycle must not wait for the strategy. On a lockstep bus
+(:class:`forcealign.sim.station.StationBus`), where no time passes unless the robot
+waits, the cycle runs in the caller's thread, cycle by cycle, and a trial is deterministic.
+A thread still shares the interpreter's lock with the caller's Python, so a robot driven
+from a program that computes (``forcealign fasten --robot URL``) runs in a process of its
+own: :class:`forcealign.robot.process.RobotProcess`.
 """
 
 from __future__ import annotations
 
+import functools
 import math
 import struct
+import sys
+import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any, ClassVar, Protocol
+from typing import Any, ClassVar, Concatenate, ParamSpec, Protocol, TypeVar
 
 import numpy as np
 from drake import lcmt_force_torque, lcmt_iiwa_command, lcmt_iiwa_status
@@ -56,6 +72,12 @@ IMPLAUSIBLE_SPEED = 3.0
 IMPLAUSIBLE_WRENCH = (2000.0, 200.0)
 # A status whose clock jumps further than this (us) cannot follow the last one.
 MAX_UTIME_JUMP = 10_000_000
+# s between two polls of a real bus: DrakeLcm.HandleSubscriptions holds the GIL while it
+# blocks, which would stop every other thread of the process, so a wait polls and sleeps.
+POLL_PERIOD = 2e-4
+# s: how long the interpreter lets one thread run before it hands the GIL on, while a
+# command cycle runs in its own thread (Python's default, 5 ms, is a whole driver period).
+SWITCH_INTERVAL = 1e-4
 
 
 class RobotFault(RunError):
@@ -78,6 +100,9 @@ class Bus(Protocol):
 
     lcm: DrakeLcmInterface
     url: str  # for messages
+    # True: the robot's time passes on its own (a driver on the wall clock), and the command
+    # cycle runs in a thread of its own. False: time passes only in wait() (a lockstep station).
+    realtime: bool
 
     def wait(self, timeout: float) -> None:
         """Handle what arrives within ``timeout`` s (return early once something did)."""
@@ -87,20 +112,29 @@ class Bus(Protocol):
 
 
 class LcmBus:
-    """A real LCM network (or ``memq://``), on the wall clock."""
+    """A real LCM network (or ``memq://``), on the wall clock; with ``realtime_rate`` below
+    1 (a station slower than real time), on the wall clock slowed by that much."""
 
-    def __init__(self, url: str):
+    realtime = True
+
+    def __init__(self, url: str, realtime_rate: float = 1.0):
         try:
             self.lcm = DrakeLcm(url)
         except RuntimeError as exc:
             raise RobotSetupError(f"LCM URL {url!r} does not open: {str(exc).splitlines()[0]}") from None
         self.url = url
+        self.realtime_rate = realtime_rate
 
     def wait(self, timeout: float) -> None:
-        self.lcm.HandleSubscriptions(max(0, int(math.ceil(timeout * 1000.0))))
+        deadline = time.monotonic() + timeout / self.realtime_rate
+        while self.lcm.HandleSubscriptions(0) == 0:
+            left = deadline - time.monotonic()
+            if left <= 0.0:
+                return
+            time.sleep(min(POLL_PERIOD, left))
 
     def now(self) -> float:
-        return time.monotonic()
+        return time.monotonic() * self.realtime_rate
 
 
 def decode(kind: Any, data: bytes) -> Any:
@@ -220,6 +254,21 @@ class _History:
         return self._t[first : self._n].copy(), self._w[first : self._n].copy()
 
 
+_P = ParamSpec("_P")
+_T = TypeVar("_T")
+
+
+def _locked(method: Callable[Concatenate[LcmRobot, _P], _T]) -> Callable[Concatenate[LcmRobot, _P], _T]:
+    """``method`` under the robot's lock: the command cycle's thread and the caller's share the controller."""
+
+    @functools.wraps(method)
+    def locked(self: LcmRobot, *args: _P.args, **kwargs: _P.kwargs) -> _T:
+        with self._lock:
+            return method(self, *args, **kwargs)
+
+    return locked
+
+
 class LcmRobot(Robot):
     """The iiwa and its wrist sensor over ``bus``, with the controller's model of the arm
     and tool from ``scenario``; :meth:`connect` before anything else, :meth:`disconnect`
@@ -264,6 +313,11 @@ class LcmRobot(Robot):
         self._history = _History()
         self._ready_wall = math.nan
         self.stopped = ""  # why the robot stopped commanding; "" while it may
+        # The command cycle's thread (a real-time bus, from the first start() on), and what it
+        # shares with the caller's: the controller, the history and the status behind one lock.
+        self._lock = threading.RLock()
+        self._cycled = threading.Condition(self._lock)  # notified after every command, and when the cycle ends
+        self._cycles: threading.Thread | None = None
         # LCM keeps a handler for as long as the bus lives (DrakeLcm cannot unsubscribe from
         # Python), so a disconnected robot's handlers ignore what arrives.
         self._listening = True
@@ -351,6 +405,8 @@ class LcmRobot(Robot):
         """Stop commanding and stop listening: no command goes out after this (the driver then
         holds or stops the arm, as after any silence), and what arrives is ignored."""
         self._stop("disconnected")
+        if self._cycles is not None:
+            self._cycles.join()  # its next cycle sees the stop; nothing is sent after this returns
         self._listening = False
 
     def __enter__(self) -> LcmRobot:
@@ -547,12 +603,19 @@ class LcmRobot(Robot):
         if self.stopped:
             raise RobotFault(f"robot stopped: {self.stopped}")
         config = self.config
-        status = self._next_status()
+        status = self._next_status()  # waits without the lock: the caller may read and hand over meanwhile
         if status is None:
             raise self._fault(
                 f"no valid lcmt_iiwa_status on {config.status_channel} for {config.watchdog_periods} periods of "
                 f"{config.status_period * 1e3:g} ms"
             )
+        with self._lock:
+            self._answer(status)
+            self._cycled.notify_all()
+
+    def _answer(self, status: Status) -> None:
+        """The command for ``status``: the checks, then one step of the controllers."""
+        config = self.config
         if self.bus.now() - self._wrench_arrived > config.wrench_timeout:
             raise self._fault(f"no valid lcmt_force_torque on {config.wrench_channel} for {config.wrench_timeout * 1e3:g} ms")
         self._check_limits(status)
@@ -579,6 +642,43 @@ class LcmRobot(Robot):
         if self.stopped:
             raise RobotFault(f"robot stopped: {self.stopped}")
 
+    def _run_cycles(self) -> None:
+        """The command cycle's thread: one command per status until the robot stops."""
+        try:
+            while True:
+                self._cycle()
+        except RobotFault:
+            pass  # self.stopped says why
+        except Exception as exc:  # anything else ends the cycle too, and says what it was
+            self._stop(f"the command cycle failed ({type(exc).__name__}: {exc})")
+        finally:
+            with self._lock:
+                self._cycled.notify_all()
+
+    def _start_cycles(self) -> None:
+        """On a real-time bus, the command cycle's thread, once: from now on time passes on its own."""
+        if not self.bus.realtime or self._cycles is not None:
+            return
+        sys.setswitchinterval(min(sys.getswitchinterval(), SWITCH_INTERVAL))
+        self._cycles = threading.Thread(target=self._run_cycles, name="forcealign command cycle", daemon=True)
+        self._cycles.start()
+
+    def _await_cycles(self, t: float, poll_period: float | None) -> bool:
+        """advance_to on a real-time bus: wait while the cycle's thread runs to ``t``."""
+        config = self.config
+        # The cycle's own watchdog ends it within its patience; this bounds a wait on a thread that hangs (wall s).
+        patience = max(1.0, 4.0 * (config.watchdog_periods + 1) * config.status_period / config.realtime_rate)
+        with self._cycled:
+            while True:
+                if self.stopped:
+                    raise RobotFault(f"robot stopped: {self.stopped}")
+                if self.time >= t - 1e-9:
+                    return True
+                if poll_period is not None and self.aborted():
+                    return False
+                if not self._cycled.wait(timeout=patience):
+                    raise self._fault(f"the command cycle sent nothing for {patience:g} s")
+
     def _tool_load_S(self, R_WS: np.ndarray) -> np.ndarray:
         """The wrench the tool's own weight puts on the sensor with the wrist at R_WS, in S."""
         return weight_wrench(R_WS.T @ self._tool_weight_W, self._p_SoScm_S)
@@ -593,6 +693,7 @@ class LcmRobot(Robot):
             contact_S = contact_S - self._tool_load_S(R_WS)
         return rotate_wrench(R_WS, contact_S)
 
+    @_locked
     def tare(self, since: float, until: float) -> None:
         """Zero the sensor again, in software, on the readings from ``since`` to ``until`` (in
         free space): their mean, turned into S, joins the bias taken at :meth:`connect`. The
@@ -618,6 +719,7 @@ class LcmRobot(Robot):
     # The Robot primitives (forcealign.control.robot.Robot).
 
     @property
+    @_locked
     def time(self) -> float:
         return self._controller_context.get_time()
 
@@ -625,12 +727,18 @@ class LcmRobot(Robot):
     def sample_period(self) -> float:
         return self.config.status_period
 
+    @_locked
     def start(self, trajectory: PoseTrajectory, force_limit: float = math.inf, obstacle_top: float = -math.inf) -> PoseTrajectory:
         """Move in free space from where the tip is to the trajectory's first pose, up and
         over at ``approach_clearance`` above ``obstacle_top`` (the head), then follow it."""
         config = self.config
-        self.bus.wait(0.0)
-        self._sync_clock()  # between trials the driver holds the arm; the reference begins now
+        if self._cycles is None:
+            # Lockstep, between trials the station holds the arm: the reference begins now. (On a
+            # real-time bus the cycle's thread keeps the clock once it runs.)
+            self.bus.wait(0.0)
+            self._sync_clock()
+        elif self.stopped:
+            raise RobotFault(f"robot stopped: {self.stopped}")
         X_now = self.tip_pose()
         X_first = trajectory.pose(trajectory.start_time)
         safe_z = max(X_now.translation()[2], X_first.translation()[2], obstacle_top + config.approach_clearance)
@@ -645,35 +753,45 @@ class LcmRobot(Robot):
         self._check_move(moved)
         self._history.clear()
         self._accommodation.reset(self._accommodation_context, moved, force_limit)
+        self._start_cycles()
         return moved
 
+    @_locked
     def follow(self, reference: Reference) -> None:
         self._check_move(reference)
         self._accommodation.set_trajectory(self._accommodation_context, reference)
 
+    @_locked
     def commanded_pose(self) -> RigidTransform:
         return self._accommodation.commanded_pose(self._accommodation_context)
 
+    @_locked
     def aborted(self) -> bool:
         return self._accommodation.aborted(self._accommodation_context)
 
     def advance_to(self, t: float, poll_period: float | None = None) -> bool:
+        if self._cycles is not None:
+            return self._await_cycles(t, poll_period)
         while self.time < t - 1e-9:
             self._cycle()
             if poll_period is not None and self.aborted():
                 return False
         return True
 
+    @_locked
     def wrench(self) -> np.ndarray:
         return self._history.last() if len(self._history) else self._tared_wrench_W(self._latest.q)
 
+    @_locked
     def tip_pose(self) -> RigidTransform:
         self._plant.SetPositions(self._plant_context, self._latest.q)
         return self._tip_frame.CalcPoseInWorld(self._plant_context)
 
+    @_locked
     def joint_positions(self) -> np.ndarray:
         return self._latest.q.copy()
 
+    @_locked
     def wrench_history(self, since: float) -> tuple[np.ndarray, np.ndarray]:
         return self._history.since(since)
 
@@ -683,6 +801,7 @@ class LcmRobot(Robot):
 
     # Status, for a dry run.
 
+    @_locked
     def describe(self) -> dict:
         """The robot's and sensor's state now: rates, joint angles, tip pose, the tare and the tared wrench."""
         X_WT = self.tip_pose()

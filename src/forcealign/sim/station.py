@@ -27,7 +27,7 @@ from pydrake.systems.framework import BasicVector, Context, DiagramBuilder, Leaf
 from pydrake.systems.lcm import LcmInterfaceSystem, LcmPublisherSystem, LcmSubscriberSystem
 from pydrake.systems.primitives import Gain
 
-from forcealign.models.arm import JOINTS, build_control_plant, rotate_wrench, weight_wrench
+from forcealign.models.arm import ARM_JOINTS, JOINTS, build_control_plant, rotate_wrench, weight_wrench
 from forcealign.robot.config import RobotConfig
 from forcealign.scenario import PlanarPose, ScenarioConfig, apply_overrides
 from forcealign.sim.scene import add_probe_world
@@ -134,6 +134,7 @@ class SimulatedStation:
         builder.Connect(world.plant.get_body_poses_output_port(), sensor.body_poses_input())
         self._sensor_message = sensor
         self.wrench_stalled = False  # a sensor that went quiet, for the wrench watchdog
+        self.braked = False
         builder.AddSystem(LcmInterfaceSystem(lcm))
         self._diagram = builder.Build()
         self._simulator = Simulator(self._diagram)
@@ -164,11 +165,23 @@ class SimulatedStation:
         self._diagram.SetDefaultContext(context)
         context.SetTime(0.0)
         self.wrench_stalled = False
+        self.braked = False
         plant_context = world.plant.GetMyMutableContextFromRoot(context)
         world.plant.SetPositions(plant_context, world.arm.arm, np.array(self.scenario.scene.arm_home) if q is None else q)
         world.plant.SetPositions(plant_context, world.screw, np.array(self._screw.as_tuple()))
         world.screw_joint.Lock(plant_context)
+        for name in ARM_JOINTS:
+            world.plant.GetJointByName(name, world.arm.arm).Unlock(plant_context)
         self._simulator.Initialize()
+
+    def brake(self) -> None:
+        """Stop the arm where it is, as the iiwa's brakes do: its joints locked at rest from now
+        on (until :meth:`reset`), whatever is commanded. Status and wrench go on."""
+        world = self._world
+        context = world.plant.GetMyMutableContextFromRoot(self._simulator.get_mutable_context())
+        for name in ARM_JOINTS:
+            world.plant.GetJointByName(name, world.arm.arm).Lock(context)
+        self.braked = True
 
     def step(self) -> None:
         """One driver period: apply the last command received, simulate, publish status and wrench."""
@@ -181,6 +194,10 @@ class SimulatedStation:
     def joint_positions(self) -> np.ndarray:
         world = self._world
         return world.plant.GetPositions(world.plant.GetMyContextFromRoot(self._simulator.get_context()), world.arm.arm)
+
+    def joint_velocities(self) -> np.ndarray:
+        world = self._world
+        return world.plant.GetVelocities(world.plant.GetMyContextFromRoot(self._simulator.get_context()), world.arm.arm)
 
 
 class _Clock(LeafSystem):
@@ -201,6 +218,7 @@ class StationBus:
     went quiet), for the watchdog."""
 
     url = "memq:// (simulated station)"
+    realtime = False
 
     def __init__(self, station: SimulatedStation):
         self.station = station

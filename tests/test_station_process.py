@@ -1,0 +1,146 @@
+"""The robot path across processes, on the wall clock: ``forcealign station`` (the simulated
+driver and F/T sensor) and the controller as separate processes over ``udpm://``, inside a
+network namespace each test makes (``unshare -n``, lo up, multicast routed to lo only).
+
+On a real-time bus the command cycle runs in a thread of its own, so what the caller
+computes between two primitives does not hold up a command; a station that dies, goes
+quiet or comes back is met by the watchdog, and nothing resumes by itself. The station's
+contact steps take up to about 50 ms of computing on a 2-core machine, so trials that
+reach contact run at ``robot.realtime_rate=0.25`` (a 20 ms driver period of wall time);
+the tests in free space run at the real rate.
+"""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from rehearsal import results
+from test_data_helpers import run_without_network
+
+# The controller in the namespace: connect, hold in free space, compute for 0.4 s between two
+# primitives, then kill the station (the watchdog) and start another (no resuming).
+CYCLE_SCRIPT = """
+import time
+from rehearsal import URL, emit, station
+from forcealign.control.trajectory import PoseTrajectory
+from forcealign.robot.config import RobotConfig
+from forcealign.robot.lcm import RobotFault
+from forcealign.robot.process import RobotProcess
+from forcealign.scenario import ScenarioConfig
+
+config = RobotConfig(url=URL)
+first = station()
+robot = RobotProcess(ScenarioConfig(), config)
+robot.connect()
+X_WT = robot.tip_pose()
+robot.start(PoseTrajectory(X_WT, start_time=robot.time).then_hold(5.0))
+robot.advance_to(robot.time + 0.1)
+sent, t0 = robot.health["command"].valid, robot.time
+began = time.perf_counter()
+spins = 0
+while time.perf_counter() - began < 0.4:  # pure Python: the GIL is this thread's but for the switch interval
+    spins += 1
+computed_s = time.perf_counter() - began
+during = robot.health["command"].valid - sent
+robot_s = robot.time - t0
+stats = robot.stats.summary()
+first.kill()
+killed = time.monotonic()
+try:
+    robot.advance_to(robot.time + 1.0)
+    fault = ""
+except RobotFault as exc:
+    fault = str(exc)
+noticed_s = time.monotonic() - killed
+sent_at_fault = robot.health["command"].valid
+second = station("--report", "second.json")
+time.sleep(0.5)
+resumed = robot.health["command"].valid - sent_at_fault
+robot.disconnect()
+second.stop()
+emit(computed_s=computed_s, during=during, robot_s=robot_s, stats=stats, fault=fault, noticed_s=noticed_s,
+     resumed=resumed, second=open("second.json").read())
+"""
+
+
+def test_the_command_cycle_runs_on_while_the_caller_computes_and_stops_when_the_station_dies(tmp_path):
+    done = run_without_network(f"import os; os.chdir({str(tmp_path)!r})\n" + CYCLE_SCRIPT, timeout_s=240, multicast=True)
+    assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
+    found = results(done.stdout)
+    # 0.4 s of the caller's computing: the cycle answered every status meanwhile (one per 5 ms).
+    assert found["computed_s"] >= 0.4
+    assert found["during"] >= 0.8 * found["computed_s"] / 0.005, found
+    assert found["robot_s"] == pytest.approx(found["computed_s"], abs=0.05)
+    assert found["stats"]["compute_between_max_s"] < 0.015, found["stats"]
+    # The station killed: the watchdog stops the robot within its 3 periods (and a little scheduling).
+    assert "no valid lcmt_iiwa_status on IIWA_STATUS for 3 periods of 5 ms" in found["fault"], found["fault"]
+    assert found["noticed_s"] < 0.5
+    # A station started again: statuses arrive, and not one command answers them.
+    assert found["resumed"] == 0
+    second = json.loads(found["second"])
+    assert second["commands"] == 0 and second["periods"] > 50, second
+
+
+# Both processes from the command line, each fault as a user meets it.
+CLI_SCRIPT = """
+import os, sys, time
+from rehearsal import URL, Command, emit, station
+
+case, rate = sys.argv[1], sys.argv[2]
+station_args = {"stall-wrench": ["--stall-wrench-after", "2.0"], "delay": ["--status-delay-periods", "2"]}.get(case, [])
+fasten_args = {"scan-turn": ["--strategy", "scan-turn", "--dx", "0.003", "--dy", "-0.002", "--dtheta", "0.35"]}.get(
+    case, ["--dx", "0.002", "--dy", "-0.001", "--dtheta", "0.05"])
+remote = station("--set", f"robot.realtime_rate={rate}", "--report", "station.json", *station_args)
+controller = Command("fasten", "--robot", URL, "--reference", "oracle", "--set", f"robot.realtime_rate={rate}", "--json",
+                     "trial.json", *fasten_args)
+if case == "kill-station":
+    remote.wait_for("first command", 60.0)
+    time.sleep(1.5)  # the move over the head and down towards it
+    remote.kill()
+status = controller.finish()
+if case != "kill-station":
+    time.sleep(0.2)
+    remote.stop()
+emit(status=status, output=controller.output, station=remote.output,
+     report=open("station.json").read() if os.path.exists("station.json") else None,
+     trial=open("trial.json").read() if os.path.exists("trial.json") else None, leftovers=sorted(os.listdir(".")))
+"""
+
+
+def _cli(tmp_path, case: str, rate: str, timeout_s: float) -> dict:
+    script = f"import os, sys; os.chdir({str(tmp_path)!r}); sys.argv = ['rehearsal', {case!r}, {rate!r}]\n" + CLI_SCRIPT
+    done = run_without_network(script, timeout_s=timeout_s, multicast=True)
+    assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
+    return results(done.stdout)
+
+
+@pytest.mark.parametrize("case", ["kill-station", "stall-wrench"])
+def test_a_station_that_dies_or_goes_quiet_stops_the_controller_in_one_line_with_nothing_half_written(tmp_path, case):
+    found = _cli(tmp_path, case, "1", timeout_s=240)
+    assert found["status"] == 1, found["output"]
+    last = found["output"].strip().splitlines()[-1]
+    expected = {"kill-station": "no valid lcmt_iiwa_status on IIWA_STATUS for 3 periods of 5 ms",
+                "stall-wrench": "no valid lcmt_force_torque on WRIST_FT for 30 ms"}[case]
+    assert last.startswith("error: robot stopped: ") and expected in last, found["output"]
+    assert "Traceback" not in found["output"]
+    # The trial's record is written whole or not at all.
+    assert found["trial"] is None and not [name for name in found["leftovers"] if name.startswith("trial")], found["leftovers"]
+    if case == "stall-wrench":
+        report = json.loads(found["report"])
+        assert report["braked_at"] > 2.0  # once the controller stopped, the driver braked the arm
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("case", ["paper", "scan-turn", "delay"])
+def test_station_and_controller_as_two_processes_fasten_on_the_wall_clock(tmp_path, case):
+    found = _cli(tmp_path, case, "0.25", timeout_s=900)
+    assert found["status"] == 0, found["output"] + "\n" + found["station"]
+    trial = json.loads(found["trial"])
+    assert trial["success"] and trial["peak_force"] < 40.0, found["output"]
+    report = json.loads(found["report"])
+    # The driver saw every status answered in time until the controller let go at the end.
+    assert report["braked_at"] >= trial["sim_time"] - 0.5, found["station"]
+    assert report["most_unanswered"] <= 2, found["station"]
+    assert report["max_joint_speed"] < 1.0, found["station"]  # rad/s: no run-away, with statuses 10 ms late too
