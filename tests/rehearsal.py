@@ -3,6 +3,7 @@ as processes of their own on one udpm:// bus, their output read as it comes."""
 
 from __future__ import annotations
 
+import atexit
 import json
 import signal
 import subprocess
@@ -13,6 +14,17 @@ import time
 # ttl=0: multicast never leaves the host, and inside the test's namespace only lo exists.
 URL = "udpm://239.255.76.67:7667?ttl=0"
 FORCEALIGN = [sys.executable, "-c", "from forcealign.cli.main import main; main()"]
+# s of station time after which a station stops by itself: none outlives a test that failed.
+STATION_DURATION = "600"
+_RUNNING: list[subprocess.Popen] = []
+
+
+@atexit.register
+def _kill_leftovers() -> None:
+    """Whatever a failing script left running goes with it."""
+    for process in _RUNNING:
+        if process.poll() is None:
+            process.kill()
 
 
 class Command:
@@ -20,6 +32,7 @@ class Command:
 
     def __init__(self, *args: str):
         self.process = subprocess.Popen([*FORCEALIGN, *args], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        _RUNNING.append(self.process)
         self.lines: list[str] = []
         self._reader = threading.Thread(target=self._read, daemon=True)
         self._reader.start()
@@ -64,7 +77,7 @@ class Command:
 
 def station(*args: str) -> Command:
     """A station on :data:`URL`, once it publishes."""
-    command = Command("station", "--robot", URL, *args)
+    command = Command("station", "--robot", URL, "--duration", STATION_DURATION, *args)
     command.wait_for("station: on ", 120.0)
     return command
 

@@ -220,14 +220,14 @@ def test_fasten_on_a_rehearsal_station_fastens_through_lcm(tmp_path):
 @pytest.mark.parametrize(
     "args, expected",
     [
-        (["--robot", "memq://", "--dry-run", "--set", "robot.connect_timeout=0.05"],
-         "no valid lcmt_iiwa_status on IIWA_STATUS within 0.05 s at memq://"),
+        (["--robot", "memq://", "--dry-run"], "--robot memq:// is a bus inside this process: add --station"),
+        (["--robot", "memq://", "--station", "--remote-station", "--dry-run"], "give one of --station (in this process) or --remote-station"),
         (["--robot", "bogus://x", "--dry-run"], "robot.url = 'bogus://x': an LCM URL starts with one of memq://"),
         (["--robot", "memq://", "--station", "--dry-run", "--set", "robot.tare=foo"], "robot.tare: Input should be 'software' or 'sensor'"),
         (["--robot", "memq://", "--station", "--dry-run", "--set", "robot.status_chanel=X"], "robot.status_chanel: unknown field"),
-        (["--robot", "memq://", "--reference", "zero", "--screw-y", "0.001"], "--screw-x/--screw-y/--screw-theta place the simulated screw"),
+        (["--robot", "udpm://239.255.76.67:7667?ttl=0", "--reference", "oracle"], "--reference oracle needs the true screw pose"),
         (["--robot", "udpm://239.255.76.67:7667?ttl=0", "--station", "--dry-run"], "--station runs the simulated station in this process"),
-        (["--dry-run", "--reference", "zero"], "--dry-run and --station go with --robot URL"),
+        (["--dry-run", "--reference", "zero"], "--dry-run, --station and --remote-station go with --robot URL"),
         (["--robot", "memq://", "--dry-run", "--screw-x", "0.001"], "--screw-x/--screw-y/--screw-theta place the simulated screw"),
         (["--robot", "memq://", "--station", "--dry-run", "--set", "perturbation.sensor.force_noise=0.1"],
          "scenario.perturbation perturbs the simulated cell"),

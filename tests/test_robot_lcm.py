@@ -4,10 +4,13 @@ iiwa driver systems) on an in-process memq:// bus, and its safety: the watchdog,
 limits, the checks on every message and the one-line setup errors."""
 
 import math
+import sys
+import threading
+import time
 
 import numpy as np
 import pytest
-from drake import lcmt_iiwa_command, lcmt_iiwa_status
+from drake import lcmt_force_torque, lcmt_iiwa_command, lcmt_iiwa_status
 from pydrake.lcm import DrakeLcm
 from pydrake.math import RigidTransform, RotationMatrix
 
@@ -403,3 +406,80 @@ def test_the_wall_clock_station_delays_statuses_and_brakes_when_they_go_unanswer
     bus.Publish(CONFIG.command_channel, _command(heard[-1]))
     station.step()
     assert station.report.ignored_commands == 1 and station.report.commands == 1
+
+
+class _FakeDriver:
+    """A driver and sensor on the wall clock in a thread of this process: a fixed status (the arm
+    at rest at home) and the tool's weight, every 5 ms, on ``lcm``; it counts the commands."""
+
+    def __init__(self, lcm, config=CONFIG):
+        self.lcm, self.config, self.commands = lcm, config, 0
+        plant, arm = build_control_plant(SCENARIO.fastener, tip_yaw=config.tool_yaw_offset)
+        context = plant.CreateDefaultContext()
+        plant.SetPositions(context, np.array(SCENARIO.scene.arm_home))
+        R_WS = arm.sensor_frame.CalcPoseInWorld(context).rotation().matrix()
+        inertia = arm.tool.default_spatial_inertia()
+        from forcealign.models.arm import weight_wrench
+
+        weight = weight_wrench(R_WS.T @ (inertia.get_mass() * plant.gravity_field().gravity_vector()), inertia.get_com())
+        self.wrench = lcmt_force_torque()
+        self.wrench.fx, self.wrench.fy, self.wrench.fz, self.wrench.tx, self.wrench.ty, self.wrench.tz = (float(v) for v in weight)
+        lcm.Subscribe(config.command_channel, self._on_command)
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+
+    def _on_command(self, data):
+        self.commands += 1
+
+    def _run(self):
+        status = lcmt_iiwa_status()
+        status.num_joints = 7
+        status.joint_position_measured = status.joint_position_commanded = list(SCENARIO.scene.arm_home)
+        status.joint_position_ipo = [0.0] * 7
+        for name in ("joint_velocity_estimated", "joint_torque_measured", "joint_torque_commanded", "joint_torque_external"):
+            setattr(status, name, [0.0] * 7)
+        start, k = time.monotonic(), 0
+        while not self._stop.is_set():
+            k += 1
+            status.utime = k * 5000
+            self.lcm.Publish(self.config.status_channel, status.encode())
+            self.lcm.Publish(self.config.wrench_channel, self.wrench.encode())
+            time.sleep(max(0.0, start + k * 0.005 - time.monotonic()))
+
+    def __enter__(self):
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc):
+        self._stop.set()
+        self._thread.join()
+
+
+def test_on_a_real_time_bus_the_cycle_runs_in_its_own_thread_until_disconnected():
+    bus = LcmBus("memq://")
+    switch_interval = sys.getswitchinterval()
+    with _FakeDriver(bus.lcm) as driver:
+        robot = LcmRobot(SCENARIO, CONFIG, bus)
+        robot.connect()
+        with pytest.raises(RobotSetupError, match="connected already"):
+            robot.connect()
+        X_WT = robot.tip_pose()
+        t0 = robot.time
+        robot.start(PoseTrajectory(X_WT, start_time=t0).then_hold(2.0))
+        assert any(thread.name == "forcealign command cycle" for thread in threading.enumerate())
+        time.sleep(0.1)  # the caller does something else: the robot's clock runs on
+        assert robot.time > t0 + 0.05 and driver.commands > 0
+        assert robot.advance_to(robot.time + 0.1) and robot.time >= t0 + 0.15
+        robot.disconnect()
+        sent = driver.commands
+        time.sleep(0.05)  # the driver goes on publishing; nothing answers it
+        assert driver.commands == sent == robot.health["command"].valid
+    assert sys.getswitchinterval() == switch_interval
+
+
+def test_a_realtime_rate_that_does_not_match_the_driver_is_refused_on_connecting():
+    config = RobotConfig(realtime_rate=0.25)
+    bus = LcmBus("memq://", config.realtime_rate)
+    refused = r"statuses arrive \d+ times a second of the robot's time, not 200: .*robot.realtime_rate = 0.25 do not match"
+    with _FakeDriver(bus.lcm, config), pytest.raises(RobotSetupError, match=refused):
+        LcmRobot(SCENARIO, config, bus).connect()

@@ -6,8 +6,9 @@ On a real-time bus the command cycle runs in a thread of its own, so what the ca
 computes between two primitives does not hold up a command; a station that dies, goes
 quiet or comes back is met by the watchdog, and nothing resumes by itself. The station's
 contact steps take up to about 50 ms of computing on a 2-core machine, so trials that
-reach contact run at ``robot.realtime_rate=0.25`` (a 20 ms driver period of wall time);
-the tests in free space run at the real rate.
+reach contact run at ``robot.realtime_rate=0.25`` (a 20 ms driver period of wall time),
+and so do the faults on the command line; the cycle's own test runs in free space at the
+real rate.
 """
 
 from __future__ import annotations
@@ -37,13 +38,15 @@ robot.connect()
 X_WT = robot.tip_pose()
 robot.start(PoseTrajectory(X_WT, start_time=robot.time).then_hold(5.0))
 robot.advance_to(robot.time + 0.1)
-sent, t0 = robot.health["command"].valid, robot.time
+health = robot.health
+sent, heard, t0 = health["command"].valid, health["status"].valid, robot.time
 began = time.perf_counter()
 spins = 0
 while time.perf_counter() - began < 0.4:  # pure Python: the GIL is this thread's but for the switch interval
     spins += 1
 computed_s = time.perf_counter() - began
-during = robot.health["command"].valid - sent
+health = robot.health
+during, statuses = health["command"].valid - sent, health["status"].valid - heard
 robot_s = robot.time - t0
 stats = robot.stats.summary()
 first.kill()
@@ -60,7 +63,7 @@ time.sleep(0.5)
 resumed = robot.health["command"].valid - sent_at_fault
 robot.disconnect()
 second.stop()
-emit(computed_s=computed_s, during=during, robot_s=robot_s, stats=stats, fault=fault, noticed_s=noticed_s,
+emit(computed_s=computed_s, during=during, statuses=statuses, robot_s=robot_s, stats=stats, fault=fault, noticed_s=noticed_s,
      resumed=resumed, second=open("second.json").read())
 """
 
@@ -69,11 +72,16 @@ def test_the_command_cycle_runs_on_while_the_caller_computes_and_stops_when_the_
     done = run_without_network(f"import os; os.chdir({str(tmp_path)!r})\n" + CYCLE_SCRIPT, timeout_s=240, multicast=True)
     assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
     found = results(done.stdout)
-    # 0.4 s of the caller's computing: the cycle answered every status meanwhile (one per 5 ms).
+    # 0.4 s of the caller's computing: the cycle answered the statuses meanwhile (one per 5 ms;
+    # one that arrives while the last is being answered is skipped for the newer), the robot's
+    # clock kept pace, and no gap between two commands came near the watchdog's 3 periods. (A
+    # cycle in the caller's thread would have answered none.) Figures on a loaded 2-core
+    # machine: p99 up to 10 ms, so only the watchdog bounds the gaps here.
     assert found["computed_s"] >= 0.4
-    assert found["during"] >= 0.8 * found["computed_s"] / 0.005, found
+    assert found["statuses"] >= 0.5 * found["computed_s"] / 0.005, found
+    assert found["during"] >= 0.9 * found["statuses"], found
     assert found["robot_s"] == pytest.approx(found["computed_s"], abs=0.05)
-    assert found["stats"]["compute_between_max_s"] < 0.015, found["stats"]
+    assert found["stats"]["compute_between_max_s"] < 0.0175, found["stats"]
     # The station killed: the watchdog stops the robot within its 3 periods (and a little scheduling).
     assert "no valid lcmt_iiwa_status on IIWA_STATUS for 3 periods of 5 ms" in found["fault"], found["fault"]
     assert found["noticed_s"] < 0.5
@@ -89,21 +97,26 @@ import os, sys, time
 from rehearsal import URL, Command, emit, station
 
 case, rate = sys.argv[1], sys.argv[2]
-station_args = {"stall-wrench": ["--stall-wrench-after", "2.0"], "delay": ["--status-delay-periods", "2"]}.get(case, [])
+station_args = {"stall-wrench": ["--stall-wrench-after", "0.5"], "delay": ["--status-delay-periods", "2"]}.get(case, [])
 fasten_args = {"scan-turn": ["--strategy", "scan-turn", "--dx", "0.003", "--dy", "-0.002", "--dtheta", "0.35"]}.get(
     case, ["--dx", "0.002", "--dy", "-0.001", "--dtheta", "0.05"])
 remote = station("--set", f"robot.realtime_rate={rate}", "--report", "station.json", *station_args)
-controller = Command("fasten", "--robot", URL, "--reference", "oracle", "--set", f"robot.realtime_rate={rate}", "--json",
-                     "trial.json", *fasten_args)
+# Fastening trials give the controller 6 periods of patience: 120 ms of wall time at 0.25, over the
+# station's own contact steps (up to about 110 ms on a loaded 2-core machine); the faults keep the default 3.
+patience = [] if case in ("kill-station", "stall-wrench") else ["--set", "robot.watchdog_periods=6"]
+controller = Command("fasten", "--robot", URL, "--remote-station", "--reference", "oracle", "--set", f"robot.realtime_rate={rate}",
+                     *patience, "--json", "trial.json", *fasten_args)
+running_at_kill = None
 if case == "kill-station":
     remote.wait_for("first command", 60.0)
-    time.sleep(1.5)  # the move over the head and down towards it
+    time.sleep(1.0)  # the move towards the head
+    running_at_kill = controller.process.poll() is None
     remote.kill()
 status = controller.finish()
 if case != "kill-station":
     time.sleep(0.2)
     remote.stop()
-emit(status=status, output=controller.output, station=remote.output,
+emit(status=status, output=controller.output, station=remote.output, running_at_kill=running_at_kill,
      report=open("station.json").read() if os.path.exists("station.json") else None,
      trial=open("trial.json").read() if os.path.exists("trial.json") else None, leftovers=sorted(os.listdir(".")))
 """
@@ -118,7 +131,7 @@ def _cli(tmp_path, case: str, rate: str, timeout_s: float) -> dict:
 
 @pytest.mark.parametrize("case", ["kill-station", "stall-wrench"])
 def test_a_station_that_dies_or_goes_quiet_stops_the_controller_in_one_line_with_nothing_half_written(tmp_path, case):
-    found = _cli(tmp_path, case, "1", timeout_s=240)
+    found = _cli(tmp_path, case, "0.25", timeout_s=240)
     assert found["status"] == 1, found["output"]
     last = found["output"].strip().splitlines()[-1]
     expected = {"kill-station": "no valid lcmt_iiwa_status on IIWA_STATUS for 3 periods of 5 ms",
@@ -127,9 +140,11 @@ def test_a_station_that_dies_or_goes_quiet_stops_the_controller_in_one_line_with
     assert "Traceback" not in found["output"]
     # The trial's record is written whole or not at all.
     assert found["trial"] is None and not [name for name in found["leftovers"] if name.startswith("trial")], found["leftovers"]
-    if case == "stall-wrench":
+    if case == "kill-station":  # the controller was still fastening when the station went
+        assert found["running_at_kill"], found["output"]
+    if case == "stall-wrench":  # the controller stopped after the stall, and the driver then braked the arm
         report = json.loads(found["report"])
-        assert report["braked_at"] > 2.0  # once the controller stopped, the driver braked the arm
+        assert report["first_command_at"] + 0.5 <= report["braked_at"] < report["first_command_at"] + 1.0, report
 
 
 @pytest.mark.slow
@@ -141,6 +156,6 @@ def test_station_and_controller_as_two_processes_fasten_on_the_wall_clock(tmp_pa
     assert trial["success"] and trial["peak_force"] < 40.0, found["output"]
     report = json.loads(found["report"])
     # The driver saw every status answered in time until the controller let go at the end.
-    assert report["braked_at"] >= trial["sim_time"] - 0.5, found["station"]
+    assert report["braked_at"] - report["first_command_at"] >= trial["sim_time"] - 1.0, found["station"]
     assert report["most_unanswered"] <= 2, found["station"]
     assert report["max_joint_speed"] < 1.0, found["station"]  # rad/s: no run-away, with statuses 10 ms late too

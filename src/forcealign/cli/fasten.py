@@ -45,23 +45,32 @@ class FastenRequest:
     record: Path | None
     robot: str | None  # an LCM URL
     dry_run: bool
-    station: bool
+    station: bool  # the simulated station in this process, lockstep
+    remote_station: bool  # the robot at --robot is a `forcealign station` in another process, its screw at screw_offset
 
 
 def check(request: FastenRequest) -> None:
     """Refuse options that contradict each other (one line, before anything heavy loads)."""
     robot = request.robot
-    if robot is None and (request.dry_run or request.station):
-        raise UsageError("--dry-run and --station go with --robot URL")
+    simulated = request.station or request.remote_station  # the robot has a true screw pose
+    if robot is None and (request.dry_run or simulated):
+        raise UsageError("--dry-run, --station and --remote-station go with --robot URL")
+    if request.station and request.remote_station:
+        raise UsageError("give one of --station (in this process) or --remote-station (a forcealign station in another)")
     if robot is not None and request.record is not None:
         raise UsageError("--record records the simulation; with --robot there is nothing to record")
-    if robot is not None and not request.station and request.reference != "oracle" and request.screw_offset != PlanarPose():
+    if robot is not None and not simulated and request.screw_offset != PlanarPose():
         raise UsageError(
-            "--screw-x/--screw-y/--screw-theta place the simulated screw: with a robot, only a --station has one "
-            "(or, for --reference oracle, a station in its own process: where its screw stands)"
+            "--screw-x/--screw-y/--screw-theta place the simulated screw: with a robot, only a --station (or a "
+            "--remote-station, started with the same offsets) has one"
         )
     if robot is not None and request.station and not robot.startswith("memq://"):
         raise UsageError(f"--station runs the simulated station in this process: it needs --robot memq://, not {robot!r}")
+    if robot is not None and robot.startswith("memq://") and not request.station:
+        raise UsageError("--robot memq:// is a bus inside this process: add --station for the simulated station, or give "
+                         "the robot's network URL (udpm://...)")
+    if robot is not None and request.reference == "oracle" and not (simulated or request.dry_run):
+        raise UsageError("--reference oracle needs the true screw pose, which only a --station or --remote-station rehearsal has")
     if not request.dry_run and (request.model is None) == (request.reference is None):
         raise UsageError("give exactly one of --model DIR or --reference oracle|zero")
     if request.fine_model is not None and request.model is None:
@@ -87,7 +96,7 @@ def run(request: FastenRequest) -> str:
 
     # In the simulation the true pose is the nominal one moved; on a robot only a station has one
     # (in this process, or in its own, started with the same --screw-x/--screw-y/--screw-theta).
-    known = request.robot is None or request.station or request.reference == "oracle"
+    known = request.robot is None or request.station or request.remote_station
     true_pose = scenario.scene.screw_pose + request.screw_offset if known else None
     method = None
     if request.model is not None or request.reference is not None:  # a dry run needs neither

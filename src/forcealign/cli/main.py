@@ -20,6 +20,7 @@ from forcealign.cli.errors import UsageError, one_line_errors
 from forcealign.fasten.config import ReferenceName, StrategyName
 from forcealign.parallel import Backend
 from forcealign.scenario import PlanarAxis, PlanarPose, load_scenario
+from forcealign.sim.faults import StationFaults
 
 
 class _OneLineErrors(TyperGroup):
@@ -91,6 +92,12 @@ StationOption = Annotated[
     bool,
     _option("With --robot memq://: run the simulated driver and sensor in this process (a rehearsal), the screw at "
             "--screw-x/--screw-y/--screw-theta.", "--station"),
+]
+RemoteStationOption = Annotated[
+    bool,
+    _option("With --robot URL: the robot is a `forcealign station` in another process, started with the same "
+            "--screw-x/--screw-y/--screw-theta, so the true screw pose is known (for --reference oracle and the record).",
+            "--remote-station"),
 ]
 
 
@@ -285,6 +292,7 @@ def fasten(
     robot: RobotOption = None,
     dry_run: DryRunOption = False,
     station: StationOption = False,
+    remote_station: RemoteStationOption = False,
 ) -> None:
     """One fastening trial: probe, predict, raise, re-align and retry until engaged. The probes run in
     the model's training scenario (for a reference, the strategy's default preset) unless --config says otherwise."""
@@ -294,7 +302,7 @@ def fasten(
     request = FastenRequest(
         strategy, model, fine_model, reference, tuple(strategy_set or ()), config, tuple(set_ or ()), _misalignment(dx, dy, dtheta),
         _pose({"--screw-x": screw_x, "--screw-y": screw_y, "--screw-theta": screw_theta}, "m, m, rad"), max_attempts, json_path,
-        record, robot, dry_run, station,
+        record, robot, dry_run, station, remote_station,
     )
     typer.echo(run(request))
 
@@ -310,9 +318,12 @@ def station(
     screw_y: ScrewYOption = 0.0,
     screw_theta: ScrewThetaOption = 0.0,
     duration: Annotated[float, _option("Stop after this many s of station time (default: when interrupted).")] = math.inf,
-    status_delay_periods: Annotated[int, _option("A fault: publish every status this many driver periods late.")] = 0,
-    stall_wrench_after: Annotated[float, _option("A fault: the F/T sensor goes quiet this many s after the first command.")] = math.inf,
-    command_timeout_periods: Annotated[int, _option("Once commanded, brake the arm when more statuses than this went unanswered.")] = 3,
+    status_delay_periods: Annotated[int, _option("A fault: publish every status this many driver periods late.")] = (
+        StationFaults.status_delay_periods),
+    stall_wrench_after: Annotated[float, _option("A fault: the F/T sensor goes quiet this many s after the first command.")] = (
+        StationFaults.stall_wrench_after),
+    command_timeout_periods: Annotated[int, _option("Once commanded, brake the arm when more statuses than this went unanswered.")] = (
+        StationFaults.command_timeout_periods),
     report: Annotated[Optional[Path], _option("Write what the station saw as JSON when it stops.")] = None,
 ) -> None:
     """The simulated iiwa driver and wrist F/T sensor as their own process, on the wall clock, for `fasten --robot URL`

@@ -3,6 +3,13 @@
 Ray is optional and imported only here. ``address=None`` starts a private local Ray
 with ``workers`` CPUs; ``"auto"`` or ``"ray://host:10001"`` joins a running cluster,
 whose nodes need forcealign installed in the same version (info.json records it).
+
+A node can die mid-collection (its raylet killed, the machine gone): its actors die with
+it, and the samples they held go to the actors left, so the collection still finishes
+with every sample of the plan once. A sample whose actor dies :data:`MAX_ACTOR_DEATHS`
+times is a crash inside the simulator rather than a lost node, and ends the run; so
+does losing every actor. Either way the finished samples are saved, and rerunning the
+command resumes.
 """
 
 from __future__ import annotations
@@ -18,6 +25,7 @@ from forcealign.scenario import ScenarioConfig
 
 QUEUE_PER_ACTOR = 2
 CONNECT_TIMEOUT_S = 5.0
+MAX_ACTOR_DEATHS = 2  # a sample whose actor died this often crashes the simulator itself
 
 
 def check_reachable(address: str, timeout_s: float = CONNECT_TIMEOUT_S) -> None:
@@ -73,27 +81,44 @@ def run_ray(
                 raise CollectionError(f"--address {address}: {str(exc).splitlines()[0]}") from None
     try:
         actor_class = ray.remote(num_cpus=1)(_SimulatorActor)
-        actors = [actor_class.remote(scenario.model_dump_json(), factory) for _ in range(workers)]
+        actors = {index: actor_class.remote(scenario.model_dump_json(), factory) for index in range(workers)}
         pending = iter(requests)
-        in_flight: dict = {}  # object ref -> index of the actor running it
-        load = [0] * workers
+        returned: list[SampleRequest] = []  # samples of a dead actor, to run again first
+        in_flight: dict = {}  # object ref -> (index of the actor running it, its request)
+        load = dict.fromkeys(actors, 0)
+        deaths: dict[int, int] = {}  # sample id -> how often the actor running it died
         while True:
-            for index, actor in enumerate(actors):
-                while load[index] < QUEUE_PER_ACTOR and (request := next(pending, None)) is not None:
-                    in_flight[actor.run.remote(request)] = index
+            for index, actor in actors.items():
+                while load[index] < QUEUE_PER_ACTOR:
+                    request = returned.pop() if returned else next(pending, None)
+                    if request is None:
+                        break
+                    in_flight[actor.run.remote(request)] = (index, request)
                     load[index] += 1
             if not in_flight:
                 return
             done, _ = ray.wait(list(in_flight), num_returns=1)
             for ref in done:
-                load[in_flight.pop(ref)] -= 1
+                index, request = in_flight.pop(ref)
+                load[index] -= 1
                 try:
-                    yield ray.get(ref)
-                except ray.exceptions.RayActorError as exc:
-                    raise CollectionError(
-                        "a Ray actor died (a crash inside the simulator, or a lost node); the finished samples "
-                        "are saved: rerun the same command to resume"
-                    ) from exc
+                    row = ray.get(ref)
+                except ray.exceptions.RayActorError:
+                    deaths[request.sample_id] = deaths.get(request.sample_id, 0) + 1
+                    if deaths[request.sample_id] >= MAX_ACTOR_DEATHS:
+                        raise CollectionError(
+                            f"sample {request.sample_id}'s Ray actor died {deaths[request.sample_id]} times (a crash inside "
+                            "the simulator); the finished samples are saved: rerun the same command to resume"
+                        ) from None
+                    actors.pop(index, None)
+                    if not actors:
+                        raise CollectionError(
+                            "every Ray actor died (a crash inside the simulator, or lost nodes); the finished samples "
+                            "are saved: rerun the same command to resume"
+                        ) from None
+                    returned.append(request)
+                    continue
+                yield row
     finally:
         if started_here:
             ray.shutdown()

@@ -318,6 +318,7 @@ class LcmRobot(Robot):
         self._lock = threading.RLock()
         self._cycled = threading.Condition(self._lock)  # notified after every command, and when the cycle ends
         self._cycles: threading.Thread | None = None
+        self._switch_interval: float | None = None  # the interpreter's, while the cycle's thread runs
         # LCM keeps a handler for as long as the bus lives (DrakeLcm cannot unsubscribe from
         # Python), so a disconnected robot's handlers ignore what arrives.
         self._listening = True
@@ -379,8 +380,11 @@ class LcmRobot(Robot):
         self._gate.Subscribe(config.command_channel, self._on_command)
 
     def connect(self) -> None:
-        """Wait for the first status and wrench, then tare (or check the tare). Commands nothing."""
+        """Wait for the first status and wrench, then tare (or check the tare) and check the
+        driver's period against ``robot.status_period`` and ``robot.realtime_rate``. Commands nothing."""
         config = self.config
+        if self._utime0 is not None:
+            raise RobotSetupError("the robot is connected already: connect() once, then the primitives")
         deadline = self.bus.now() + config.connect_timeout
         while (self._status is None or self._wrench_S is None) and self.bus.now() < deadline:
             self.bus.wait(min(config.status_period, max(deadline - self.bus.now(), 0.0)))
@@ -399,7 +403,20 @@ class LcmRobot(Robot):
         self._utime0 = self._latest.utime
         self._check_limits(self._latest)
         self._tare()
+        self._check_period()
         self._sync_clock()
+
+    def _check_period(self) -> None:
+        """The statuses of the tare came once a ``status_period`` of the robot's time: a
+        ``realtime_rate`` that does not match the driver's would stretch every watchdog."""
+        config = self.config
+        measured, expected = self.health["status"].rate(), 1.0 / config.status_period
+        if not 0.5 < measured / expected < 2.0:
+            raise RobotSetupError(
+                f"statuses arrive {measured:.0f} times a second of the robot's time, not {expected:.0f}: "
+                f"robot.status_period = {config.status_period:g} s and robot.realtime_rate = {config.realtime_rate:g} do "
+                "not match the driver (a robot runs at realtime_rate 1, a forcealign station at the rate it was given)"
+            )
 
     def disconnect(self) -> None:
         """Stop commanding and stop listening: no command goes out after this (the driver then
@@ -407,7 +424,16 @@ class LcmRobot(Robot):
         self._stop("disconnected")
         if self._cycles is not None:
             self._cycles.join()  # its next cycle sees the stop; nothing is sent after this returns
+        if self._switch_interval is not None:
+            sys.setswitchinterval(self._switch_interval)
+            self._switch_interval = None
         self._listening = False
+
+    def halt(self, why: str) -> None:
+        """Stop commanding from any thread (the next cycle sends nothing); the caller's next primitive says ``why``."""
+        with self._lock:
+            self._stop(why)
+            self._cycled.notify_all()
 
     def __enter__(self) -> LcmRobot:
         return self
@@ -659,14 +685,16 @@ class LcmRobot(Robot):
         """On a real-time bus, the command cycle's thread, once: from now on time passes on its own."""
         if not self.bus.realtime or self._cycles is not None:
             return
-        sys.setswitchinterval(min(sys.getswitchinterval(), SWITCH_INTERVAL))
+        self._switch_interval = sys.getswitchinterval()
+        sys.setswitchinterval(min(self._switch_interval, SWITCH_INTERVAL))
         self._cycles = threading.Thread(target=self._run_cycles, name="forcealign command cycle", daemon=True)
         self._cycles.start()
 
     def _await_cycles(self, t: float, poll_period: float | None) -> bool:
         """advance_to on a real-time bus: wait while the cycle's thread runs to ``t``."""
         config = self.config
-        # The cycle's own watchdog ends it within its patience; this bounds a wait on a thread that hangs (wall s).
+        # The cycle's own watchdog ends it within its patience; this bounds a wait on a thread
+        # that stopped notifying without stopping the robot (wall s).
         patience = max(1.0, 4.0 * (config.watchdog_periods + 1) * config.status_period / config.realtime_rate)
         with self._cycled:
             while True:

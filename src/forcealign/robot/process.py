@@ -3,19 +3,22 @@
 :class:`LcmRobot` on a real bus runs its cycle in a thread, but a thread shares the
 interpreter's lock with the strategy: a prediction or a scan's planning in Python then
 takes turns with the cycle, and the driver waits (measured: with a pure-Python loop in
-the caller, the status-to-command latency rose from about 1.5 ms to 4.7 ms, and one status
+the caller, the status-to-command latency rose from about 1 ms to 4.7 ms, and one status
 in six went unanswered). :class:`RobotProcess` runs the :class:`LcmRobot` in a child
 process and forwards each primitive to it over a pipe; between calls the child's cycle
 keeps answering every status from the last reference it was handed. If the caller's
-process dies, the child sees its pipe close and stops commanding; if the child dies, the
-next primitive says so in one line.
+process dies, the child stops commanding at once (a thread of its own watches for it),
+whatever it was doing; if the child dies, the next primitive says so in one line. Ctrl-C
+is the caller's: the child ignores it and stops when the caller disconnects.
 """
 
 from __future__ import annotations
 
 import math
 import multiprocessing
-from multiprocessing.connection import Connection
+import signal
+import threading
+from multiprocessing.connection import Connection, wait
 from typing import Any
 
 import numpy as np
@@ -29,25 +32,55 @@ from forcealign.scenario import ScenarioConfig
 
 # What the caller may ask of the child's robot: its primitives, its setup, and what it measured.
 CALLS = frozenset(
-    {"connect", "disconnect", "describe", "start", "follow", "commanded_pose", "aborted", "advance_to", "wrench", "tare",
-     "tip_pose", "joint_positions", "wrench_history"}
+    {"connect", "describe", "start", "follow", "commanded_pose", "aborted", "advance_to", "wrench", "tare", "tip_pose",
+     "joint_positions", "wrench_history"}
 )
-READS = frozenset({"time", "sample_period", "health", "stats", "stopped"})
+READS = frozenset({"time", "health", "stats", "stopped"})
+# s a reply may take, beyond an advance_to's own span: a child that takes longer is stuck.
+REPLY_PATIENCE = 30.0
+# s to wait for the child to start: a fresh interpreter importing Drake and building the controller.
+START_PATIENCE = 120.0
+
+
+def _final(robot: LcmRobot) -> dict[str, Any]:
+    """What the robot measured, once it stopped: readable after the child is gone."""
+    return {"health": robot.health, "stats": robot.stats, "time": robot.time, "stopped": robot.stopped}
+
+
+def _reply(connection: Connection, ok: bool, value: Any) -> None:
+    try:
+        connection.send((ok, value))
+    except (TypeError, AttributeError, ValueError) as exc:  # what does not pickle goes back as its message
+        connection.send((False, RobotFault(f"the robot's process could not send its answer back ({exc})")))
 
 
 def _serve(scenario: ScenarioConfig, config: RobotConfig, connection: Connection) -> None:
     """The child: one LcmRobot on the real bus, one request at a time from the pipe."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the caller's; it disconnects, and this stops
     try:
         robot = LcmRobot(scenario, config, LcmBus(config.url, config.realtime_rate))
     except Exception as exc:  # a setup error goes back to the caller as it is
-        connection.send((False, exc))
+        _reply(connection, False, exc)
         return
-    connection.send((True, None))
+    parent = multiprocessing.parent_process()
+    if parent is not None:  # the caller dies: stop commanding now, even in the middle of an advance_to
+        sentinel = parent.sentinel
+
+        def orphaned() -> None:
+            wait([sentinel])
+            robot.halt("the controller's process ended")
+
+        threading.Thread(target=orphaned, name="forcealign caller watch", daemon=True).start()
+    _reply(connection, True, None)
     try:
         while True:
             try:
                 name, args = connection.recv()
             except EOFError:  # the caller is gone: stop commanding
+                return
+            if name == "disconnect":
+                robot.disconnect()
+                _reply(connection, True, _final(robot))
                 return
             try:
                 if name in CALLS:
@@ -57,11 +90,9 @@ def _serve(scenario: ScenarioConfig, config: RobotConfig, connection: Connection
                 else:
                     raise ValueError(f"the robot's process has no {name!r}")
             except Exception as exc:
-                connection.send((False, exc))
+                _reply(connection, False, exc)
             else:
-                connection.send((True, value))
-            if name == "disconnect":
-                return
+                _reply(connection, True, value)
     finally:
         robot.disconnect()
 
@@ -79,21 +110,35 @@ class RobotProcess(Robot):
         self._process.start()
         child.close()
         self._final: dict[str, Any] | None = None  # what the child measured, kept when it ends
-        self._call("__ready__", reply_only=True)
+        self._pending = False  # a request went out and its reply was never read: the pipe is out of step
+        self._call("__ready__", reply_only=True, patience=START_PATIENCE)
 
-    def _call(self, name: str, *args: Any, reply_only: bool = False) -> Any:
+    def _gone(self, why: str) -> RobotFault:
+        """The child cannot answer any more: stop it, and keep why."""
+        if self._process.is_alive():
+            self._process.terminate()
+        self._process.join(5.0)
+        self._final = {"stopped": why}
+        return RobotFault(f"robot stopped: {why}; no further command was sent")
+
+    def _call(self, name: str, *args: Any, reply_only: bool = False, patience: float = REPLY_PATIENCE) -> Any:
         if self._final is not None:
             if name in self._final:
                 return self._final[name]
-            raise RobotFault(f"robot stopped: {self._final['stopped'] or 'disconnected'}")
+            raise RobotFault(f"robot stopped: {self._final['stopped']}")
+        if self._pending:
+            raise self._gone("an earlier request to the robot's process was interrupted before its answer")
+        self._pending = True
         try:
             if not reply_only:
                 self._connection.send((name, args))
+            if not self._connection.poll(patience):
+                raise self._gone(f"the robot's process did not answer {name!r} within {patience:g} s")
             ok, value = self._connection.recv()
         except (EOFError, BrokenPipeError, ConnectionResetError):
             self._process.join(5.0)
-            self._final = {"stopped": f"the robot's process ended (exit status {self._process.exitcode})"}
-            raise RobotFault(f"robot stopped: {self._final['stopped']}; no further command was sent") from None
+            raise self._gone(f"the robot's process ended (exit status {self._process.exitcode})") from None
+        self._pending = False
         if not ok:
             raise value
         return value
@@ -104,22 +149,20 @@ class RobotProcess(Robot):
         self._call("connect")
 
     def disconnect(self) -> None:
-        """Stop commanding; what the robot measured stays readable (:attr:`health`, :attr:`stats`)."""
+        """Stop commanding; what the robot measured, and why it stopped, stay readable
+        (:attr:`health`, :attr:`stats`, :attr:`stopped`)."""
         if self._final is not None:
             return
-        final: dict[str, Any] = {"stopped": "disconnected"}
         try:
-            final.update({name: self._call(name) for name in ("health", "stats", "time")})
-            self._call("disconnect")
+            final = self._call("disconnect")
         except (RobotFault, OSError):
-            pass  # the child is gone, or its pipe broke: it commands nothing either way
-        finally:
-            self._final = final
-            self._connection.close()
-            self._process.join(10.0)
-            if self._process.is_alive():  # it never got the request: stop it from here
-                self._process.terminate()
-                self._process.join(5.0)
+            return  # the child is gone, or its pipe broke: it commands nothing either way (_gone kept why)
+        self._final = final
+        self._connection.close()
+        self._process.join(10.0)
+        if self._process.is_alive():
+            self._process.terminate()
+            self._process.join(5.0)
 
     def __enter__(self) -> RobotProcess:
         return self
@@ -165,7 +208,8 @@ class RobotProcess(Robot):
         return self._call("aborted")
 
     def advance_to(self, t: float, poll_period: float | None = None) -> bool:
-        return self._call("advance_to", t, poll_period)
+        span = max(t - self.time, 0.0) / self.config.realtime_rate  # wall s the child takes to get there
+        return self._call("advance_to", t, poll_period, patience=span + REPLY_PATIENCE)
 
     def wrench(self) -> np.ndarray:
         return self._call("wrench")
