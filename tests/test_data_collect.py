@@ -129,6 +129,25 @@ def test_ray_backend_gives_the_process_pool_rows(reference, tmp_path):
     assert deterministic(load_dataset(folder).table).equals(deterministic(reference.table))
 
 
+@pytest.mark.slow
+def test_a_sample_that_crashes_its_ray_actor_twice_ends_the_run_and_keeps_what_finished(tmp_path):
+    pytest.importorskip("ray")
+    folder = tmp_path / "ds"
+    script = (
+        "from test_data_helpers import SMALL_SPEC, crashing_runner\n"
+        "from forcealign.data import CollectionError, collect\n"
+        "try:\n"
+        f"    collect(SMALL_SPEC, {str(folder)!r}, workers=2, backend='ray', progress=False, runner_factory=crashing_runner)\n"
+        "except CollectionError as exc:\n"
+        "    print(f'REFUSED {exc}')\n"
+    )
+    done = run_without_network(script)
+    # A lost node would hand the sample to the actor left; a sample that kills that one too is the simulator's crash.
+    assert "REFUSED sample 6's Ray actor died 2 times (a crash inside the simulator)" in done.stdout, done.stdout + done.stderr[-2000:]
+    kept = load_dataset(folder)
+    assert 0 < len(kept) < 27 and CRASHING_ID not in set(kept.sample_ids)
+
+
 def test_a_ray_address_that_does_not_answer_is_one_line_and_fast(tmp_path):
     pytest.importorskip("ray")
     script = (
