@@ -15,20 +15,14 @@ import shutil
 
 import pytest
 
-from forcealign.data import DatasetSpec, MisalignmentSetSpec, PoseSetSpec, collect, load_dataset
-from test_data_helpers import deterministic, run_without_network
+from forcealign.data import MisalignmentSetSpec, collect, load_dataset
+from test_data_helpers import SMALL_SPEC, deterministic, run_without_network
 
 pytest.importorskip("ray")
 
-# 3 screw poses x 27 misalignments: long enough (about 10 s on two actors) to kill a node in.
-CLUSTER_SPEC = DatasetSpec(
-    name="test-cluster",
-    sampling="random",
-    seed=3,
-    screw_poses=PoseSetSpec(kind="xyt", counts=(3, 1, 1)),
-    misalignments=MisalignmentSetSpec(counts=(3, 3, 3)),
-    overrides=("probe.descent_duration=1.0", "probe.settle_duration=0.5"),
-)
+# SMALL_SPEC with 3 screw poses x 27 misalignments: long enough (about 10 s on two actors) to kill a node in.
+CLUSTER_SPEC = SMALL_SPEC.model_copy(update={"name": "test-cluster", "seed": 3, "misalignments": MisalignmentSetSpec(counts=(3, 3, 3))})
+SPECS = {"small": SMALL_SPEC, "cluster": CLUSTER_SPEC}
 
 # In the head's namespace: the worker's namespace, the veth pair, both nodes, then the drivers.
 SCRIPT = """
@@ -36,7 +30,7 @@ import json, os, secrets, subprocess, sys, time
 from pathlib import Path
 
 work = Path(sys.argv[1])
-kill_node, kill_driver = sys.argv[2] == "yes", sys.argv[3] == "yes"
+kill_node, kill_driver, spec = sys.argv[2] == "yes", sys.argv[3] == "yes", sys.argv[4]
 ray = str(Path(sys.executable).parent / "ray")
 token = work / "token"
 token.write_text(secrets.token_hex(32))
@@ -58,7 +52,7 @@ try:
         "--disable-usage-stats")
     run(*inside, ray, "start", "--address=10.77.0.1:6379", "--node-ip-address=10.77.0.2", "--num-cpus=1", "--disable-usage-stats")
     folder = work / "ds"
-    driver = [sys.executable, "-c", "import sys, test_ray_cluster as here; here.drive(sys.argv[1])", str(folder)]
+    driver = [sys.executable, "-c", "import sys, test_ray_cluster as here; here.drive(*sys.argv[1:])", str(folder), spec]
 
     def rows():
         journal = folder / "journal.jsonl"
@@ -89,26 +83,26 @@ print("EVENTS " + json.dumps(events))
 """
 
 
-def drive(folder: str) -> None:
-    """One collection from the head, on the cluster (the drivers above run this)."""
-    report = collect(CLUSTER_SPEC, folder, workers=2, backend="ray", address="10.77.0.1:6379", progress=False)
+def drive(folder: str, spec: str) -> None:
+    """One collection of ``SPECS[spec]`` from the head, on the cluster (the drivers above run this)."""
+    report = collect(SPECS[spec], folder, workers=2, backend="ray", address="10.77.0.1:6379", progress=False)
     print(json.dumps({"complete": report.complete, "simulated": report.simulated}))
 
 
-def _cluster(tmp_path, kill_node: bool, kill_driver: bool) -> dict:
+def _cluster(tmp_path, kill_node: bool, kill_driver: bool, spec: str) -> dict:
     if shutil.which("nsenter") is None or shutil.which("pkill") is None:
         pytest.skip("needs nsenter and pkill (util-linux, procps) for the worker node's namespace")
-    script = f"import sys; sys.argv = ['cluster', {str(tmp_path)!r}, {'yes' if kill_node else 'no'!r}, {'yes' if kill_driver else 'no'!r}]\n" + SCRIPT
+    flags = ["yes" if kill_node else "no", "yes" if kill_driver else "no", spec]
+    script = f"import sys; sys.argv = ['cluster', {str(tmp_path)!r}, *{flags!r}]\n" + SCRIPT
     done = run_without_network(script, timeout_s=900)
     lines = [line for line in done.stdout.splitlines() if line.startswith("EVENTS ")]
     assert done.returncode == 0 and lines, done.stdout[-3000:] + done.stderr[-3000:]
     return json.loads(lines[-1].removeprefix("EVENTS "))
 
 
-@pytest.fixture(scope="module")
-def pool_rows(tmp_path_factory):
-    folder = tmp_path_factory.mktemp("pool") / "ds"
-    assert collect(CLUSTER_SPEC, folder, workers=2, progress=False).complete
+def _pool_rows(tmp_path, spec: str):
+    folder = tmp_path / f"pool-{spec}"
+    assert collect(SPECS[spec], folder, workers=2, progress=False).complete
     return load_dataset(folder)
 
 
@@ -121,15 +115,17 @@ def _same_rows(folder, pool_rows) -> None:
     assert deterministic(dataset.table).equals(deterministic(pool_rows.table))
 
 
-def test_a_two_node_cluster_collects_the_process_pools_rows(tmp_path, pool_rows):
-    events = _cluster(tmp_path, kill_node=False, kill_driver=False)
+def test_a_two_node_cluster_collects_the_process_pools_rows(tmp_path):
+    pool_rows = _pool_rows(tmp_path, "small")
+    events = _cluster(tmp_path, kill_node=False, kill_driver=False, spec="small")
     assert events["driver_status"] == 0 and json.loads(events["report"])["complete"], events
     _same_rows(tmp_path / "ds", pool_rows)
 
 
 @pytest.mark.slow
-def test_a_lost_node_and_a_killed_driver_lose_nothing_and_duplicate_nothing(tmp_path, pool_rows):
-    events = _cluster(tmp_path, kill_node=True, kill_driver=True)
+def test_a_lost_node_and_a_killed_driver_lose_nothing_and_duplicate_nothing(tmp_path):
+    pool_rows = _pool_rows(tmp_path, "cluster")
+    events = _cluster(tmp_path, kill_node=True, kill_driver=True, spec="cluster")
     print(f"driver killed after {events['rows_when_driver_killed']} rows; the worker node's raylet killed at "
           f"{events['rows_when_node_killed']} rows")
     assert events["node_killed"], events
