@@ -143,7 +143,7 @@ def test_a_sample_that_crashes_its_ray_actor_twice_ends_the_run_and_keeps_what_f
     )
     done = run_without_network(script)
     # A lost node would hand the sample to the actor left; a sample that kills that one too is the simulator's crash.
-    assert "REFUSED sample 6's Ray actor died 2 times (a crash inside the simulator)" in done.stdout, done.stdout + done.stderr[-2000:]
+    assert "REFUSED sample 6's Ray actor died 2 times (a crash inside the simulator;" in done.stdout, done.stdout + done.stderr[-2000:]
     kept = load_dataset(folder)
     assert 0 < len(kept) < 27 and CRASHING_ID not in set(kept.sample_ids)
 

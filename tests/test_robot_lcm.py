@@ -410,7 +410,7 @@ def test_the_wall_clock_station_delays_statuses_and_brakes_when_they_go_unanswer
 
 class _FakeDriver:
     """A driver and sensor on the wall clock in a thread of this process: a fixed status (the arm
-    at rest at home) and the tool's weight, every 5 ms, on ``lcm``; it counts the commands."""
+    at rest at home) and the tool's weight, every ``config.status_period``, on ``lcm``; it counts the commands."""
 
     def __init__(self, lcm, config=CONFIG):
         self.lcm, self.config, self.commands = lcm, config, 0
@@ -441,10 +441,10 @@ class _FakeDriver:
         start, k = time.monotonic(), 0
         while not self._stop.is_set():
             k += 1
-            status.utime = k * 5000
+            status.utime = round(k * self.config.status_period * 1e6)
             self.lcm.Publish(self.config.status_channel, status.encode())
             self.lcm.Publish(self.config.wrench_channel, self.wrench.encode())
-            time.sleep(max(0.0, start + k * 0.005 - time.monotonic()))
+            time.sleep(max(0.0, start + k * self.config.status_period - time.monotonic()))
 
     def __enter__(self):
         self._thread.start()
@@ -456,10 +456,12 @@ class _FakeDriver:
 
 
 def test_on_a_real_time_bus_the_cycle_runs_in_its_own_thread_until_disconnected():
+    # A 20 ms period: three threads of one process on a loaded CI machine, and the mechanics are the point.
+    config = RobotConfig(status_period=0.02, wrench_timeout=0.1, tare_samples=20)
     bus = LcmBus("memq://")
     switch_interval = sys.getswitchinterval()
-    with _FakeDriver(bus.lcm) as driver:
-        robot = LcmRobot(SCENARIO, CONFIG, bus)
+    with _FakeDriver(bus.lcm, config) as driver:
+        robot = LcmRobot(SCENARIO, config, bus)
         robot.connect()
         with pytest.raises(RobotSetupError, match="connected already"):
             robot.connect()
@@ -467,13 +469,16 @@ def test_on_a_real_time_bus_the_cycle_runs_in_its_own_thread_until_disconnected(
         t0 = robot.time
         robot.start(PoseTrajectory(X_WT, start_time=t0).then_hold(2.0))
         assert any(thread.name == "forcealign command cycle" for thread in threading.enumerate())
-        time.sleep(0.1)  # the caller does something else: the robot's clock runs on
-        assert robot.time > t0 + 0.05 and driver.commands > 0
-        assert robot.advance_to(robot.time + 0.1) and robot.time >= t0 + 0.15
+        time.sleep(0.3)  # the caller does something else: the robot's clock runs on
+        assert robot.time > t0 + 0.1
+        assert robot.advance_to(robot.time + 0.2) and robot.time >= t0 + 0.3
         robot.disconnect()
+        bus.lcm.HandleSubscriptions(0)  # the cycle's thread is gone: what it sent reaches the driver here
         sent = driver.commands
-        time.sleep(0.05)  # the driver goes on publishing; nothing answers it
-        assert driver.commands == sent == robot.health["command"].valid
+        assert sent == robot.health["command"].valid > 0
+        time.sleep(0.05)  # the driver goes on publishing statuses; nothing answers them
+        bus.lcm.HandleSubscriptions(0)
+        assert driver.commands == sent
     assert sys.getswitchinterval() == switch_interval
 
 

@@ -7,8 +7,7 @@ computes between two primitives does not hold up a command; a station that dies,
 quiet or comes back is met by the watchdog, and nothing resumes by itself. The station's
 contact steps take up to about 50 ms of computing on a 2-core machine, so trials that
 reach contact run at ``robot.realtime_rate=0.25`` (a 20 ms driver period of wall time),
-and so do the faults on the command line; the cycle's own test runs in free space at the
-real rate.
+and so do the tests in free space, for headroom on a loaded machine.
 """
 
 from __future__ import annotations
@@ -31,8 +30,8 @@ from forcealign.robot.lcm import RobotFault
 from forcealign.robot.process import RobotProcess
 from forcealign.scenario import ScenarioConfig
 
-config = RobotConfig(url=URL)
-first = station()
+config = RobotConfig(url=URL, realtime_rate=0.25)
+first = station("--set", "robot.realtime_rate=0.25")
 robot = RobotProcess(ScenarioConfig(), config)
 robot.connect()
 X_WT = robot.tip_pose()
@@ -58,7 +57,7 @@ except RobotFault as exc:
     fault = str(exc)
 noticed_s = time.monotonic() - killed
 sent_at_fault = robot.health["command"].valid
-second = station("--report", "second.json")
+second = station("--set", "robot.realtime_rate=0.25", "--report", "second.json")
 time.sleep(0.5)
 resumed = robot.health["command"].valid - sent_at_fault
 robot.disconnect()
@@ -77,18 +76,19 @@ def test_the_command_cycle_runs_on_while_the_caller_computes_and_stops_when_the_
     # clock kept pace, and no gap between two commands came near the watchdog's 3 periods. (A
     # cycle in the caller's thread would have answered none.) Figures on a loaded 2-core
     # machine: p99 up to 10 ms, so only the watchdog bounds the gaps here.
+    wall_period = 0.005 / 0.25
     assert found["computed_s"] >= 0.4
-    assert found["statuses"] >= 0.5 * found["computed_s"] / 0.005, found
+    assert found["statuses"] >= 0.5 * found["computed_s"] / wall_period, found
     assert found["during"] >= 0.9 * found["statuses"], found
-    assert found["robot_s"] == pytest.approx(found["computed_s"], abs=0.05)
-    assert found["stats"]["compute_between_max_s"] < 0.0175, found["stats"]
-    # The station killed: the watchdog stops the robot within its 3 periods (and a little scheduling).
+    assert found["robot_s"] == pytest.approx(0.25 * found["computed_s"], abs=0.03)
+    assert found["stats"]["compute_between_max_s"] < 3.5 * wall_period, found["stats"]
+    # The station killed: the watchdog stops the robot within its 3 periods (70 ms of wall time here).
     assert "no valid lcmt_iiwa_status on IIWA_STATUS for 3 periods of 5 ms" in found["fault"], found["fault"]
     assert found["noticed_s"] < 0.5
     # A station started again: statuses arrive, and not one command answers them.
     assert found["resumed"] == 0
     second = json.loads(found["second"])
-    assert second["commands"] == 0 and second["periods"] > 50, second
+    assert second["commands"] == 0 and second["periods"] > 20, second
 
 
 # Both processes from the command line, each fault as a user meets it.
@@ -159,3 +159,48 @@ def test_station_and_controller_as_two_processes_fasten_on_the_wall_clock(tmp_pa
     assert report["braked_at"] - report["first_command_at"] >= trial["sim_time"] - 1.0, found["station"]
     assert report["most_unanswered"] <= 2, found["station"]
     assert report["max_joint_speed"] < 1.0, found["station"]  # rad/s: no run-away, with statuses 10 ms late too
+
+
+# A controller whose process is killed in the middle of an advance_to: its robot's child process
+# must stop commanding at once, not when the advance_to would have ended (4 s later).
+CALLER_SCRIPT = """
+from rehearsal import URL
+from forcealign.control.trajectory import PoseTrajectory
+from forcealign.robot.config import RobotConfig
+from forcealign.robot.process import RobotProcess
+from forcealign.scenario import ScenarioConfig
+
+robot = RobotProcess(ScenarioConfig(), RobotConfig(url=URL, realtime_rate=0.25))
+robot.connect()
+robot.start(PoseTrajectory(robot.tip_pose(), start_time=robot.time).then_hold(10.0))
+print("holding", flush=True)
+robot.advance_to(robot.time + 5.0)
+"""
+
+ORPHAN_SCRIPT = """
+import subprocess, sys, time
+from rehearsal import emit, station
+
+remote = station("--set", "robot.realtime_rate=0.25", "--report", "station.json")
+caller = subprocess.Popen([sys.executable, "-c", CALLER_SCRIPT], stdout=subprocess.PIPE, text=True)
+holding = caller.stdout.readline().strip()
+time.sleep(1.0)
+caller.kill()
+caller.wait()
+time.sleep(0.5)
+remote.stop()
+emit(holding=holding, report=open("station.json").read())
+"""
+
+
+def test_a_robot_whose_controller_process_dies_stops_commanding_at_once(tmp_path):
+    script = f"import os; os.chdir({str(tmp_path)!r}); CALLER_SCRIPT = {CALLER_SCRIPT!r}\n" + ORPHAN_SCRIPT
+    done = run_without_network(script, timeout_s=240, multicast=True)
+    assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
+    found = results(done.stdout)
+    assert found["holding"] == "holding", found
+    report = json.loads(found["report"])
+    # Killed about 1 s of wall time (0.25 s of the station's) into the hold: the driver saw the statuses go
+    # unanswered well before the 5 s advance_to ended.
+    assert "statuses went unanswered" in report["braked_why"], report
+    assert report["braked_at"] - report["first_command_at"] < 2.5, report

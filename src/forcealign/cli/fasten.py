@@ -69,7 +69,7 @@ def check(request: FastenRequest) -> None:
     if robot is not None and robot.startswith("memq://") and not request.station:
         raise UsageError("--robot memq:// is a bus inside this process: add --station for the simulated station, or give "
                          "the robot's network URL (udpm://...)")
-    if robot is not None and request.reference == "oracle" and not (simulated or request.dry_run):
+    if robot is not None and request.reference == "oracle" and not simulated:
         raise UsageError("--reference oracle needs the true screw pose, which only a --station or --remote-station rehearsal has")
     if not request.dry_run and (request.model is None) == (request.reference is None):
         raise UsageError("give exactly one of --model DIR or --reference oracle|zero")
@@ -88,6 +88,8 @@ def run(request: FastenRequest) -> str:
     robot_overrides, scenario_overrides = split_prefixed(list(request.overrides), "robot.")
     if request.robot is None and robot_overrides:
         raise UsageError(f"--set {robot_overrides[0]}: robot.* settings go with --robot URL")
+    if any(item.startswith("url=") for item in robot_overrides):
+        raise UsageError("--set robot.url: give the robot's URL with --robot URL, which the other options are checked against")
     # A bad robot.* or scenario value is refused here, before Drake loads.
     robot_config = None if request.robot is None else RobotConfig.from_overrides(request.robot, robot_overrides)
     given = None if request.config is None else load_scenario(request.config)

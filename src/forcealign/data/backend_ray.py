@@ -85,6 +85,7 @@ def run_ray(
         pending = iter(requests)
         returned: list[SampleRequest] = []  # samples of a dead actor, to run again first
         in_flight: dict = {}  # object ref -> (index of the actor running it, its request)
+        sent: dict[int, list] = {index: [] for index in actors}  # each actor's refs in the order it runs them
         load = dict.fromkeys(actors, 0)
         deaths: dict[int, int] = {}  # sample id -> how often the actor running it died
         while True:
@@ -93,7 +94,9 @@ def run_ray(
                     request = returned.pop() if returned else next(pending, None)
                     if request is None:
                         break
-                    in_flight[actor.run.remote(request)] = (index, request)
+                    ref = actor.run.remote(request)
+                    in_flight[ref] = (index, request)
+                    sent[index].append(ref)
                     load[index] += 1
             if not in_flight:
                 return
@@ -103,21 +106,38 @@ def run_ray(
                 load[index] -= 1
                 try:
                     row = ray.get(ref)
-                except ray.exceptions.RayActorError:
-                    deaths[request.sample_id] = deaths.get(request.sample_id, 0) + 1
-                    if deaths[request.sample_id] >= MAX_ACTOR_DEATHS:
+                except ray.exceptions.RayActorError as exc:
+                    # An actor runs its tasks in the order sent: of those it held, the ones that finished
+                    # before it died are kept, the oldest unfinished one was running when it died and is
+                    # the only one marked, and the rest waited behind it.
+                    held, finished = [], []
+                    for other in sent.pop(index):
+                        if other == ref:
+                            held.append(request)
+                            continue
+                        other_request = in_flight.pop(other)[1]
+                        try:
+                            finished.append(ray.get(other, timeout=0))
+                        except (ray.exceptions.RayActorError, ray.exceptions.GetTimeoutError):
+                            held.append(other_request)
+                    yield from finished
+                    running = held[0]
+                    deaths[running.sample_id] = deaths.get(running.sample_id, 0) + 1
+                    cause = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+                    if deaths[running.sample_id] >= MAX_ACTOR_DEATHS:
                         raise CollectionError(
-                            f"sample {request.sample_id}'s Ray actor died {deaths[request.sample_id]} times (a crash inside "
-                            "the simulator); the finished samples are saved: rerun the same command to resume"
-                        ) from None
-                    actors.pop(index, None)
+                            f"sample {running.sample_id}'s Ray actor died {deaths[running.sample_id]} times (a crash inside "
+                            f"the simulator; the last: {cause}); the finished samples are saved: rerun the same command to resume"
+                        ) from exc
+                    actors.pop(index)
                     if not actors:
                         raise CollectionError(
-                            "every Ray actor died (a crash inside the simulator, or lost nodes); the finished samples "
-                            "are saved: rerun the same command to resume"
-                        ) from None
-                    returned.append(request)
+                            f"every Ray actor died (the last: {cause}); the finished samples are saved: rerun the same "
+                            "command to resume"
+                        ) from exc
+                    returned.extend(reversed(held))  # returned.pop() takes the oldest first
                     continue
+                sent[index].remove(ref)
                 yield row
     finally:
         if started_here:

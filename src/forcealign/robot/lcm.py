@@ -319,6 +319,8 @@ class LcmRobot(Robot):
         self._cycled = threading.Condition(self._lock)  # notified after every command, and when the cycle ends
         self._cycles: threading.Thread | None = None
         self._switch_interval: float | None = None  # the interpreter's, while the cycle's thread runs
+        self._connected = False  # connect() went through: tared, the period checked
+        self._tare_rate = math.nan  # statuses per s of the robot's time during the tare
         # LCM keeps a handler for as long as the bus lives (DrakeLcm cannot unsubscribe from
         # Python), so a disconnected robot's handlers ignore what arrives.
         self._listening = True
@@ -383,7 +385,7 @@ class LcmRobot(Robot):
         """Wait for the first status and wrench, then tare (or check the tare) and check the
         driver's period against ``robot.status_period`` and ``robot.realtime_rate``. Commands nothing."""
         config = self.config
-        if self._utime0 is not None:
+        if self._connected:
             raise RobotSetupError("the robot is connected already: connect() once, then the primitives")
         deadline = self.bus.now() + config.connect_timeout
         while (self._status is None or self._wrench_S is None) and self.bus.now() < deadline:
@@ -405,13 +407,14 @@ class LcmRobot(Robot):
         self._tare()
         self._check_period()
         self._sync_clock()
+        self._connected = True
 
     def _check_period(self) -> None:
         """The statuses of the tare came once a ``status_period`` of the robot's time: a
         ``realtime_rate`` that does not match the driver's would stretch every watchdog."""
         config = self.config
-        measured, expected = self.health["status"].rate(), 1.0 / config.status_period
-        if not 0.5 < measured / expected < 2.0:
+        measured, expected = self._tare_rate, 1.0 / config.status_period
+        if math.isfinite(measured) and not 0.5 < measured / expected < 2.0:
             raise RobotSetupError(
                 f"statuses arrive {measured:.0f} times a second of the robot's time, not {expected:.0f}: "
                 f"robot.status_period = {config.status_period:g} s and robot.realtime_rate = {config.realtime_rate:g} do "
@@ -451,6 +454,7 @@ class LcmRobot(Robot):
     def _tare(self) -> None:
         config = self.config
         readings: list[np.ndarray] = []
+        arrivals: list[float] = []  # bus s of the tare's statuses, for the driver's period
         at_rest = True
         misses = 0
         while len(readings) < config.tare_samples:
@@ -463,6 +467,10 @@ class LcmRobot(Robot):
             misses = 0
             at_rest = at_rest and float(np.abs(status.v).max()) < 0.01
             readings.append(self._raw_wrench().copy())
+            arrivals.append(status.arrived)
+        # The first may have waited in the queue since the robot was made: the rest came one a period.
+        span = arrivals[-1] - arrivals[1] if len(arrivals) > 2 else 0.0
+        self._tare_rate = (len(arrivals) - 2) / span if span > 0.0 else math.nan
         if not at_rest:
             raise RobotSetupError("the arm moved during the F/T tare (a joint faster than 0.01 rad/s): hold it still and retry")
         spread = np.std(readings, axis=0)
@@ -760,6 +768,8 @@ class LcmRobot(Robot):
         """Move in free space from where the tip is to the trajectory's first pose, up and
         over at ``approach_clearance`` above ``obstacle_top`` (the head), then follow it."""
         config = self.config
+        if not self._connected:
+            raise RobotSetupError("the robot is not connected: connect() first, and a connect() that failed is not one")
         if self._cycles is None:
             # Lockstep, between trials the station holds the arm: the reference begins now. (On a
             # real-time bus the cycle's thread keeps the clock once it runs.)

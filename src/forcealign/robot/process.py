@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 import multiprocessing
+import pickle
 import signal
 import threading
 from multiprocessing.connection import Connection, wait
@@ -50,8 +51,10 @@ def _final(robot: LcmRobot) -> dict[str, Any]:
 def _reply(connection: Connection, ok: bool, value: Any) -> None:
     try:
         connection.send((ok, value))
-    except (TypeError, AttributeError, ValueError) as exc:  # what does not pickle goes back as its message
+    except (pickle.PicklingError, TypeError, AttributeError, ValueError) as exc:  # what does not pickle goes back as its message
         connection.send((False, RobotFault(f"the robot's process could not send its answer back ({exc})")))
+    except (BrokenPipeError, ConnectionResetError):
+        pass  # the caller is gone; the watch on it halts the robot
 
 
 def _serve(scenario: ScenarioConfig, config: RobotConfig, connection: Connection) -> None:
@@ -126,8 +129,11 @@ class RobotProcess(Robot):
             if name in self._final:
                 return self._final[name]
             raise RobotFault(f"robot stopped: {self._final['stopped']}")
-        if self._pending:
-            raise self._gone("an earlier request to the robot's process was interrupted before its answer")
+        if self._pending:  # an earlier call was interrupted before its answer: read that first, or give up
+            if not self._connection.poll(REPLY_PATIENCE):
+                raise self._gone("an earlier request to the robot's process was interrupted, and its answer never came")
+            self._connection.recv()
+            self._pending = False
         self._pending = True
         try:
             if not reply_only:
