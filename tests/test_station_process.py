@@ -161,9 +161,11 @@ def test_station_and_controller_as_two_processes_fasten_on_the_wall_clock(tmp_pa
     assert report["max_joint_speed"] < 1.0, found["station"]  # rad/s: no run-away, with statuses 10 ms late too
 
 
-# A controller whose process is killed in the middle of an advance_to: its robot's child process
-# must stop commanding at once, not when the advance_to would have ended (4 s later).
+# A controller killed, or interrupted with Ctrl-C (SIGINT to its process group, which it catches
+# and then lingers in, as a program tidying up would), in the middle of a 5 s advance_to: its
+# robot's child process must stop commanding at once, not when the advance_to ends.
 CALLER_SCRIPT = """
+import time
 from rehearsal import URL
 from forcealign.control.trajectory import PoseTrajectory
 from forcealign.robot.config import RobotConfig
@@ -174,33 +176,43 @@ robot = RobotProcess(ScenarioConfig(), RobotConfig(url=URL, realtime_rate=0.25))
 robot.connect()
 robot.start(PoseTrajectory(robot.tip_pose(), start_time=robot.time).then_hold(10.0))
 print("holding", flush=True)
-robot.advance_to(robot.time + 5.0)
+try:
+    robot.advance_to(robot.time + 5.0)
+except KeyboardInterrupt:
+    time.sleep(3.0)
 """
 
 ORPHAN_SCRIPT = """
-import subprocess, sys, time
+import os, signal, subprocess, sys, time
 from rehearsal import emit, station
 
 remote = station("--set", "robot.realtime_rate=0.25", "--report", "station.json")
-caller = subprocess.Popen([sys.executable, "-c", CALLER_SCRIPT], stdout=subprocess.PIPE, text=True)
+caller = subprocess.Popen([sys.executable, "-c", CALLER_SCRIPT], stdout=subprocess.PIPE, text=True, start_new_session=True)
 holding = caller.stdout.readline().strip()
 time.sleep(1.0)
-caller.kill()
+stopped = time.monotonic()
+if HOW == "kill":
+    caller.kill()
+else:
+    os.killpg(caller.pid, signal.SIGINT)
+remote.wait_for("station: braked", 10.0)
+braked_after = time.monotonic() - stopped
 caller.wait()
-time.sleep(0.5)
 remote.stop()
-emit(holding=holding, report=open("station.json").read())
+emit(holding=holding, braked_after=braked_after, report=open("station.json").read())
 """
 
 
-def test_a_robot_whose_controller_process_dies_stops_commanding_at_once(tmp_path):
-    script = f"import os; os.chdir({str(tmp_path)!r}); CALLER_SCRIPT = {CALLER_SCRIPT!r}\n" + ORPHAN_SCRIPT
+@pytest.mark.parametrize("how", ["kill", "interrupt"])
+def test_a_robot_whose_controller_is_killed_or_interrupted_stops_commanding_at_once(tmp_path, how):
+    script = f"import os; os.chdir({str(tmp_path)!r}); CALLER_SCRIPT = {CALLER_SCRIPT!r}; HOW = {how!r}\n" + ORPHAN_SCRIPT
     done = run_without_network(script, timeout_s=240, multicast=True)
     assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
     found = results(done.stdout)
     assert found["holding"] == "holding", found
     report = json.loads(found["report"])
-    # Killed about 1 s of wall time (0.25 s of the station's) into the hold: the driver saw the statuses go
-    # unanswered well before the 5 s advance_to ended.
+    # The driver saw the statuses go unanswered within a fraction of a second (4 periods are 80 ms of
+    # wall time here); left commanding, the child would have gone on until the advance_to ended, or
+    # until its interrupted caller exited 3 s later.
     assert "statuses went unanswered" in report["braked_why"], report
-    assert report["braked_at"] - report["first_command_at"] < 2.5, report
+    assert found["braked_after"] < 1.0, found

@@ -9,7 +9,8 @@ process and forwards each primitive to it over a pipe; between calls the child's
 keeps answering every status from the last reference it was handed. If the caller's
 process dies, the child stops commanding at once (a thread of its own watches for it),
 whatever it was doing; if the child dies, the next primitive says so in one line. Ctrl-C
-is the caller's: the child ignores it and stops when the caller disconnects.
+reaches both processes (one process group): the child stops commanding at once, and the
+caller's next primitive, or its disconnect, hears why.
 """
 
 from __future__ import annotations
@@ -59,12 +60,14 @@ def _reply(connection: Connection, ok: bool, value: Any) -> None:
 
 def _serve(scenario: ScenarioConfig, config: RobotConfig, connection: Connection) -> None:
     """The child: one LcmRobot on the real bus, one request at a time from the pipe."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the caller's; it disconnects, and this stops
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # until there is a robot to halt
     try:
         robot = LcmRobot(scenario, config, LcmBus(config.url, config.realtime_rate))
     except Exception as exc:  # a setup error goes back to the caller as it is
         _reply(connection, False, exc)
         return
+    # Ctrl-C: stop commanding now, and let the caller (interrupted too) ask what happened.
+    signal.signal(signal.SIGINT, lambda *_: robot.halt("interrupted (SIGINT)"))
     parent = multiprocessing.parent_process()
     if parent is not None:  # the caller dies: stop commanding now, even in the middle of an advance_to
         sentinel = parent.sentinel
