@@ -34,6 +34,10 @@ CASES = {
         ["fasten", "--strategy", "scan-turn", "--reference", "zero", "--strategy-set", "turn_within=0.5"], "strategy.turn_within"),
     "fasten, a remote station": (["fasten", "--robot", "udpm://239.255.76.67:7667", "--station", "--dry-run"], "needs --robot memq://"),
     "station, an in-process bus": (["station", "--robot", "memq://"], "a memq:// bus lives inside one process"),
+    "station, a URL in --set": (
+        ["station", "--robot", "udpm://239.255.76.67:7667?ttl=0", "--set", "robot.url=memq://"], "--set robot.url: give the URL with --robot"),
+    "fasten, a URL in --set": (
+        ["fasten", "--robot", "udpm://239.255.76.67:7667?ttl=0", "--dry-run", "--set", "robot.url=memq://"], "--set robot.url: give the URL"),
     "station, a negative delay": (
         ["station", "--robot", "udpm://239.255.76.67:7667?ttl=0", "--status-delay-periods", "-1"], "--status-delay-periods = -1: give 0 to 100"),
     "evaluate, a fine model for the paper's method": (

@@ -88,8 +88,6 @@ def run(request: FastenRequest) -> str:
     robot_overrides, scenario_overrides = split_prefixed(list(request.overrides), "robot.")
     if request.robot is None and robot_overrides:
         raise UsageError(f"--set {robot_overrides[0]}: robot.* settings go with --robot URL")
-    if any(item.startswith("url=") for item in robot_overrides):
-        raise UsageError("--set robot.url: give the robot's URL with --robot URL, which the other options are checked against")
     # A bad robot.* or scenario value is refused here, before Drake loads.
     robot_config = None if request.robot is None else RobotConfig.from_overrides(request.robot, robot_overrides)
     given = None if request.config is None else load_scenario(request.config)

@@ -61,8 +61,6 @@ def run(request: StationRequest, log) -> str:
     """Run the station; returns its summary line (and writes ``--report``)."""
     check(request)
     robot_overrides, scenario_overrides = split_prefixed(list(request.overrides), "robot.")
-    if any(item.startswith("url=") for item in robot_overrides):
-        raise UsageError("--set robot.url: give the station's URL with --robot URL, which it is checked against")
     config = RobotConfig.from_overrides(request.robot, robot_overrides)
     scenario = load_scenario(request.config, scenario_overrides)
     if not scenario.perturbation.nominal:

@@ -85,25 +85,22 @@ def run_ray(
         pending = iter(requests)
         returned: list[SampleRequest] = []  # samples of a dead actor, to run again first
         in_flight: dict = {}  # object ref -> (index of the actor running it, its request)
-        sent: dict[int, list] = {index: [] for index in actors}  # each actor's refs in the order it runs them
-        load = dict.fromkeys(actors, 0)
+        sent: dict[int, list] = {index: [] for index in actors}  # each actor's refs in flight, in the order it runs them
         deaths: dict[int, int] = {}  # sample id -> how often the actor running it died
         while True:
             for index, actor in actors.items():
-                while load[index] < QUEUE_PER_ACTOR:
+                while len(sent[index]) < QUEUE_PER_ACTOR:
                     request = returned.pop() if returned else next(pending, None)
                     if request is None:
                         break
                     ref = actor.run.remote(request)
                     in_flight[ref] = (index, request)
                     sent[index].append(ref)
-                    load[index] += 1
             if not in_flight:
                 return
             done, _ = ray.wait(list(in_flight), num_returns=1)
             for ref in done:
                 index, request = in_flight.pop(ref)
-                load[index] -= 1
                 try:
                     row = ray.get(ref)
                 except ray.exceptions.RayActorError as exc:

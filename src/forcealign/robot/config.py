@@ -130,7 +130,10 @@ class RobotConfig(BaseModel):
 
     @classmethod
     def from_overrides(cls, url: str, overrides: list[str]) -> RobotConfig:
-        """The robot at LCM ``url`` with ``FIELD=VALUE`` overrides (``--set robot.FIELD=VALUE``)."""
+        """The robot at LCM ``url`` with ``FIELD=VALUE`` overrides (``--set robot.FIELD=VALUE``);
+        the URL is ``url`` alone, since the callers check their other options against it."""
+        if any(item.startswith("url=") for item in overrides):
+            raise ValueError("--set robot.url: give the URL with --robot URL, which the other options are checked against")
         return cls.model_validate(apply_dotted({"url": url}, overrides, "robot.FIELD=VALUE"))
 
     @model_validator(mode="after")

@@ -320,7 +320,6 @@ class LcmRobot(Robot):
         self._cycles: threading.Thread | None = None
         self._switch_interval: float | None = None  # the interpreter's, while the cycle's thread runs
         self._connected = False  # connect() went through: tared, the period checked
-        self._tare_rate = math.nan  # statuses per s of the robot's time during the tare
         # LCM keeps a handler for as long as the bus lives (DrakeLcm cannot unsubscribe from
         # Python), so a disconnected robot's handlers ignore what arrives.
         self._listening = True
@@ -404,16 +403,15 @@ class LcmRobot(Robot):
                 )
         self._utime0 = self._latest.utime
         self._check_limits(self._latest)
-        self._tare()
-        self._check_period()
+        self._check_period(self._tare())
         self._sync_clock()
         self._connected = True
 
-    def _check_period(self) -> None:
-        """The statuses of the tare came once a ``status_period`` of the robot's time: a
-        ``realtime_rate`` that does not match the driver's would stretch every watchdog."""
+    def _check_period(self, measured: float) -> None:
+        """The statuses of the tare (``measured`` a s of the robot's time) came once a
+        ``status_period``: a ``realtime_rate`` that does not match the driver's would stretch every watchdog."""
         config = self.config
-        measured, expected = self._tare_rate, 1.0 / config.status_period
+        expected = 1.0 / config.status_period
         if math.isfinite(measured) and not 0.5 < measured / expected < 2.0:
             raise RobotSetupError(
                 f"statuses arrive {measured:.0f} times a second of the robot's time, not {expected:.0f}: "
@@ -451,7 +449,8 @@ class LcmRobot(Robot):
         self._controller_context.SetTime((self._latest.utime - self._clock_zero) * 1e-6)
         self._controller_sim.Initialize()
 
-    def _tare(self) -> None:
+    def _tare(self) -> float:
+        """Tare the sensor at rest; returns the statuses a s of the robot's time that came meanwhile (NaN if too few)."""
         config = self.config
         readings: list[np.ndarray] = []
         arrivals: list[float] = []  # bus s of the tare's statuses, for the driver's period
@@ -470,7 +469,7 @@ class LcmRobot(Robot):
             arrivals.append(status.arrived)
         # The first may have waited in the queue since the robot was made: the rest came one a period.
         span = arrivals[-1] - arrivals[1] if len(arrivals) > 2 else 0.0
-        self._tare_rate = (len(arrivals) - 2) / span if span > 0.0 else math.nan
+        rate = (len(arrivals) - 2) / span if span > 0.0 else math.nan
         if not at_rest:
             raise RobotSetupError("the arm moved during the F/T tare (a joint faster than 0.01 rad/s): hold it still and retry")
         spread = np.std(readings, axis=0)
@@ -483,7 +482,7 @@ class LcmRobot(Robot):
         mean = np.mean(readings, axis=0)
         if config.tare == "software":
             self._bias_S = mean - self._tool_load_S(self._sensor_pose(self._latest.q).rotation().matrix())
-            return
+            return rate
         force, torque = float(np.linalg.norm(mean[:3])), float(np.linalg.norm(mean[3:]))
         if force > force_tol or torque > torque_tol:
             raise RobotSetupError(
@@ -492,6 +491,7 @@ class LcmRobot(Robot):
                 "the tool mounted and nothing in contact, or use --set robot.tare=software"
             )
         self._bias_S = np.zeros(6)
+        return rate
 
     # Messages in.
 
@@ -590,6 +590,11 @@ class LcmRobot(Robot):
         if not self.stopped:
             self.stopped = why
 
+    def _check_running(self) -> None:
+        """A stopped robot does nothing more: RobotFault with the reason it stopped."""
+        if self.stopped:
+            raise RobotFault(f"robot stopped: {self.stopped}")
+
     def _fault(self, why: str) -> RobotFault:
         self._stop(why)
         return RobotFault(f"robot stopped: {why}; no further command was sent")
@@ -634,8 +639,7 @@ class LcmRobot(Robot):
     # The cycle: one status in, one command out.
 
     def _cycle(self) -> None:
-        if self.stopped:
-            raise RobotFault(f"robot stopped: {self.stopped}")
+        self._check_running()
         config = self.config
         status = self._next_status()  # waits without the lock: the caller may read and hand over meanwhile
         if status is None:
@@ -673,8 +677,7 @@ class LcmRobot(Robot):
         self._history.append(t, wrench_W)
         self._controller.ForcedPublish(self._controller_context)
         self._gate.HandleSubscriptions(0)  # the command, through _on_command
-        if self.stopped:
-            raise RobotFault(f"robot stopped: {self.stopped}")
+        self._check_running()
 
     def _run_cycles(self) -> None:
         """The command cycle's thread: one command per status until the robot stops."""
@@ -706,8 +709,7 @@ class LcmRobot(Robot):
         patience = max(1.0, 4.0 * (config.watchdog_periods + 1) * config.status_period / config.realtime_rate)
         with self._cycled:
             while True:
-                if self.stopped:
-                    raise RobotFault(f"robot stopped: {self.stopped}")
+                self._check_running()
                 if self.time >= t - 1e-9:
                     return True
                 if poll_period is not None and self.aborted():
@@ -775,8 +777,8 @@ class LcmRobot(Robot):
             # real-time bus the cycle's thread keeps the clock once it runs.)
             self.bus.wait(0.0)
             self._sync_clock()
-        elif self.stopped:
-            raise RobotFault(f"robot stopped: {self.stopped}")
+        else:
+            self._check_running()
         X_now = self.tip_pose()
         X_first = trajectory.pose(trajectory.start_time)
         safe_z = max(X_now.translation()[2], X_first.translation()[2], obstacle_top + config.approach_clearance)

@@ -170,18 +170,21 @@ class SimulatedStation:
         world.plant.SetPositions(plant_context, world.arm.arm, np.array(self.scenario.scene.arm_home) if q is None else q)
         world.plant.SetPositions(plant_context, world.screw, np.array(self._screw.as_tuple()))
         world.screw_joint.Lock(plant_context)
-        for name in ARM_JOINTS:
-            world.plant.GetJointByName(name, world.arm.arm).Unlock(plant_context)
+        for joint in self._arm_joints():
+            joint.Unlock(plant_context)
         self._simulator.Initialize()
 
     def brake(self) -> None:
         """Stop the arm where it is, as the iiwa's brakes do: its joints locked at rest from now
         on (until :meth:`reset`), whatever is commanded. Status and wrench go on."""
-        world = self._world
-        context = world.plant.GetMyMutableContextFromRoot(self._simulator.get_mutable_context())
-        for name in ARM_JOINTS:
-            world.plant.GetJointByName(name, world.arm.arm).Lock(context)
+        context = self._world.plant.GetMyMutableContextFromRoot(self._simulator.get_mutable_context())
+        for joint in self._arm_joints():
+            joint.Lock(context)
         self.braked = True
+
+    def _arm_joints(self) -> list:
+        world = self._world
+        return [world.plant.GetJointByName(name, world.arm.arm) for name in ARM_JOINTS]
 
     def step(self) -> None:
         """One driver period: apply the last command received, simulate, publish status and wrench."""
@@ -198,6 +201,12 @@ class SimulatedStation:
     def joint_velocities(self) -> np.ndarray:
         world = self._world
         return world.plant.GetVelocities(world.plant.GetMyContextFromRoot(self._simulator.get_context()), world.arm.arm)
+
+
+def drain(lcm: DrakeLcm) -> None:
+    """Handle what waits on ``lcm`` until nothing is left (a memq:// bus delivers only when handled)."""
+    while lcm.HandleSubscriptions(0) > 0:
+        pass
 
 
 class _Clock(LeafSystem):
@@ -238,5 +247,4 @@ class StationBus:
         return self.station.time + self._stalled_time
 
     def _drain(self) -> None:
-        while self.lcm.HandleSubscriptions(0) > 0:
-            pass
+        drain(self.lcm)

@@ -31,7 +31,7 @@ from pydrake.lcm import DrakeLcm
 from forcealign.robot.config import RobotConfig
 from forcealign.scenario import PlanarPose, ScenarioConfig
 from forcealign.sim.faults import StationFaults
-from forcealign.sim.station import SimulatedStation
+from forcealign.sim.station import SimulatedStation, drain
 
 
 @dataclass
@@ -126,10 +126,6 @@ class WallClockStation:
         self.report.braked_at, self.report.braked_why = self.station.time, why
         self._log(f"station: braked at {self.station.time:.3f} s: {why}; commands are ignored until the station restarts")
 
-    def _drain(self) -> None:
-        while self._inner.HandleSubscriptions(0) > 0:
-            pass
-
     def step(self) -> None:
         """One driver period: commands in, the driver's check, the plant, status and wrench out."""
         config, faults = self.config, self.faults
@@ -142,9 +138,9 @@ class WallClockStation:
             )
         commanded_for = self.station.time - self.report.first_command_at if self.report.commands else -math.inf
         self.station.wrench_stalled = commanded_for >= faults.stall_wrench_after
-        self._drain()
+        drain(self._inner)
         self.station.step()
-        self._drain()
+        drain(self._inner)
         while len(self._statuses) > faults.status_delay_periods:
             self._bus.Publish(config.status_channel, self._statuses.popleft())
             self._unanswered += 1
