@@ -232,6 +232,9 @@ def trial_code_hash(root: Path | None = None) -> str:
 SCENARIO_FIELDS_ADDED: dict[tuple[str, ...], Any] = {
     ("probe", "pickup_clearance"): None,
     ("simulation", "sap_near_rigid_threshold"): 1.0,
+    # Every record from before the MuJoCo engine was made in Drake; its mujoco section
+    # (read only by that engine) takes today's defaults.
+    ("simulation", "engine"): "drake",
 }
 
 

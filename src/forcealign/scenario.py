@@ -115,6 +115,7 @@ class ContactConfig(_Config):
 
 
 SolverName = Literal["sap", "tamsi", "lagged", "similar"]
+EngineName = Literal["drake", "mujoco"]
 
 
 class SimulationConfig(_Config):
@@ -126,6 +127,10 @@ class SimulationConfig(_Config):
     holds it (see README, "Solver choice").
     """
 
+    engine: EngineName = Field(
+        "drake",
+        description="the physics engine: Drake (hydroelastic contact under SAP) or MuJoCo (soft constraints, the mujoco section)",
+    )
     time_step: float = Field(
         0.02,
         gt=0.0,
@@ -146,6 +151,32 @@ class SimulationConfig(_Config):
     sap_near_rigid_threshold: float = Field(
         0.0, ge=0.0, le=10.0, description="SAP's near-rigid regularisation; 0 turns it off, Drake's default is 1"
     )
+
+
+class MujocoConfig(_Config):
+    """The MuJoCo cell's physics (``forcealign.sim.mujoco_cell``), used when
+    ``simulation.engine`` is mujoco. The controller still runs every
+    ``simulation.time_step``; MuJoCo steps ``time_step`` in between, holding its torque.
+    The contact values are chosen by measurement against Drake's default probe
+    (docs/engines.md)."""
+
+    time_step: float = Field(0.002, gt=0.0, le=0.005, description="s; MuJoCo's own step, a divisor of simulation.time_step")
+    solref_timeconst: float = Field(0.004, gt=0.0, le=0.1, description="s; contact stiffness as a time constant (at least 2 time steps)")
+    solref_dampratio: float = Field(1.0, gt=0.0, le=5.0, description="contact damping ratio")
+    solimp_dmin: float = Field(0.95, gt=0.0, lt=1.0, description="impedance at zero penetration")
+    solimp_dmax: float = Field(0.99, gt=0.0, lt=1.0, description="impedance at the width's penetration")
+    solimp_width: float = Field(0.0005, gt=0.0, le=0.01, description="m; penetration over which the impedance rises")
+    impratio: float = Field(10.0, ge=1.0, le=100.0, description="friction to normal impedance ratio (elliptic cones): less slip")
+
+    @model_validator(mode="after")
+    def _consistent(self) -> MujocoConfig:
+        if self.solimp_dmin > self.solimp_dmax:
+            raise ValueError(f"mujoco.solimp_dmin = {self.solimp_dmin} must not exceed mujoco.solimp_dmax = {self.solimp_dmax}")
+        if self.solref_timeconst < 2.0 * self.time_step - 1e-12:
+            raise ValueError(
+                f"mujoco.solref_timeconst = {self.solref_timeconst} s must be at least twice mujoco.time_step = {self.time_step} s"
+            )
+        return self
 
 
 class ControllerConfig(_Config):
@@ -425,6 +456,7 @@ class ScenarioConfig(_Config):
     fastener: FastenerConfig = FastenerConfig()
     contact: ContactConfig = ContactConfig()
     simulation: SimulationConfig = SimulationConfig()
+    mujoco: MujocoConfig = MujocoConfig()
     controller: ControllerConfig = ControllerConfig()
     probe: ProbeConfig = ProbeConfig()
     scene: SceneConfig = SceneConfig()
@@ -443,6 +475,12 @@ class ScenarioConfig(_Config):
                 f"simulation.time_step = {self.simulation.time_step} s is too long for a chamfered socket "
                 f"(fastener.socket_chamfer = {self.fastener.socket_chamfer} m): it is simulated at "
                 f"{CHAMFER_MAX_TIME_STEP} s or less, where a bit jammed on the chamfer matches the 1 ms reference"
+            )
+        steps = self.simulation.time_step / self.mujoco.time_step
+        if self.simulation.engine == "mujoco" and abs(steps - round(steps)) > 1e-6:
+            raise ValueError(
+                f"mujoco.time_step = {self.mujoco.time_step} s must divide simulation.time_step = {self.simulation.time_step} s "
+                "(MuJoCo steps between two control updates)"
             )
         return self
 

@@ -19,7 +19,7 @@ from typer.core import TyperGroup
 from forcealign.cli.errors import UsageError, one_line_errors
 from forcealign.fasten.config import ReferenceName, StrategyName
 from forcealign.parallel import Backend
-from forcealign.scenario import PlanarAxis, PlanarPose, load_scenario
+from forcealign.scenario import EngineName, PlanarAxis, PlanarPose, load_scenario
 from forcealign.sim.faults import StationFaults
 
 
@@ -68,6 +68,10 @@ SetOption = Annotated[Optional[list[str]], _option("Dotted override, e.g. --set 
 StrategyOption = Annotated[StrategyName, _option("paper (probe, predict, re-align) or scan-turn (docs/fastening.md).")]
 FineModelOption = Annotated[Optional[Path], _option("scan-turn only: the fine scan model, trained near the head.")]
 StrategySetOption = Annotated[Optional[list[str]], _option("Strategy override FIELD=VALUE (repeatable), e.g. touch_off=false for scan-turn.")]
+EngineOption = Annotated[
+    Optional[EngineName],
+    _option("Physics engine: drake (the default) or mujoco; the same as --set simulation.engine=NAME (docs/engines.md)."),
+]
 BackendOption = Annotated[Backend, _option("Collection backend: process (local pool) or ray.")]
 AddressOption = Annotated[Optional[str], _option("Ray cluster address (auto, or host:port); needs --backend ray.")]
 WorkersOption = Annotated[int, _option("Parallel simulations.")]
@@ -138,6 +142,13 @@ def _misalignment(dx: float, dy: float, dtheta: float) -> PlanarPose:
     return _pose({"--dx": dx, "--dy": dy, "--dtheta": dtheta}, "m for --dx/--dy, rad for --dtheta")
 
 
+def _with_engine(overrides: Optional[list[str]], engine: Optional[EngineName], record: Optional[Path] = None) -> list[str]:
+    """The --set overrides with --engine's; a recording needs an engine that draws in Meshcat."""
+    if engine is not None and record is not None and engine != "drake":
+        raise UsageError(f"--engine {engine} --record: a Meshcat recording needs --engine drake")
+    return [*(overrides or []), *([f"simulation.engine={engine}"] if engine is not None else [])]
+
+
 def _ray_address(backend: Backend, address: Optional[str]) -> None:
     if address is not None and backend != "ray":
         raise UsageError("--address needs --backend ray")
@@ -151,13 +162,14 @@ def simulate(
     dtheta: DthetaOption = 0.0,
     config: ConfigOption = None,
     set_: SetOption = None,
+    engine: EngineOption = None,
     json_path: JsonOption = None,
     plot: Annotated[Optional[Path], _option("Wrench vs time PNG (paper Figure 2).")] = None,
     record: RecordOption = None,
 ) -> None:
     """One probe episode: descend on the estimated screw pose, settle, report the wrench."""
     _output_files(json_path=json_path, plot=plot, record=record)
-    misalignment, scenario = _misalignment(dx, dy, dtheta), load_scenario(config, set_ or [])
+    misalignment, scenario = _misalignment(dx, dy, dtheta), load_scenario(config, _with_engine(set_, engine, record))
     from forcealign.cli.probe import run_simulate
 
     typer.echo(run_simulate(scenario, misalignment, json_path=json_path, plot=plot, record=record))
@@ -172,6 +184,7 @@ def sweep(
     steps: Annotated[int, _option("Number of offsets, >= 2.")] = 11,
     config: ConfigOption = None,
     set_: SetOption = None,
+    engine: EngineOption = None,
     plot: Annotated[Optional[Path], _option("Settled wrench vs offset PNG (paper Figure 3).")] = None,
     json_path: Annotated[Optional[Path], _option("Write the settled wrenches as JSON.", "--json")] = None,
 ) -> None:
@@ -181,7 +194,7 @@ def sweep(
         raise UsageError(f"--steps {steps}: must be >= 2")
     if not (math.isfinite(from_) and math.isfinite(to)):
         raise UsageError(f"--from {from_} --to {to}: must be finite numbers")
-    scenario = load_scenario(config, set_ or [])
+    scenario = load_scenario(config, _with_engine(set_, engine))
     from forcealign.cli.probe import run_sweep
 
     typer.echo(run_sweep(scenario, axis, from_, to, steps, plot=plot, json_path=json_path))
@@ -198,6 +211,7 @@ def collect(
     backend: BackendOption = "process",
     address: AddressOption = None,
     set_: SetOption = None,
+    engine: EngineOption = None,
     shard_size: Annotated[int, _option("Rows per Parquet shard.")] = 256,
     progress: ProgressOption = True,
 ) -> None:
@@ -211,7 +225,7 @@ def collect(
     from forcealign.data import load_spec
     from forcealign.data import preset as dataset_preset
 
-    chosen = (load_spec(source) if spec is not None else dataset_preset(str(source))).scaled(scale).with_overrides(set_ or [])
+    chosen = (load_spec(source) if spec is not None else dataset_preset(str(source))).scaled(scale).with_overrides(_with_engine(set_, engine))
     report = collect_dataset(chosen, out, workers=workers, backend=backend, address=address, shard_size=shard_size, progress=progress)
     typer.echo(
         f"{out}: planned {report.planned}, already stored {report.skipped}, simulated {report.simulated} "
@@ -287,6 +301,7 @@ def fasten(
     strategy_set: StrategySetOption = None,
     config: ConfigOption = None,
     set_: SetOption = None,
+    engine: EngineOption = None,
     json_path: JsonOption = None,
     record: RecordOption = None,
     robot: RobotOption = None,
@@ -299,8 +314,10 @@ def fasten(
     from forcealign.cli.fasten import FastenRequest, run
 
     _output_files(json_path=json_path, record=record)
+    if engine is not None and robot is not None:
+        raise UsageError(f"--engine {engine} --robot: --engine chooses a simulation's physics; with --robot the arm is at the URL")
     request = FastenRequest(
-        strategy, model, fine_model, reference, tuple(strategy_set or ()), config, tuple(set_ or ()), _misalignment(dx, dy, dtheta),
+        strategy, model, fine_model, reference, tuple(strategy_set or ()), config, tuple(_with_engine(set_, engine, record)), _misalignment(dx, dy, dtheta),
         _pose({"--screw-x": screw_x, "--screw-y": screw_y, "--screw-theta": screw_theta}, "m, m, rad"), max_attempts, json_path,
         record, robot, dry_run, station, remote_station,
     )
@@ -351,6 +368,7 @@ def evaluate(
     fine_model: FineModelOption = None,
     strategy_set: StrategySetOption = None,
     set_: SetOption = None,
+    engine: EngineOption = None,
     progress: ProgressOption = True,
 ) -> None:
     """Run fastening trials with a trained model and print the Table III row beside the paper's."""
@@ -362,7 +380,8 @@ def evaluate(
     from forcealign.fasten.tasks import load_task
 
     task_spec = load_task(task)
-    method = registry.method(strategy, model, fine_model, strategy_overrides=strategy_set or [], scenario_overrides=set_ or [])
+    method = registry.method(strategy, model, fine_model, strategy_overrides=strategy_set or [],
+                             scenario_overrides=_with_engine(set_, engine))
     summary = run_evaluation(method.predictor, task_spec, out, trials=trials, workers=workers, seed=seed, scenario=method.scenario,
                              fastening=method.fastening, progress=progress, log=typer.echo)
     typer.echo(summary.to_markdown())

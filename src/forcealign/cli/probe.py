@@ -12,7 +12,8 @@ from forcealign.cli.errors import check_probe
 from forcealign.control.record import ProbeResult
 from forcealign.reports.plots import plot_sweep, plot_wrench_series
 from forcealign.scenario import PlanarAxis, PlanarPose, ScenarioConfig
-from forcealign.sim.episode import ProbeRequest, ProbeSimulator
+from forcealign.sim import engines
+from forcealign.sim.episode import ProbeRequest
 from forcealign.sim.sweep import sweep
 from forcealign.visualization import head_top, local_meshcat, write_recording
 
@@ -46,7 +47,7 @@ def run_simulate(
     record: Path | None = None,
 ) -> str:
     meshcat = local_meshcat() if record is not None else None
-    result = ProbeSimulator(scenario, meshcat=meshcat).run(ProbeRequest(misalignment, screw_pose))
+    result = engines.simulator(scenario, meshcat=meshcat).run(ProbeRequest(misalignment, screw_pose))
     check_probe(result.ok, result.error, f"--dx {misalignment.x:g} --dy {misalignment.y:g} --dtheta {misalignment.theta:g}")
     lines = [summarize(result)]
     if json_path is not None:
@@ -69,7 +70,7 @@ def run_sweep(
     plot: Path | None = None,
     json_path: Path | None = None,
 ) -> str:
-    results = sweep(ProbeSimulator(scenario), axis, start, stop, steps)
+    results = sweep(engines.simulator(scenario), axis, start, stop, steps)
     index = ("x", "y", "theta").index(axis)
     for r in results:
         check_probe(r.ok, r.error, f"--axis {axis} offset {r.misalignment[index]:g}")

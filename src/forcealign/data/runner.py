@@ -20,13 +20,15 @@ RunnerFactory = Callable[[ScenarioConfig], Runner]
 
 
 def probe_runner(scenario: ScenarioConfig) -> Runner:
-    """The default: one Drake diagram per worker, built here once and reset per sample
-    (in the sample's own cell when the scenario is perturbed: ``forcealign.sim.world``)."""
-    # Drake loads in the worker that simulates, not in the process that plans a collection.
-    from forcealign.sim.episode import ProbeRequest, ProbeSimulator
+    """The default: one simulator of the scenario's engine per worker, built here once and
+    reset per sample (in the sample's own cell when the scenario is perturbed:
+    ``forcealign.sim.world``)."""
+    # The engine loads in the worker that simulates, not in the process that plans a collection.
+    from forcealign.sim import engines
+    from forcealign.sim.episode import ProbeRequest
     from forcealign.sim.world import draw_world
 
-    simulator = ProbeSimulator(scenario)
+    simulator = engines.simulator(scenario)
 
     def run(request: SampleRequest) -> dict:
         simulator.use_world(draw_world(scenario, request.sample_id, "sample"))

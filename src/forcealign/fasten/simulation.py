@@ -15,7 +15,7 @@ from forcealign.fasten.loop import FasteningLoop
 from forcealign.fasten.predictors import Predictor
 from forcealign.fasten.records import FasteningTrial, TrialResult
 from forcealign.scenario import ScenarioConfig
-from forcealign.sim.episode import ProbeSimulator
+from forcealign.sim import engines
 from forcealign.sim.world import draw_world
 
 
@@ -27,7 +27,7 @@ class FasteningSimulator:
     def __init__(self, scenario: ScenarioConfig, config: FasteningConfig, predictor: Predictor, meshcat: Meshcat | None = None):
         self.scenario = scenario
         # The loop may zero the sensor before each descent (config.tare_window), so it reads a tareable model.
-        self.robot = ProbeSimulator(scenario, meshcat=meshcat, tareable=config.tare_window > 0.0)
+        self.robot = engines.simulator(scenario, meshcat=meshcat, tareable=config.tare_window > 0.0)
         self.loop = FasteningLoop(self.robot, scenario, config, predictor)
 
     def run(self, trial: FasteningTrial) -> TrialResult:

@@ -50,7 +50,8 @@ from forcealign.pipeline.xy_study import XyStudy, load_wrench_map
 from forcealign.pipeline.xy_study import run as run_xy_study
 from forcealign.provenance import package_versions
 from forcealign.scenario import PlanarAxis, PlanarPose, ScenarioConfig
-from forcealign.sim.episode import ProbeRequest, ProbeSimulator
+from forcealign.sim import engines
+from forcealign.sim.episode import ProbeRequest, SimulatedRobot
 from forcealign.sim.sweep import sweep
 from forcealign.visualization import head_top, local_meshcat, write_recording
 
@@ -318,7 +319,7 @@ def _figure_data(ctx: RunContext, scan_scenario: ScenarioConfig | None) -> Figur
 
 
 def _probe_stage(ctx: RunContext, name: str, scenario: ScenarioConfig,
-                 runs: dict[str, Callable[[ProbeSimulator], list[ProbeResult]]]) -> dict[str, list[ProbeResult]]:
+                 runs: dict[str, Callable[[SimulatedRobot], list[ProbeResult]]]) -> dict[str, list[ProbeResult]]:
     """Probes for the figures as a stage: each of ``runs`` (file -> its probes) on one simulator,
     stored as ``<out>/figures/<file>``, and read back from there while ``scenario`` is unchanged."""
     inputs = scenario.model_dump(mode="json")
@@ -327,7 +328,7 @@ def _probe_stage(ctx: RunContext, name: str, scenario: ScenarioConfig,
     def work():
         stored = ctx.stages.unchanged(name, inputs) and all(path.is_file() for path in paths.values())
         if not stored:
-            simulator = ProbeSimulator(scenario)  # built once for every run
+            simulator = engines.simulator(scenario)  # built once for every run
             for file, probes in runs.items():
                 write_probes(paths[file], probes(simulator))
         return {file: read_probes(path) for file, path in paths.items()}, not stored

@@ -18,20 +18,26 @@ from __future__ import annotations
 
 import math
 import time
+from abc import abstractmethod
 from contextlib import contextmanager
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 from pydrake.geometry import Meshcat
 from pydrake.math import RigidTransform
 from pydrake.systems.analysis import Simulator
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.systems.framework import Context, LeafSystem
 
+from forcealign.control.accommodation import AccommodationController
 from forcealign.control.ik import IkFailure, joint_velocity_for_tip, solve_tip_pose
 from forcealign.control.probe import Probe
 from forcealign.control.record import ProbeResult, describe_failure, in_frame_of
 from forcealign.control.robot import Robot
 from forcealign.control.trajectory import PoseTrajectory, Reference
 from forcealign.geometry.hexagon import circumradius
+from forcealign.models.arm import ArmHandles
 from forcealign.scenario import PlanarPose, ScenarioConfig
 from forcealign.sim.scene import ProbeScene, build_probe_scene
 from forcealign.sim.world import ARM_LINKS, SensorModel, WorldDraw, draw_world, nominal_world
@@ -43,28 +49,74 @@ class ProbeRequest:
     screw_pose: PlanarPose | None = None  # None: the scenario's screw pose
 
 
-class ProbeSimulator(Robot):
-    """Builds the probe diagram once; each :meth:`run` resets the context and simulates."""
+class ControlSystems(Protocol):
+    """The controller's side of a simulation's diagram: what :class:`SimulatedRobot` reads and sets."""
 
-    def __init__(self, scenario: ScenarioConfig, meshcat: Meshcat | None = None, tareable: bool = False):
+    @property
+    def accommodation(self) -> AccommodationController: ...
+
+    @property
+    def reading(self) -> LeafSystem:
+        """What the controller reads: F_So_W, tared, in W (a ``SensorModel`` where it can be tared)."""
+        ...
+
+    @property
+    def control_plant(self) -> MultibodyPlant: ...
+
+    @property
+    def control_arm(self) -> ArmHandles: ...
+
+
+class SimulatedRobot(Robot):
+    """A simulated arm, in any engine: the probe episode (:meth:`run`), the cell a trial
+    runs in, the reset that places the arm on its reference, and the primitives that
+    only read or set the controller. The controller is the same in every engine
+    (``forcealign.control.controller.add_controller``, in a Drake diagram with the
+    sensor's model and the wrench log); an engine supplies the world it acts on: how
+    the arm is placed, how time advances, and where the joints and the tip are."""
+
+    def __init__(self, scenario: ScenarioConfig, tareable: bool = False):
         self.scenario = scenario
         self._tareable = tareable  # the sensor read through its model, so that tare() can zero it
         self.probe = Probe(self, scenario)  # a probe episode's motions, with the scenario's belief
-        self._meshcat = meshcat
         # A single probe (simulate, sweep) runs in cell 0; a collection or an evaluation picks each one's cell.
         self._world = draw_world(scenario, 0)
-        self.scene: ProbeScene = build_probe_scene(scenario, meshcat, self._world, tareable)
-        self._simulator = Simulator(self.scene.diagram)
         self._episodes = 0
         self._screw_pose = scenario.scene.screw_pose
-        self._link_masses = [self.scene.plant.GetBodyByName(name).default_mass() for name in ARM_LINKS]
+
+    # What an engine supplies.
+
+    @abstractmethod
+    def _rebuild(self, world: WorldDraw) -> None:
+        """Build the engine's cell (and the controller's diagram) for ``world``'s physics."""
+
+    @property
+    @abstractmethod
+    def control(self) -> ControlSystems:
+        """The controller's systems, in the diagram whose root context is :meth:`_root`."""
+
+    @abstractmethod
+    def _root(self) -> Context:
+        """The (mutable) root context of the diagram that holds :attr:`control`."""
+
+    @abstractmethod
+    def _place(self, t0: float, q0: np.ndarray, v0: np.ndarray, true_pose: PlanarPose) -> None:
+        """Reset the world to time ``t0``: the arm at (q0, v0), the screw at ``true_pose``,
+        the drawn cell's link masses; the controller's diagram at its defaults."""
+
+    @abstractmethod
+    def _initialize(self) -> None:
+        """Start the episode from the state :meth:`reset` has set."""
+
+    @abstractmethod
+    def _clear_log(self) -> None:
+        """Forget the wrench history."""
 
     def use_world(self, world: WorldDraw) -> None:
         """The cell the next episodes run in (``forcealign.sim.world.draw_world``); the
-        plant is rebuilt only when its physics differ, the rest is set at each reset."""
+        cell is rebuilt only when its physics differ, the rest is set at each reset."""
         if world.build_key != self._world.build_key:
-            self.scene = build_probe_scene(self.scenario, self._meshcat, world, self._tareable)
-            self._simulator = Simulator(self.scene.diagram)
+            self._rebuild(world)
         self._world = world
         self._episodes = 0
 
@@ -95,11 +147,7 @@ class ProbeSimulator(Robot):
         result.compute_time = time.perf_counter() - start
         return result
 
-    # The Robot primitives (forcealign.control.robot.Robot).
-
-    @property
-    def time(self) -> float:
-        return self._simulator.get_context().get_time()
+    # The Robot primitives (forcealign.control.robot.Robot) that every engine shares.
 
     @property
     def sample_period(self) -> float:
@@ -115,74 +163,30 @@ class ProbeSimulator(Robot):
         return trajectory
 
     def follow(self, reference: Reference) -> None:
-        self.scene.accommodation.set_trajectory(self.accommodation_context, reference)
+        self.control.accommodation.set_trajectory(self.accommodation_context, reference)
 
     def commanded_pose(self) -> RigidTransform:
-        return self.scene.accommodation.commanded_pose(self.accommodation_context)
+        return self.control.accommodation.commanded_pose(self.accommodation_context)
 
     def aborted(self) -> bool:
-        return self.scene.accommodation.aborted(self.accommodation_context)
-
-    def advance_to(self, t: float, poll_period: float | None = None) -> bool:
-        if poll_period is None:
-            self._simulator.AdvanceTo(t)
-            return True
-        while self.time < t - 1e-9:
-            self._simulator.AdvanceTo(min(self.time + poll_period, t))
-            if self.aborted():
-                return False
-        return True
+        return self.control.accommodation.aborted(self.accommodation_context)
 
     def wrench(self) -> np.ndarray:
-        reading = self.scene.reading
-        return reading.get_output_port().Eval(reading.GetMyContextFromRoot(self._simulator.get_context())).copy()
+        reading = self.control.reading
+        return reading.get_output_port().Eval(reading.GetMyContextFromRoot(self._root())).copy()
 
     def tare(self, since: float, until: float) -> None:
-        reading = self.scene.reading
+        reading = self.control.reading
         if not isinstance(reading, SensorModel):
             raise RuntimeError("this simulation reads an ideal sensor that cannot be tared: build it with tareable=True")
         wrenches = self.readings_between(since, until)
         if not len(wrenches):
             raise RuntimeError(f"no readings from {since:.3f} s to {until:.3f} s to tare the sensor on")
-        reading.tare(reading.GetMyMutableContextFromRoot(self._simulator.get_mutable_context()), wrenches.mean(axis=0))
-
-    def tip_pose(self) -> RigidTransform:
-        plant = self.scene.plant
-        return self.scene.arm.tip_frame.CalcPoseInWorld(plant.GetMyContextFromRoot(self._simulator.get_context()))
-
-    def joint_positions(self) -> np.ndarray:
-        plant = self.scene.plant
-        return plant.GetPositions(plant.GetMyContextFromRoot(self._simulator.get_context()), self.scene.arm.arm)
-
-    def wrench_history(self, since: float) -> tuple[np.ndarray, np.ndarray]:
-        log = self.scene.wrench_log.FindLog(self._simulator.get_context())
-        times = log.sample_times()
-        keep = times >= since - 1e-9
-        return times[keep], log.data().T[keep]
-
-    @contextmanager
-    def recording(self):
-        visualizer = self.scene.meshcat_visualizer
-        if visualizer is None:
-            yield
-            return
-        visualizer.StartRecording(set_transforms_while_recording=False)
-        try:
-            yield
-        finally:
-            visualizer.StopRecording()
-            visualizer.PublishRecording()
-
-    # The simulation's own: the diagram's contexts, and the reset that places the arm.
+        reading.tare(reading.GetMyMutableContextFromRoot(self._root()), wrenches.mean(axis=0))
 
     @property
-    def context(self):
-        """The diagram's root context, as the last episode left it."""
-        return self._simulator.get_context()
-
-    @property
-    def accommodation_context(self):
-        return self.scene.accommodation.GetMyMutableContextFromRoot(self._simulator.get_mutable_context())
+    def accommodation_context(self) -> Context:
+        return self.control.accommodation.GetMyMutableContextFromRoot(self._root())
 
     def pickup_time(self, trajectory: PoseTrajectory, screw_pose: PlanarPose, believed_head_top: float) -> float:
         """Where an episode picks the reference up: its start, or with
@@ -226,18 +230,103 @@ class ProbeSimulator(Robot):
         reference that starts inside the real head. ``carry_sensor``: the sensor keeps its
         drift and tare from the last episode (the descents of one trial); a probe of its
         own (:meth:`run`: a sweep point, a collected row) starts from the cell's draw."""
-        scene = self.scene
-        context = self._simulator.get_mutable_context()
         # First, so that an episode that fails to start reports no force from the last one.
-        scene.wrench_log.FindMutableLog(context).Clear()
-        reading = scene.reading
+        self._clear_log()
+        control = self.control
+        reading = control.reading
         carried = None
         if isinstance(reading, SensorModel) and self._episodes and carry_sensor:
-            carried = reading.state(reading.GetMyContextFromRoot(context))
+            carried = reading.state(reading.GetMyContextFromRoot(self._root()))
         t0 = self.pickup_time(trajectory, true_pose, self.probe.belief.head_top if believed_head_top is None else believed_head_top)
-        tip_frame = scene.control_arm.tip_frame
-        q0 = solve_tip_pose(scene.control_plant, tip_frame, trajectory.pose(t0), np.array(self.scenario.scene.arm_home))
-        v0 = joint_velocity_for_tip(scene.control_plant, tip_frame, q0, trajectory.velocity(t0))
+        tip_frame = control.control_arm.tip_frame
+        q0 = solve_tip_pose(control.control_plant, tip_frame, trajectory.pose(t0), np.array(self.scenario.scene.arm_home))
+        v0 = joint_velocity_for_tip(control.control_plant, tip_frame, q0, trajectory.velocity(t0))
+        self._place(t0, q0, v0, true_pose)
+        world = self._world
+        if isinstance(reading, SensorModel):
+            self._episodes += 1
+            reading_context = reading.GetMyMutableContextFromRoot(self._root())
+            reading.set_episode(reading_context, world.sensor_bias, world.noise_seed, self._episodes)
+            if carried is not None:
+                reading.restore(reading_context, carried)
+        control.accommodation.reset(self.accommodation_context, trajectory, force_limit)
+        self._initialize()
+
+
+class ProbeSimulator(SimulatedRobot):
+    """The Drake simulation: one diagram of the plant, the sensor and the controller,
+    built once; each :meth:`run` resets the context and simulates."""
+
+    def __init__(self, scenario: ScenarioConfig, meshcat: Meshcat | None = None, tareable: bool = False):
+        super().__init__(scenario, tareable)
+        self._meshcat = meshcat
+        self.scene: ProbeScene = build_probe_scene(scenario, meshcat, self._world, tareable)
+        self._simulator = Simulator(self.scene.diagram)
+        self._link_masses = [self.scene.plant.GetBodyByName(name).default_mass() for name in ARM_LINKS]
+
+    def _rebuild(self, world: WorldDraw) -> None:
+        self.scene = build_probe_scene(self.scenario, self._meshcat, world, self._tareable)
+        self._simulator = Simulator(self.scene.diagram)
+
+    @property
+    def control(self) -> ControlSystems:
+        return self.scene
+
+    def _root(self) -> Context:
+        return self._simulator.get_mutable_context()
+
+    @property
+    def time(self) -> float:
+        return self._simulator.get_context().get_time()
+
+    def advance_to(self, t: float, poll_period: float | None = None) -> bool:
+        if poll_period is None:
+            self._simulator.AdvanceTo(t)
+            return True
+        while self.time < t - 1e-9:
+            self._simulator.AdvanceTo(min(self.time + poll_period, t))
+            if self.aborted():
+                return False
+        return True
+
+    def tip_pose(self) -> RigidTransform:
+        plant = self.scene.plant
+        return self.scene.arm.tip_frame.CalcPoseInWorld(plant.GetMyContextFromRoot(self._simulator.get_context()))
+
+    def joint_positions(self) -> np.ndarray:
+        plant = self.scene.plant
+        return plant.GetPositions(plant.GetMyContextFromRoot(self._simulator.get_context()), self.scene.arm.arm)
+
+    def wrench_history(self, since: float) -> tuple[np.ndarray, np.ndarray]:
+        log = self.scene.wrench_log.FindLog(self._simulator.get_context())
+        times = log.sample_times()
+        keep = times >= since - 1e-9
+        return times[keep], log.data().T[keep]
+
+    @contextmanager
+    def recording(self):
+        visualizer = self.scene.meshcat_visualizer
+        if visualizer is None:
+            yield
+            return
+        visualizer.StartRecording(set_transforms_while_recording=False)
+        try:
+            yield
+        finally:
+            visualizer.StopRecording()
+            visualizer.PublishRecording()
+
+    @property
+    def context(self):
+        """The diagram's root context, as the last episode left it."""
+        return self._simulator.get_context()
+
+    def _clear_log(self) -> None:
+        self.scene.wrench_log.FindMutableLog(self._simulator.get_mutable_context()).Clear()
+
+    def _place(self, t0: float, q0: np.ndarray, v0: np.ndarray, true_pose: PlanarPose) -> None:
+        scene = self.scene
+        context = self._simulator.get_mutable_context()
         scene.diagram.SetDefaultContext(context)
         context.SetTime(t0)
         plant_context = scene.plant.GetMyMutableContextFromRoot(context)
@@ -249,13 +338,8 @@ class ProbeSimulator(Robot):
         if world.link_mass_scale != nominal_world(self.scenario).link_mass_scale:
             for name, mass, scale in zip(ARM_LINKS, self._link_masses, world.link_mass_scale):
                 scene.plant.GetBodyByName(name).SetMass(plant_context, mass * scale)
-        if isinstance(reading, SensorModel):
-            self._episodes += 1
-            reading_context = reading.GetMyMutableContextFromRoot(context)
-            reading.set_episode(reading_context, world.sensor_bias, world.noise_seed, self._episodes)
-            if carried is not None:
-                reading.restore(reading_context, carried)
-        scene.accommodation.reset(self.accommodation_context, trajectory, force_limit)
+
+    def _initialize(self) -> None:
         self._simulator.Initialize()
 
 

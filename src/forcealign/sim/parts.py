@@ -77,7 +77,7 @@ def register_socket(
         if fastener.socket_chamfer > 0.0:
             # Its vertices are in the tool frame already.
             X_TW = RigidTransform()
-            shape = Convex(_chamfered_wall_vertices(apothem, wall, tip, wall_height, fastener.socket_chamfer, angle), f"socket_wall_{k}")
+            shape = Convex(chamfered_wall_vertices(apothem, wall, tip, wall_height, fastener.socket_chamfer, angle), f"socket_wall_{k}")
         else:
             X_TW = RigidTransform(
                 RotationMatrix.MakeZRotation(angle),
@@ -105,7 +105,7 @@ def register_socket(
     return SocketGeometry(tuple(ids))
 
 
-def _chamfered_wall_vertices(apothem: float, wall: float, tip: float, height: float, chamfer: float, angle: float) -> np.ndarray:
+def chamfered_wall_vertices(apothem: float, wall: float, tip: float, height: float, chamfer: float, angle: float) -> np.ndarray:
     """(3, 10) vertices, in the tool frame, of the wall whose inner face is the flat at
     ``angle``: its cross-section (radius r, height z) swept along the flat between the
     30-degree mitres, so at radius r the wall spans r tan(30 deg) either side."""

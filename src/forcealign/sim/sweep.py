@@ -6,11 +6,11 @@ import numpy as np
 
 from forcealign.control.record import ProbeResult
 from forcealign.scenario import PlanarAxis, PlanarPose
-from forcealign.sim.episode import ProbeRequest, ProbeSimulator
+from forcealign.sim.episode import ProbeRequest, SimulatedRobot
 
 
 def sweep(
-    simulator: ProbeSimulator, axis: PlanarAxis, start: float, stop: float, steps: int
+    simulator: SimulatedRobot, axis: PlanarAxis, start: float, stop: float, steps: int
 ) -> list[ProbeResult]:
     """Probe at ``steps`` misalignments evenly spaced from ``start`` to ``stop`` along ``axis``."""
     if axis not in ("x", "y", "theta"):

@@ -1,0 +1,216 @@
+"""The probe cell in MuJoCo, generated from the same config as Drake's (``MjSpec``).
+
+Nothing here is a second hand-kept model. The arm's kinematics, masses, inertias, joint
+limits and damping are read from the controller's Drake model of the arm and tool
+(:func:`forcealign.models.arm.build_control_plant`, itself parsed from our iiwa 7 SDF).
+The socket's seven pieces, the hex head and the work surface come from the scenario's
+fastener and scene fields, with the same shapes and poses as ``forcealign.sim.parts``.
+
+Frames and names follow the Drake model: bodies ``iiwa_link_0`` ... ``iiwa_link_7`` and
+``socket_bit`` (the tool, whose frame S is the sensor face), joints ``iiwa_joint_1`` ...
+``iiwa_joint_7``; the wrist sensor is a force and a torque sensor at site ``wrist_ft``
+(frame S), which read what the flange exerts on the tool and everything below it.
+
+Contact: MuJoCo's soft constraints, one material for every pair (``MujocoConfig``);
+friction is the scenario's static coefficient (MuJoCo has one), the arm has no collision
+geometry, and the head and the surface do not collide with each other (the screw stands
+in the surface by construction), as in Drake.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.multibody.tree import JointActuatorIndex, JointIndex, RevoluteJoint, WeldJoint
+
+from forcealign.geometry.hexagon import prism_vertices
+from forcealign.models.arm import ARM_JOINTS, build_control_plant
+from forcealign.scenario import ScenarioConfig
+from forcealign.sim.parts import FLOOR_THICKNESS, chamfered_wall_vertices
+
+SENSOR_SITE = "wrist_ft"
+TOOL_BODY = "socket_bit"
+SCREW_BODY = "screw"
+# Collision groups: the socket (tool) collides with the head and the surface, which
+# ignore each other (contype/conaffinity bits).
+_TOOL_BITS = (1, 2)  # contype, conaffinity
+_WORLD_BITS = (2, 1)
+
+
+@dataclass(frozen=True)
+class MujocoCell:
+    """A compiled cell and the indices the robot reads."""
+
+    model: mujoco.MjModel
+    qpos: np.ndarray  # the arm's qpos addresses, joint 1 first
+    dof: np.ndarray  # the arm's dof addresses
+    force_sensor: slice  # sensordata slice of the wrist force (site frame S)
+    torque_sensor: slice
+    tool_body: int
+    screw_body: int
+    screw_foot_quat: np.ndarray  # wxyz: the screw's tilt about its foot (identity if upright)
+
+
+def _quat_wxyz(R: np.ndarray) -> np.ndarray:
+    quat = np.zeros(4)
+    mujoco.mju_mat2Quat(quat, np.ascontiguousarray(R).reshape(9))
+    return quat
+
+
+def _add_arm(spec: mujoco.MjSpec, plant: MultibodyPlant) -> None:
+    """The arm and tool of the Drake model, body by body: each child body at its pose
+    in its parent with the joint at zero, its inertia about its centre of mass, its joint
+    axis, limits and damping."""
+    bodies = {plant.world_body().name(): spec.worldbody}
+    joints = [plant.get_joint(JointIndex(i)) for i in range(plant.num_joints())]
+    # The arm is a chain: take the joints parent first (the world weld, joints 1-7, the sensor weld).
+    ordered: list = []
+    known = {plant.world_body().name()}
+    while len(ordered) < len(joints):
+        for joint in joints:
+            if joint not in ordered and joint.parent_body().name() in known:
+                ordered.append(joint)
+                known.add(joint.child_body().name())
+    for joint in ordered:
+        parent, child = joint.parent_body(), joint.child_body()
+        X_PF = joint.frame_on_parent().GetFixedPoseInBodyFrame()
+        X_BM = joint.frame_on_child().GetFixedPoseInBodyFrame()
+        X_FM = joint.X_FM() if isinstance(joint, WeldJoint) else None
+        X_PB = X_PF.multiply(X_FM).multiply(X_BM.inverse()) if X_FM is not None else X_PF.multiply(X_BM.inverse())
+        inertia = child.default_spatial_inertia()
+        com = inertia.get_com()
+        I_Bcm = inertia.Shift(com).CalcRotationalInertia().CopyToFullMatrix3()
+        body = bodies[parent.name()].add_body(
+            name=child.name(),
+            pos=X_PB.translation(),
+            quat=_quat_wxyz(X_PB.rotation().matrix()),
+            mass=inertia.get_mass(),
+            ipos=com,
+            fullinertia=[I_Bcm[0, 0], I_Bcm[1, 1], I_Bcm[2, 2], I_Bcm[0, 1], I_Bcm[0, 2], I_Bcm[1, 2]],
+        )
+        bodies[child.name()] = body
+        if isinstance(joint, RevoluteJoint):
+            body.add_joint(
+                name=joint.name(),
+                type=mujoco.mjtJoint.mjJNT_HINGE,
+                pos=X_BM.translation(),
+                axis=X_BM.rotation().matrix() @ joint.revolute_axis(),
+                range=[joint.position_lower_limits()[0], joint.position_upper_limits()[0]],
+                limited=mujoco.mjtLimited.mjLIMITED_TRUE,
+                damping=joint.default_damping(),
+            )
+    for i in range(plant.num_actuators()):
+        actuator = plant.get_joint_actuator(JointActuatorIndex(i))
+        spec.add_actuator(
+            name=actuator.name(),
+            target=actuator.joint().name(),
+            trntype=mujoco.mjtTrn.mjTRN_JOINT,
+            # A torque motor; the controller clips to the effort limits, as on the Drake plant.
+            ctrllimited=mujoco.mjtLimited.mjLIMITED_FALSE,
+        )
+
+
+def _contact(geom, config, friction: float, bits: tuple[int, int]) -> None:
+    geom.contype, geom.conaffinity = bits
+    geom.condim = 3
+    geom.friction = [friction, 0.0, 0.0]
+    geom.solref = [config.solref_timeconst, config.solref_dampratio]
+    geom.solimp = [config.solimp_dmin, config.solimp_dmax, config.solimp_width, 0.5, 2.0]
+    geom.margin = 0.0
+
+
+def _mesh(spec: mujoco.MjSpec, name: str, vertices: np.ndarray) -> str:
+    """A convex mesh from (3, N) vertices (Drake's column-per-point layout)."""
+    spec.add_mesh(name=name, uservert=np.asarray(vertices, dtype=float).T.reshape(-1).tolist())
+    return name
+
+
+def build_cell(scenario: ScenarioConfig, screw_tilt: tuple[float, float] = (0.0, 0.0)) -> MujocoCell:
+    """The cell of ``scenario`` (a drawn world's scenario for a perturbed trial): the arm
+    and tool, the socket, the screw (upright, or tilted by ``screw_tilt`` about its foot,
+    a rotation vector about W's x and y) and the work surface."""
+    fastener, contact, config = scenario.fastener, scenario.contact, scenario.mujoco
+    plant, _ = build_control_plant(fastener)
+    spec = mujoco.MjSpec()
+    spec.modelname = "forcealign_probe_cell"
+    spec.compiler.degree = False  # joint ranges in rad, as everywhere in forcealign (MJCF's default is degrees)
+    option = spec.option
+    option.timestep = config.time_step
+    option.gravity = plant.gravity_field().gravity_vector()
+    option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
+    option.impratio = config.impratio
+    # MuJoCo 4 finds several contacts per convex pair by default (multiccd), so a flat
+    # face resting on a flat face is held at its corners, not at one point.
+    _add_arm(spec, plant)
+    friction = contact.static_friction
+
+    tool = spec.body(TOOL_BODY)
+    tool.add_site(name=SENSOR_SITE)
+    spec.add_sensor(name="wrist_force", type=mujoco.mjtSensor.mjSENS_FORCE, objtype=mujoco.mjtObj.mjOBJ_SITE, objname=SENSOR_SITE)
+    spec.add_sensor(name="wrist_torque", type=mujoco.mjtSensor.mjSENS_TORQUE, objtype=mujoco.mjtObj.mjOBJ_SITE, objname=SENSOR_SITE)
+
+    # The socket at the tool's +z end, as forcealign.sim.parts.register_socket builds it.
+    tip = fastener.bit_length
+    apothem = fastener.socket_across_flats / 2.0
+    wall = fastener.socket_wall_thickness
+    wall_height = fastener.socket_depth + FLOOR_THICKNESS
+    wall_length = 2.0 * (apothem + wall) * math.tan(math.radians(30.0))
+    for k in range(6):
+        angle = math.radians(60.0 * k)
+        if fastener.socket_chamfer > 0.0:
+            vertices = chamfered_wall_vertices(apothem, wall, tip, wall_height, fastener.socket_chamfer, angle)
+            geom = tool.add_geom(name=f"socket_wall_{k}", type=mujoco.mjtGeom.mjGEOM_MESH, meshname=_mesh(spec, f"socket_wall_{k}", vertices))
+        else:
+            geom = tool.add_geom(
+                name=f"socket_wall_{k}",
+                type=mujoco.mjtGeom.mjGEOM_BOX,
+                size=[wall / 2.0, wall_length / 2.0, wall_height / 2.0],
+                pos=[(apothem + wall / 2.0) * math.cos(angle), (apothem + wall / 2.0) * math.sin(angle), tip - wall_height / 2.0],
+                quat=[math.cos(angle / 2.0), 0.0, 0.0, math.sin(angle / 2.0)],
+            )
+        _contact(geom, config, friction, _TOOL_BITS)
+    floor_top = tip - fastener.socket_depth
+    floor = prism_vertices(2.0 * (apothem + wall), floor_top - FLOOR_THICKNESS, floor_top)
+    _contact(tool.add_geom(name="socket_floor", type=mujoco.mjtGeom.mjGEOM_MESH, meshname=_mesh(spec, "socket_floor", floor)), config, friction, _TOOL_BITS)
+
+    # The screw: its frame on the surface at the planar pose (set per episode in the
+    # model's body_pos and body_quat), the head above it.
+    screw = spec.worldbody.add_body(name=SCREW_BODY, pos=[0.0, 0.0, scenario.scene.surface_height])
+    tilt = np.array([*screw_tilt, 0.0])
+    angle = float(np.linalg.norm(tilt))
+    foot_quat = np.array([1.0, 0.0, 0.0, 0.0])
+    if angle > 0.0:
+        mujoco.mju_axisAngle2Quat(foot_quat, tilt / angle, angle)
+    head = prism_vertices(fastener.head_across_flats, 0.0, fastener.head_height)
+    _contact(screw.add_geom(name="screw_head", type=mujoco.mjtGeom.mjGEOM_MESH, meshname=_mesh(spec, "screw_head", head)), config, friction, _WORLD_BITS)
+
+    nominal = scenario.scene.screw_pose
+    thickness = 0.04
+    surface = spec.worldbody.add_geom(
+        name="work_surface",
+        type=mujoco.mjtGeom.mjGEOM_BOX,
+        size=[0.15, 0.15, thickness / 2.0],
+        pos=[nominal.x, nominal.y, scenario.scene.surface_height - thickness / 2.0],
+    )
+    _contact(surface, config, friction, _WORLD_BITS)
+
+    model = spec.compile()
+    joint_ids = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, name) for name in ARM_JOINTS]
+    force_id = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SENSOR, "wrist_force")
+    torque_id = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SENSOR, "wrist_torque")
+    force_at, torque_at = int(model.sensor_adr[force_id]), int(model.sensor_adr[torque_id])
+    return MujocoCell(
+        model=model,
+        qpos=np.array([model.jnt_qposadr[j] for j in joint_ids]),
+        dof=np.array([model.jnt_dofadr[j] for j in joint_ids]),
+        force_sensor=slice(force_at, force_at + 3),
+        torque_sensor=slice(torque_at, torque_at + 3),
+        tool_body=mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, TOOL_BODY),
+        screw_body=mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, SCREW_BODY),
+        screw_foot_quat=foot_quat,
+    )
