@@ -9,7 +9,8 @@ import numpy as np
 
 from forcealign.control.record import ProbeResult
 from forcealign.scenario import PlanarPose, ScenarioConfig
-from forcealign.sim.episode import ProbeRequest, ProbeSimulator
+from forcealign.sim import engines
+from forcealign.sim.episode import ProbeRequest
 
 # The paper: 41^3 = 68,921 samples in 8.5 h on 32 parallel simulations.
 PAPER_CORE_SECONDS_PER_SAMPLE = 8.5 * 3600.0 * 32 / 41**3
@@ -30,8 +31,8 @@ def print_report(title: str, report, tolerance) -> None:
 
 
 def core_seconds(scenario: ScenarioConfig, misalignments: list[PlanarPose]) -> tuple[float, list[ProbeResult]]:
-    """Mean single-core CPU seconds per probe (process time, so other load does not count)."""
-    simulator = ProbeSimulator(scenario)
+    """Mean single-core CPU seconds per probe (process time, so other load does not count), in the scenario's engine."""
+    simulator = engines.simulator(scenario)
     results, costs = [], []
     for misalignment in misalignments:
         start = time.process_time()

@@ -152,3 +152,27 @@ def test_a_model_refuses_in_one_line_a_fastener_it_was_not_fitted_for(trained):
         with pytest.raises(ValueError, match=rf"fitted for fastener\.{field} = .*collect scans of this fastener") as refused:
             registry.method("paper", out, scenario_overrides=[override])
         assert "\n" not in str(refused.value)
+
+
+def test_a_model_refuses_data_from_an_engine_it_was_not_told_to_accept(tmp_path):
+    """Datasets record their engine (in their scenario); training takes only the engines
+    its config names, and across engines the scenarios may differ in the engine alone."""
+    def spec(name, seed, engine):
+        return DatasetSpec(
+            name=name, sampling="random", seed=seed,
+            misalignments=MisalignmentSetSpec(counts=(2, 2, 1), dx_range=(-0.004, 0.004), dy_range=(-0.004, 0.004)),
+            overrides=(*FAST_PROBE, f"simulation.engine={engine}"),
+        )
+
+    for name, seed, engine in (("drake", 1, "drake"), ("mujoco", 2, "mujoco")):
+        write_fake_dataset(tmp_path / name, spec(name, seed, engine))
+    config = load_training_config("fixed", overrides=["epochs=2"])
+    with pytest.raises(ValueError, match=r"collected in mujoco, and this model is trained on drake data only") as refused:
+        train(tmp_path / "mujoco", tmp_path / "m", config, ensemble=1, progress=False, log=None)
+    assert "\n" not in str(refused.value)
+    mujoco_only = load_training_config("fixed", overrides=["epochs=2", "engines=[mujoco]"])
+    train(tmp_path / "mujoco", tmp_path / "m", mujoco_only, ensemble=1, progress=False, log=None)
+    assert load_model(tmp_path / "m").card.dataset.source_info["scenario"]["simulation"]["engine"] == "mujoco"
+    both = load_training_config("fixed", overrides=["epochs=2", "engines=[drake,mujoco]"])
+    report = train([tmp_path / "drake", tmp_path / "mujoco"], tmp_path / "dm", both, ensemble=1, progress=False, log=None)
+    assert report.train.n + report.validation.n == sum(load_dataset(tmp_path / name).info.counts.ok for name in ("drake", "mujoco"))

@@ -161,7 +161,15 @@ class MujocoConfig(_Config):
     (docs/engines.md)."""
 
     time_step: float = Field(0.002, gt=0.0, le=0.005, description="s; MuJoCo's own step, a divisor of simulation.time_step")
-    solref_timeconst: float = Field(0.004, gt=0.0, le=0.1, description="s; contact stiffness as a time constant (at least 2 time steps)")
+    solref_timeconst: float = Field(
+        0.006,
+        gt=0.0,
+        le=0.1,
+        description=(
+            "s; contact stiffness as a time constant (at least 2 time steps). A drawn stiffer contact "
+            "(perturbation.world.modulus_scale s) has timeconst / sqrt(s)"
+        ),
+    )
     solref_dampratio: float = Field(1.0, gt=0.0, le=5.0, description="contact damping ratio")
     solimp_dmin: float = Field(0.95, gt=0.0, lt=1.0, description="impedance at zero penetration")
     solimp_dmax: float = Field(0.99, gt=0.0, lt=1.0, description="impedance at the width's penetration")
@@ -476,12 +484,21 @@ class ScenarioConfig(_Config):
                 f"(fastener.socket_chamfer = {self.fastener.socket_chamfer} m): it is simulated at "
                 f"{CHAMFER_MAX_TIME_STEP} s or less, where a bit jammed on the chamfer matches the 1 ms reference"
             )
-        steps = self.simulation.time_step / self.mujoco.time_step
-        if self.simulation.engine == "mujoco" and abs(steps - round(steps)) > 1e-6:
-            raise ValueError(
-                f"mujoco.time_step = {self.mujoco.time_step} s must divide simulation.time_step = {self.simulation.time_step} s "
-                "(MuJoCo steps between two control updates)"
-            )
+        if self.simulation.engine == "mujoco":
+            mujoco = self.mujoco
+            steps = self.simulation.time_step / mujoco.time_step
+            if abs(steps - round(steps)) > 1e-6:
+                raise ValueError(
+                    f"mujoco.time_step = {mujoco.time_step} s must divide simulation.time_step = {self.simulation.time_step} s "
+                    "(MuJoCo steps between two control updates)"
+                )
+            stiffest = self.perturbation.world.modulus_scale
+            if stiffest is not None and mujoco.solref_timeconst / math.sqrt(stiffest[1]) < 2.0 * mujoco.time_step - 1e-12:
+                raise ValueError(
+                    f"perturbation.world.modulus_scale up to {stiffest[1]} makes MuJoCo's contact time constant "
+                    f"{mujoco.solref_timeconst / math.sqrt(stiffest[1]):.4f} s, under two of its steps "
+                    f"(mujoco.time_step = {mujoco.time_step} s): take a shorter step or a longer mujoco.solref_timeconst"
+                )
         return self
 
 

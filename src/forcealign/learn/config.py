@@ -22,6 +22,7 @@ from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 from forcealign.learn.features import FEATURES, TARGETS, Target
 from forcealign.overrides import apply_dotted, merge, read_mapping
+from forcealign.scenario import EngineName
 
 PRESET_FILE = Path(__file__).parents[1] / "presets" / "training.yaml"
 
@@ -166,6 +167,14 @@ class TrainingConfig(_Config):
     ensemble: int = Field(1, ge=1, le=64, description="networks trained from seeds seed, seed + 1, ...")
     num_threads: int = Field(
         1, ge=1, le=256, description="torch CPU threads; fixed so results do not depend on the machine's core count"
+    )
+    engines: tuple[EngineName, ...] = Field(
+        ("drake",),
+        min_length=1,
+        description=(
+            "the physics engines whose datasets it may be trained on; more than one trains across engines "
+            "(datasets otherwise alike), e.g. engines=[drake,mujoco]"
+        ),
     )
     network: NetworkConfig = NetworkConfig()
     features: FeatureConfig = FeatureConfig()

@@ -26,6 +26,8 @@ from forcealign.learn.normalise import Normaliser
 from forcealign.learn.ood import WHITENER, fit_whitener, threshold
 from forcealign.learn.plots import write_curves
 from forcealign.learn.report import REPORT_FILE, MemberMetrics, SplitMetrics, TrainingReport
+from forcealign.provenance import recorded_scenario
+from forcealign.scenario import EngineName
 
 TABLE_FILE = "table2.md"
 
@@ -56,7 +58,7 @@ def train(
     names = [*config.features.inputs, target]
     given = _as_list(data)
     sources = [_open(d) for d in given]
-    label, info = _describe_all(sources)  # refuses mixed scenarios before any training
+    label, info = _describe_all(sources, config.engines)  # refuses mixed scenarios and engines before any training
     arrays, dropped = _gather_all(sources, names)
     train_idx, val_idx = _split(len(arrays[target]), config)
     pick = lambda idx: {name: a[idx] for name, a in arrays.items()}  # noqa: E731
@@ -166,15 +168,33 @@ def _gather_all(sources: list[FeatureSource], names: list[str]) -> tuple[dict[st
     return arrays, sum(p[1] for p in parts)
 
 
-def _describe_all(sources: list[FeatureSource]) -> tuple[str, object]:
+def _describe_all(sources: list[FeatureSource], engines: tuple[EngineName, ...]) -> tuple[str, object]:
     """The card's label and dataset info. Datasets trained on together must have been
-    collected in one scenario: the model is only valid for the contact it learned."""
+    collected in one scenario (the model is only valid for the contact it learned), and
+    each in one of ``engines``; with several engines, their scenarios may differ in the
+    engine and its own section only."""
     described = [describe_source(source) for source in sources]
-    scenarios = [info.get("scenario") if isinstance(info, dict) else None for _, info in described]
+    recorded = [info.get("scenario") if isinstance(info, dict) else None for _, info in described]
+    for (label, _), scenario in zip(described, recorded):
+        engine = recorded_scenario(scenario).simulation.engine if scenario is not None else None
+        if engine is not None and engine not in engines:
+            raise ValueError(
+                f"{label} was collected in {engine}, and this model is trained on {', '.join(engines)} data only "
+                f"(--set engines=[{','.join(dict.fromkeys([*engines, engine]))}] trains across them)"
+            )
+    # Read as recorded (fields added since take their old values), so old and new records of one scenario compare equal.
+    scenarios = [recorded_scenario(s).model_dump(mode="json") if s is not None else None for s in recorded]
+    scenarios = [_apart_from_engine(s) if s is not None and len(engines) > 1 else s for s in scenarios]
     if any(s != scenarios[0] for s in scenarios[1:]):
         labels = ", ".join(label for label, _ in described)
         raise ValueError(f"the datasets {labels} were collected in different scenarios; train on one scenario at a time")
     return " + ".join(label for label, _ in described), described[0][1]
+
+
+def _apart_from_engine(scenario: dict) -> dict:
+    """A recorded scenario without what only names or tunes its engine."""
+    simulation = {k: v for k, v in scenario.get("simulation", {}).items() if k != "engine"}
+    return {**{k: v for k, v in scenario.items() if k != "mujoco"}, "simulation": simulation}
 
 
 def _open(data: FeatureSource | str | Path) -> FeatureSource:

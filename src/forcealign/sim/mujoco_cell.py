@@ -19,18 +19,21 @@ in the surface by construction), as in Drake.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
+from functools import lru_cache
 
 import mujoco
 import numpy as np
-from pydrake.multibody.plant import MultibodyPlant
-from pydrake.multibody.tree import JointActuatorIndex, JointIndex, RevoluteJoint, WeldJoint
+from pydrake.math import RigidTransform
+from pydrake.multibody.tree import JointIndex, RevoluteJoint, SpatialInertia, WeldJoint
 
 from forcealign.geometry.hexagon import prism_vertices
-from forcealign.models.arm import ARM_JOINTS, build_control_plant
-from forcealign.scenario import ScenarioConfig
+from forcealign.models.arm import ARM_JOINTS, FLANGE_OFFSET, build_control_plant, tool_inertia
+from forcealign.scenario import FastenerConfig, ScenarioConfig
 from forcealign.sim.parts import FLOOR_THICKNESS, chamfered_wall_vertices
+from forcealign.sim.world import ARM_LINKS
 
 SENSOR_SITE = "wrist_ft"
 TOOL_BODY = "socket_bit"
@@ -61,64 +64,101 @@ def _quat_wxyz(R: np.ndarray) -> np.ndarray:
     return quat
 
 
-def _add_arm(spec: mujoco.MjSpec, plant: MultibodyPlant) -> None:
-    """The arm and tool of the Drake model, body by body: each child body at its pose
-    in its parent with the joint at zero, its inertia about its centre of mass, its joint
-    axis, limits and damping."""
-    bodies = {plant.world_body().name(): spec.worldbody}
-    joints = [plant.get_joint(JointIndex(i)) for i in range(plant.num_joints())]
-    # The arm is a chain: take the joints parent first (the world weld, joints 1-7, the sensor weld).
-    ordered: list = []
-    known = {plant.world_body().name()}
-    while len(ordered) < len(joints):
-        for joint in joints:
-            if joint not in ordered and joint.parent_body().name() in known:
-                ordered.append(joint)
-                known.add(joint.child_body().name())
-    for joint in ordered:
-        parent, child = joint.parent_body(), joint.child_body()
+@dataclass(frozen=True)
+class _Link:
+    """A body of the Drake model, as MuJoCo takes it: its pose in its parent with its joint
+    at zero, its inertia about its centre of mass, and its joint (none for a weld)."""
+
+    name: str
+    parent: str
+    p_PB: np.ndarray
+    quat_PB: np.ndarray  # wxyz
+    mass: float
+    com: np.ndarray  # in the body frame
+    inertia: np.ndarray  # (Ixx, Iyy, Izz, Ixy, Ixz, Iyz) about the centre of mass
+    joint: str | None = None
+    joint_pos: np.ndarray | None = None
+    axis: np.ndarray | None = None
+    limits: tuple[float, float] = (0.0, 0.0)
+    damping: float = 0.0
+
+
+def _link(body, parent: str, X_PB: RigidTransform, inertia: SpatialInertia, joint=None) -> _Link:
+    com = inertia.get_com()
+    I_Bcm = inertia.Shift(com).CalcRotationalInertia().CopyToFullMatrix3()
+    fields: dict = {}
+    if joint is not None:
+        X_BM = joint.frame_on_child().GetFixedPoseInBodyFrame()
+        fields = dict(
+            joint=joint.name(),
+            joint_pos=X_BM.translation(),
+            axis=X_BM.rotation().matrix() @ joint.revolute_axis(),
+            limits=(float(joint.position_lower_limits()[0]), float(joint.position_upper_limits()[0])),
+            damping=float(joint.default_damping()),
+        )
+    return _Link(
+        name=body.name(), parent=parent, p_PB=X_PB.translation(), quat_PB=_quat_wxyz(X_PB.rotation().matrix()),
+        mass=float(inertia.get_mass()), com=com, inertia=np.array([I_Bcm[0, 0], I_Bcm[1, 1], I_Bcm[2, 2], I_Bcm[0, 1], I_Bcm[0, 2], I_Bcm[1, 2]]),
+        **fields,
+    )
+
+
+@lru_cache(maxsize=1)
+def _drake_arm() -> tuple[tuple[_Link, ...], np.ndarray]:
+    """The arm's links from the Drake model, parent first, and its gravity (m/s^2 in W).
+    Read once per process: parsing the SDF costs ~0.1 s, and a realistic cell rebuilds
+    the cell for every sample; the tool, which depends on the fastener, is left out."""
+    plant, arm = build_control_plant(FastenerConfig())
+    links = []
+    for joint in (plant.get_joint(JointIndex(i)) for i in range(plant.num_joints())):
+        child = joint.child_body()
+        if child.index() == arm.tool.index():
+            continue
         X_PF = joint.frame_on_parent().GetFixedPoseInBodyFrame()
         X_BM = joint.frame_on_child().GetFixedPoseInBodyFrame()
-        X_FM = joint.X_FM() if isinstance(joint, WeldJoint) else None
-        X_PB = X_PF.multiply(X_FM).multiply(X_BM.inverse()) if X_FM is not None else X_PF.multiply(X_BM.inverse())
-        inertia = child.default_spatial_inertia()
-        com = inertia.get_com()
-        I_Bcm = inertia.Shift(com).CalcRotationalInertia().CopyToFullMatrix3()
-        body = bodies[parent.name()].add_body(
-            name=child.name(),
-            pos=X_PB.translation(),
-            quat=_quat_wxyz(X_PB.rotation().matrix()),
-            mass=inertia.get_mass(),
-            ipos=com,
-            fullinertia=[I_Bcm[0, 0], I_Bcm[1, 1], I_Bcm[2, 2], I_Bcm[0, 1], I_Bcm[0, 2], I_Bcm[1, 2]],
+        X_FM = joint.X_FM() if isinstance(joint, WeldJoint) else RigidTransform()
+        X_PB = X_PF.multiply(X_FM).multiply(X_BM.inverse())
+        links.append(_link(child, joint.parent_body().name(), X_PB, child.default_spatial_inertia(),
+                           joint if isinstance(joint, RevoluteJoint) else None))
+    ordered: list[_Link] = []
+    while len(ordered) < len(links):
+        known = {"world", *(link.name for link in ordered)}
+        ordered += [link for link in links if link not in ordered and link.parent in known]
+    return tuple(ordered), plant.gravity_field().gravity_vector().copy()
+
+
+def _add_arm(spec: mujoco.MjSpec, fastener: FastenerConfig) -> None:
+    """The arm and the tool of ``fastener`` (welded at the sensor face below the flange),
+    body by body, with the joints' axes, limits and damping, and a torque motor per joint
+    (unclipped: the controller clips to the effort limits, as on the Drake plant)."""
+    X_7S = RigidTransform([0.0, 0.0, FLANGE_OFFSET])
+    links, _ = _drake_arm()
+    tool = _Link(TOOL_BODY, ARM_LINKS[-1], X_7S.translation(), _quat_wxyz(X_7S.rotation().matrix()), 0.0, np.zeros(3), np.zeros(6))
+    inertia = tool_inertia(fastener)
+    com = inertia.get_com()
+    I = inertia.Shift(com).CalcRotationalInertia().CopyToFullMatrix3()
+    tool = dataclasses.replace(tool, mass=float(inertia.get_mass()), com=com, inertia=np.array([I[0, 0], I[1, 1], I[2, 2], I[0, 1], I[0, 2], I[1, 2]]))
+    bodies = {"world": spec.worldbody}
+    for link in (*links, tool):
+        body = bodies[link.parent].add_body(
+            name=link.name, pos=link.p_PB, quat=link.quat_PB, mass=link.mass, ipos=link.com, fullinertia=link.inertia,
         )
-        bodies[child.name()] = body
-        if isinstance(joint, RevoluteJoint):
+        bodies[link.name] = body
+        if link.joint is not None:
             body.add_joint(
-                name=joint.name(),
-                type=mujoco.mjtJoint.mjJNT_HINGE,
-                pos=X_BM.translation(),
-                axis=X_BM.rotation().matrix() @ joint.revolute_axis(),
-                range=[joint.position_lower_limits()[0], joint.position_upper_limits()[0]],
-                limited=mujoco.mjtLimited.mjLIMITED_TRUE,
-                damping=joint.default_damping(),
+                name=link.joint, type=mujoco.mjtJoint.mjJNT_HINGE, pos=link.joint_pos, axis=link.axis, range=list(link.limits),
+                limited=mujoco.mjtLimited.mjLIMITED_TRUE, damping=link.damping,
             )
-    for i in range(plant.num_actuators()):
-        actuator = plant.get_joint_actuator(JointActuatorIndex(i))
-        spec.add_actuator(
-            name=actuator.name(),
-            target=actuator.joint().name(),
-            trntype=mujoco.mjtTrn.mjTRN_JOINT,
-            # A torque motor; the controller clips to the effort limits, as on the Drake plant.
-            ctrllimited=mujoco.mjtLimited.mjLIMITED_FALSE,
-        )
+            spec.add_actuator(name=link.joint, target=link.joint, trntype=mujoco.mjtTrn.mjTRN_JOINT,
+                              ctrllimited=mujoco.mjtLimited.mjLIMITED_FALSE)
 
 
-def _contact(geom, config, friction: float, bits: tuple[int, int]) -> None:
+def _contact(geom, config, friction: float, bits: tuple[int, int], stiffness_scale: float) -> None:
     geom.contype, geom.conaffinity = bits
     geom.condim = 3
     geom.friction = [friction, 0.0, 0.0]
-    geom.solref = [config.solref_timeconst, config.solref_dampratio]
+    # MuJoCo's contact stiffness goes as 1 / timeconst^2: a modulus s times Drake's is timeconst / sqrt(s).
+    geom.solref = [config.solref_timeconst / math.sqrt(stiffness_scale), config.solref_dampratio]
     geom.solimp = [config.solimp_dmin, config.solimp_dmax, config.solimp_width, 0.5, 2.0]
     geom.margin = 0.0
 
@@ -129,24 +169,24 @@ def _mesh(spec: mujoco.MjSpec, name: str, vertices: np.ndarray) -> str:
     return name
 
 
-def build_cell(scenario: ScenarioConfig, screw_tilt: tuple[float, float] = (0.0, 0.0)) -> MujocoCell:
+def build_cell(scenario: ScenarioConfig, screw_tilt: tuple[float, float] = (0.0, 0.0), stiffness_scale: float = 1.0) -> MujocoCell:
     """The cell of ``scenario`` (a drawn world's scenario for a perturbed trial): the arm
     and tool, the socket, the screw (upright, or tilted by ``screw_tilt`` about its foot,
-    a rotation vector about W's x and y) and the work surface."""
+    a rotation vector about W's x and y) and the work surface. ``stiffness_scale``: the
+    drawn hydroelastic modulus over the nominal one, applied to MuJoCo's contact stiffness."""
     fastener, contact, config = scenario.fastener, scenario.contact, scenario.mujoco
-    plant, _ = build_control_plant(fastener)
     spec = mujoco.MjSpec()
     spec.modelname = "forcealign_probe_cell"
     spec.compiler.degree = False  # joint ranges in rad, as everywhere in forcealign (MJCF's default is degrees)
     option = spec.option
     option.timestep = config.time_step
-    option.gravity = plant.gravity_field().gravity_vector()
+    option.gravity = _drake_arm()[1]
     option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
     option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
     option.impratio = config.impratio
     # MuJoCo 4 finds several contacts per convex pair by default (multiccd), so a flat
     # face resting on a flat face is held at its corners, not at one point.
-    _add_arm(spec, plant)
+    _add_arm(spec, fastener)
     friction = contact.static_friction
 
     tool = spec.body(TOOL_BODY)
@@ -173,10 +213,10 @@ def build_cell(scenario: ScenarioConfig, screw_tilt: tuple[float, float] = (0.0,
                 pos=[(apothem + wall / 2.0) * math.cos(angle), (apothem + wall / 2.0) * math.sin(angle), tip - wall_height / 2.0],
                 quat=[math.cos(angle / 2.0), 0.0, 0.0, math.sin(angle / 2.0)],
             )
-        _contact(geom, config, friction, _TOOL_BITS)
+        _contact(geom, config, friction, _TOOL_BITS, stiffness_scale)
     floor_top = tip - fastener.socket_depth
     floor = prism_vertices(2.0 * (apothem + wall), floor_top - FLOOR_THICKNESS, floor_top)
-    _contact(tool.add_geom(name="socket_floor", type=mujoco.mjtGeom.mjGEOM_MESH, meshname=_mesh(spec, "socket_floor", floor)), config, friction, _TOOL_BITS)
+    _contact(tool.add_geom(name="socket_floor", type=mujoco.mjtGeom.mjGEOM_MESH, meshname=_mesh(spec, "socket_floor", floor)), config, friction, _TOOL_BITS, stiffness_scale)
 
     # The screw: its frame on the surface at the planar pose (set per episode in the
     # model's body_pos and body_quat), the head above it.
@@ -187,7 +227,7 @@ def build_cell(scenario: ScenarioConfig, screw_tilt: tuple[float, float] = (0.0,
     if angle > 0.0:
         mujoco.mju_axisAngle2Quat(foot_quat, tilt / angle, angle)
     head = prism_vertices(fastener.head_across_flats, 0.0, fastener.head_height)
-    _contact(screw.add_geom(name="screw_head", type=mujoco.mjtGeom.mjGEOM_MESH, meshname=_mesh(spec, "screw_head", head)), config, friction, _WORLD_BITS)
+    _contact(screw.add_geom(name="screw_head", type=mujoco.mjtGeom.mjGEOM_MESH, meshname=_mesh(spec, "screw_head", head)), config, friction, _WORLD_BITS, stiffness_scale)
 
     nominal = scenario.scene.screw_pose
     thickness = 0.04
@@ -197,7 +237,7 @@ def build_cell(scenario: ScenarioConfig, screw_tilt: tuple[float, float] = (0.0,
         size=[0.15, 0.15, thickness / 2.0],
         pos=[nominal.x, nominal.y, scenario.scene.surface_height - thickness / 2.0],
     )
-    _contact(surface, config, friction, _WORLD_BITS)
+    _contact(surface, config, friction, _WORLD_BITS, stiffness_scale)
 
     model = spec.compile()
     joint_ids = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, name) for name in ARM_JOINTS]

@@ -101,7 +101,8 @@ class MujocoSimulator(SimulatedRobot):
         self._rebuild(self._world)
 
     def _rebuild(self, world: WorldDraw) -> None:
-        self.cell: MujocoCell = build_cell(world.scenario, world.screw_tilt)
+        stiffness = world.scenario.contact.hydroelastic_modulus / self.scenario.contact.hydroelastic_modulus
+        self.cell: MujocoCell = build_cell(world.scenario, world.screw_tilt, stiffness)
         self.data = mujoco.MjData(self.cell.model)
         model = self.cell.model
         self._arm_bodies = np.array([mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, name) for name in ARM_LINKS])
