@@ -19,7 +19,6 @@ in the surface by construction), as in Drake.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from dataclasses import dataclass
 from functools import lru_cache
@@ -83,7 +82,7 @@ class _Link:
     damping: float = 0.0
 
 
-def _link(body, parent: str, X_PB: RigidTransform, inertia: SpatialInertia, joint=None) -> _Link:
+def _link(name: str, parent: str, X_PB: RigidTransform, inertia: SpatialInertia, joint=None) -> _Link:
     com = inertia.get_com()
     I_Bcm = inertia.Shift(com).CalcRotationalInertia().CopyToFullMatrix3()
     fields: dict = {}
@@ -97,7 +96,7 @@ def _link(body, parent: str, X_PB: RigidTransform, inertia: SpatialInertia, join
             damping=float(joint.default_damping()),
         )
     return _Link(
-        name=body.name(), parent=parent, p_PB=X_PB.translation(), quat_PB=_quat_wxyz(X_PB.rotation().matrix()),
+        name=name, parent=parent, p_PB=X_PB.translation(), quat_PB=_quat_wxyz(X_PB.rotation().matrix()),
         mass=float(inertia.get_mass()), com=com, inertia=np.array([I_Bcm[0, 0], I_Bcm[1, 1], I_Bcm[2, 2], I_Bcm[0, 1], I_Bcm[0, 2], I_Bcm[1, 2]]),
         **fields,
     )
@@ -118,7 +117,7 @@ def _drake_arm() -> tuple[tuple[_Link, ...], np.ndarray]:
         X_BM = joint.frame_on_child().GetFixedPoseInBodyFrame()
         X_FM = joint.X_FM() if isinstance(joint, WeldJoint) else RigidTransform()
         X_PB = X_PF.multiply(X_FM).multiply(X_BM.inverse())
-        links.append(_link(child, joint.parent_body().name(), X_PB, child.default_spatial_inertia(),
+        links.append(_link(child.name(), joint.parent_body().name(), X_PB, child.default_spatial_inertia(),
                            joint if isinstance(joint, RevoluteJoint) else None))
     ordered: list[_Link] = []
     while len(ordered) < len(links):
@@ -131,13 +130,8 @@ def _add_arm(spec: mujoco.MjSpec, fastener: FastenerConfig) -> None:
     """The arm and the tool of ``fastener`` (welded at the sensor face below the flange),
     body by body, with the joints' axes, limits and damping, and a torque motor per joint
     (unclipped: the controller clips to the effort limits, as on the Drake plant)."""
-    X_7S = RigidTransform([0.0, 0.0, FLANGE_OFFSET])
     links, _ = _drake_arm()
-    tool = _Link(TOOL_BODY, ARM_LINKS[-1], X_7S.translation(), _quat_wxyz(X_7S.rotation().matrix()), 0.0, np.zeros(3), np.zeros(6))
-    inertia = tool_inertia(fastener)
-    com = inertia.get_com()
-    I = inertia.Shift(com).CalcRotationalInertia().CopyToFullMatrix3()
-    tool = dataclasses.replace(tool, mass=float(inertia.get_mass()), com=com, inertia=np.array([I[0, 0], I[1, 1], I[2, 2], I[0, 1], I[0, 2], I[1, 2]]))
+    tool = _link(TOOL_BODY, ARM_LINKS[-1], RigidTransform([0.0, 0.0, FLANGE_OFFSET]), tool_inertia(fastener))
     bodies = {"world": spec.worldbody}
     for link in (*links, tool):
         body = bodies[link.parent].add_body(
@@ -216,7 +210,8 @@ def build_cell(scenario: ScenarioConfig, screw_tilt: tuple[float, float] = (0.0,
         _contact(geom, config, friction, _TOOL_BITS, stiffness_scale)
     floor_top = tip - fastener.socket_depth
     floor = prism_vertices(2.0 * (apothem + wall), floor_top - FLOOR_THICKNESS, floor_top)
-    _contact(tool.add_geom(name="socket_floor", type=mujoco.mjtGeom.mjGEOM_MESH, meshname=_mesh(spec, "socket_floor", floor)), config, friction, _TOOL_BITS, stiffness_scale)
+    floor_geom = tool.add_geom(name="socket_floor", type=mujoco.mjtGeom.mjGEOM_MESH, meshname=_mesh(spec, "socket_floor", floor))
+    _contact(floor_geom, config, friction, _TOOL_BITS, stiffness_scale)
 
     # The screw: its frame on the surface at the planar pose (set per episode in the
     # model's body_pos and body_quat), the head above it.
@@ -227,7 +222,8 @@ def build_cell(scenario: ScenarioConfig, screw_tilt: tuple[float, float] = (0.0,
     if angle > 0.0:
         mujoco.mju_axisAngle2Quat(foot_quat, tilt / angle, angle)
     head = prism_vertices(fastener.head_across_flats, 0.0, fastener.head_height)
-    _contact(screw.add_geom(name="screw_head", type=mujoco.mjtGeom.mjGEOM_MESH, meshname=_mesh(spec, "screw_head", head)), config, friction, _WORLD_BITS, stiffness_scale)
+    head_geom = screw.add_geom(name="screw_head", type=mujoco.mjtGeom.mjGEOM_MESH, meshname=_mesh(spec, "screw_head", head))
+    _contact(head_geom, config, friction, _WORLD_BITS, stiffness_scale)
 
     nominal = scenario.scene.screw_pose
     thickness = 0.04
