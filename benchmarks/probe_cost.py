@@ -3,11 +3,12 @@ them measured in the same run (the figure that travels between machines).
 
     .venv/bin/python benchmarks/probe_cost.py [--samples N]
 
-Rows: the paper's protocol (TAMSI, 1 ms, 4 s descent + 2 s settle), the reference (the
-same protocol with SAP), the default probe (SAP, 20 ms, contact phase only) and the
-same probe at the scan preset's 10 ms step. The headline is the default's ratio to the
-paper's protocol against the goal of 100x (issue #13); benchmarks/scan_cost.py is the
-tilt scan's counterpart.
+Rows, each with its engine: the paper's protocol (Drake, TAMSI, 1 ms, 4 s descent + 2 s
+settle), the reference (the same protocol with SAP), the default probe (SAP, 20 ms,
+contact phase only), the same probe at the scan preset's 10 ms step, and the default
+probe in MuJoCo (one arm; MuJoCo steps 2 ms between the controller's 20 ms updates). The
+headlines are the default's ratio to the paper's protocol in each engine against the
+goal of 100x; benchmarks/scan_cost.py is the tilt scan's counterpart.
 """
 
 from __future__ import annotations
@@ -34,11 +35,13 @@ def main() -> None:
     ]
     print(f"machine: {machine()}; {args.samples} misalignments; the paper: {PAPER_CORE_SECONDS_PER_SAMPLE:.1f} core-s/sample")
     default = ScenarioConfig()
+    mujoco = apply_overrides(default, ["simulation.engine=mujoco"])
     rows = [
         ("paper protocol (TAMSI, 1 ms, 4 s + 2 s)", load_scenario("paper")),
         ("reference (SAP, 1 ms, 4 s + 2 s)", load_scenario("reference")),
         (f"default (SAP, {default.simulation.time_step * 1e3:.0f} ms, contact phase only)", default),
         ("default at the scan preset's 10 ms", apply_overrides(default, ["simulation.time_step=0.01"])),
+        (f"default (MuJoCo {mujoco.mujoco.time_step * 1e3:.0f} ms steps, one arm)", mujoco),
     ]
     costs = []
     for name, scenario in rows:
@@ -46,12 +49,13 @@ def main() -> None:
         costs.append(cost)
         baseline = costs[0]  # the paper protocol, the first row
         print(
-            f"{name:<44} {cost:6.3f} core-s/sample  {baseline / cost:6.1f}x cheaper than the paper protocol here  "
+            f"{scenario.simulation.engine:<7} {name:<44} {cost:6.3f} core-s/sample  {baseline / cost:6.1f}x cheaper than the paper protocol here  "
             f"{PAPER_CORE_SECONDS_PER_SAMPLE / cost:6.1f}x cheaper than the paper's  failed {sum(not r.ok for r in results)}"
         )
-    ratio = costs[0] / costs[2]  # the paper protocol over the default
-    print(f"headline: the default probe costs {100.0 / ratio:.1f} % of the paper protocol ({ratio:.1f}x; goal {GOAL:.0f}x, "
-          f"{'met' if ratio >= GOAL else 'not met'})")
+    for engine, row in (("Drake", 2), ("MuJoCo", 4)):
+        ratio = costs[0] / costs[row]  # the paper protocol over the default
+        print(f"headline, {engine}: the default probe costs {100.0 / ratio:.1f} % of the paper protocol ({ratio:.1f}x; goal {GOAL:.0f}x, "
+              f"{'met' if ratio >= GOAL else 'not met'})")
 
 
 if __name__ == "__main__":

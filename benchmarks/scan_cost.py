@@ -19,7 +19,7 @@ import numpy as np
 
 from _common import core_seconds, machine, print_report
 from forcealign.analysis.fidelity import ScanFidelityTolerance, compare_scans, reference_scan_scenario
-from forcealign.scenario import PlanarPose, load_scenario
+from forcealign.scenario import PlanarPose, apply_overrides, load_scenario
 
 GOAL = 33.0
 
@@ -46,15 +46,15 @@ def main() -> None:
     print(f"{'reference scan (SAP, 1 ms, 4 s + 2 s + scan)':<44} {reference_cost:6.3f} core-s/sample  "
           f"{paper_cost / reference_cost:5.2f}x cheaper than the paper protocol")
     scenario = load_scenario("scan")
-    cost, scans = core_seconds(scenario, misalignments)
-    ratio = paper_cost / cost
-    print(f"{f'scan preset (SAP, {scenario.simulation.time_step * 1e3:.0f} ms)':<44} {cost:6.3f} core-s/sample  "
-          f"{ratio:5.1f}x cheaper than the paper protocol, {reference_cost / cost:.1f}x than the reference scan")
-    print(f"headline: a scan probe costs {100.0 / ratio:.1f} % of the paper protocol ({ratio:.1f}x; goal {GOAL:.0f}x, "
-          f"{'met' if ratio >= GOAL else 'not met'})")
     tolerance = ScanFidelityTolerance()
-    report = compare_scans(scans, reference, tolerance)
-    print_report("scan fidelity, scan preset vs reference scan:", report, tolerance)
+    for engine in ("drake", "mujoco"):
+        cost, scans = core_seconds(apply_overrides(scenario, [f"simulation.engine={engine}"]), misalignments)
+        ratio = paper_cost / cost
+        print(f"{f'{engine}: scan preset ({scenario.simulation.time_step * 1e3:.0f} ms control)':<44} {cost:6.3f} core-s/sample  "
+              f"{ratio:5.1f}x cheaper than the paper protocol, {reference_cost / cost:.1f}x than the reference scan")
+        print(f"headline, {engine}: a scan probe costs {100.0 / ratio:.1f} % of the paper protocol ({ratio:.1f}x; goal {GOAL:.0f}x, "
+              f"{'met' if ratio >= GOAL else 'not met'})")
+        print_report(f"scan fidelity, {engine}'s scan preset vs the reference scan (Drake, 1 ms):", compare_scans(scans, reference, tolerance), tolerance)
 
 
 if __name__ == "__main__":

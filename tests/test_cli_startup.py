@@ -10,7 +10,7 @@ import sys
 
 import pytest
 
-HEAVY = ("pydrake", "torch", "ray")
+HEAVY = ("pydrake", "torch", "ray", "mujoco")
 PROBE = f"""
 import json, sys
 from forcealign.cli.main import main
@@ -50,6 +50,15 @@ CASES = {
         ["robustness", "--out", "o", "--paper-model", "m", "--update", "missing.md"], "--update missing.md: no such file"),
     "collect, two sources": (["collect", "--out", "o", "--preset", "fixed-xyt-s", "--spec", "s.yaml"], "give exactly one of --preset NAME or --spec"),
     "sweep, one step": (["sweep", "--steps", "1"], "--steps 1: must be >= 2"),
+    "simulate, an unknown engine": (["simulate", "--engine", "bullet"], "'bullet' is not one of 'drake', 'mujoco'"),
+    "simulate, a MuJoCo recording": (["simulate", "--engine", "mujoco", "--record", "r.html"], "a Meshcat recording needs --engine drake"),
+    "fasten, an engine on a robot": (["fasten", "--robot", "memq://", "--station", "--dry-run", "--engine", "mujoco"], "with --robot the arm is at the URL"),
+    "fasten, an engine set on a robot": (
+        ["fasten", "--robot", "memq://", "--station", "--dry-run", "--set", "simulation.engine=mujoco"], "--set simulation.engine"),
+    "station, a MuJoCo station": (
+        ["station", "--robot", "udpm://239.255.76.67:7667?ttl=0", "--set", "simulation.engine=mujoco"], "in drake only"),
+    "simulate, a MuJoCo step that does not divide the control step": (
+        ["simulate", "--engine", "mujoco", "--set", "mujoco.time_step=0.003"], "must divide simulation.time_step"),
     "fit, an unknown fastener": (["fit", "--out", "o", "--fastener", "M9"], "unknown fastener 'M9'; the fasteners are: paper-9/16, paper-9/16-standard"),
     "fit, a dimension missing": (["fit", "--out", "o", "--head-across-flats", "0.016"], "--head-height, --socket-across-flats missing"),
     "fit, a socket smaller than its head": (

@@ -181,3 +181,15 @@ def test_measured_sample_cost_is_a_real_episode_time():
     assert 0.01 < cost.core_seconds < 30.0 and cost.samples == 2 and cost.cores >= 1
     assert cost.core_seconds <= cost.wall_seconds * 1.2  # one process uses at most about one core
     assert ("machine is busy" in cost.describe()) == cost.busy
+
+
+def test_a_mujoco_collection_records_its_engine_and_its_rows_do_not_depend_on_workers(tmp_path):
+    spec = SMALL_SPEC.with_overrides(["simulation.engine=mujoco"])
+    one = collect(spec, tmp_path / "one", workers=1, progress=False)
+    two = collect(spec, tmp_path / "two", workers=2, progress=False, shard_size=5)
+    assert one.complete and two.complete and one.failed == 0
+    first, second = load_dataset(tmp_path / "one"), load_dataset(tmp_path / "two")
+    assert first.info.scenario["simulation"]["engine"] == "mujoco"
+    assert deterministic(first.table).equals(deterministic(second.table))
+    wrench = first.arrays(["wrench"])["wrench"]
+    assert np.median(wrench[:, 2]) > 1.0  # the head pushes the bit up, as in Drake

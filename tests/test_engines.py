@@ -159,3 +159,13 @@ def test_a_drawn_cell_applies_in_mujoco():
     R = np.zeros(9)
     mujoco.mju_quat2Mat(R, model.body_quat[simulator.cell.screw_body])
     assert math.acos(R.reshape(3, 3)[2, 2]) == pytest.approx(0.02, abs=1e-9)
+
+
+@pytest.mark.parametrize("engine", ENGINES)
+def test_a_chamfered_socket_seats_when_aligned_and_rests_on_the_head_when_not(engine):
+    scenario = apply_overrides(ScenarioConfig(), [
+        f"simulation.engine={engine}", "simulation.time_step=0.01", "fastener.socket_chamfer=0.0005", "fastener.socket_across_flats=0.0146"])
+    simulator = engines.simulator(scenario)
+    aligned, off = simulator.run(ProbeRequest(PlanarPose())), simulator.run(ProbeRequest(PlanarPose(x=0.004)))
+    assert aligned.ok and aligned.engaged and aligned.peak_force < 40.0
+    assert off.ok and not off.engaged and off.wrench[2] > 3.0

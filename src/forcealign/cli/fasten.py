@@ -92,6 +92,8 @@ def run(request: FastenRequest) -> str:
     robot_config = None if request.robot is None else RobotConfig.from_overrides(request.robot, robot_overrides)
     given = None if request.config is None else load_scenario(request.config)
     scenario = method_scenario(request.strategy, request.model, scenario=given, scenario_overrides=scenario_overrides)
+    if request.robot is not None and any(o.startswith("simulation.engine=") for o in scenario_overrides):
+        raise UsageError("--set simulation.engine: the engine is a simulation's; with --robot the arm (or its station, in drake) is at the URL")
     from forcealign.fasten import registry  # Drake, from here on
 
     # In the simulation the true pose is the nominal one moved; on a robot only a station has one

@@ -65,6 +65,8 @@ def run(request: StationRequest, log) -> str:
     scenario = load_scenario(request.config, scenario_overrides)
     if not scenario.perturbation.nominal:
         raise UsageError("scenario.perturbation perturbs a simulated trial's cell; the station's cell is the scenario as given")
+    if scenario.simulation.engine != "drake":
+        raise UsageError(f"simulation.engine = {scenario.simulation.engine}: the station simulates the driver and the arm in drake only")
     from pydrake.lcm import DrakeLcm
 
     from forcealign.cli.probe import write_json

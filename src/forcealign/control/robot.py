@@ -4,10 +4,11 @@
 the fastening loop and its strategies may ask of an arm: read the wrist wrench
 (F_So_W), the joint angles and the tip pose X_WT; hand the accommodation controller a
 reference to follow (which the Cartesian impedance controller then tracks); let time
-pass. Two implementations fill it: the Drake simulation
-(:class:`forcealign.sim.episode.ProbeSimulator`) and a KUKA iiwa with a wrist F/T sensor
-over Drake's LCM messages (:class:`forcealign.robot.lcm.LcmRobot`). Both run the same
-controller (:func:`forcealign.control.controller.add_controller`).
+pass. The simulation fills it in either engine
+(:class:`forcealign.sim.episode.SimulatedRobot`: Drake's ``ProbeSimulator``, MuJoCo's
+``MujocoSimulator``), and so does a KUKA iiwa with a wrist F/T sensor over Drake's LCM
+messages (:class:`forcealign.robot.lcm.LcmRobot`). All run the same controller
+(:func:`forcealign.control.controller.add_controller`).
 """
 
 from __future__ import annotations

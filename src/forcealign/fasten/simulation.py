@@ -1,7 +1,8 @@
-"""The fastening loop on the Drake simulation: the simulation side of ``forcealign.fasten``.
+"""The fastening loop in simulation: the simulation side of ``forcealign.fasten``.
 
 :class:`forcealign.fasten.loop.FasteningLoop` knows only the robot interface; here it
-runs on :class:`forcealign.sim.episode.ProbeSimulator`, which also holds the world the
+runs on the scenario's engine (:class:`forcealign.sim.episode.SimulatedRobot`, from
+``forcealign.sim.engines``), which also holds the world the
 controller does not know: where the screw really stands and, in a perturbed scenario,
 the trial's cell (``forcealign.sim.world``).
 """
@@ -20,7 +21,7 @@ from forcealign.sim.world import draw_world
 
 
 class FasteningSimulator:
-    """The loop on the Drake simulation, built once (diagram and predictor); each
+    """The loop in simulation, built once (simulator and predictor); each
     :meth:`run` stands the screw at the trial's true pose, in the trial's cell when the
     scenario is perturbed, and resets the arm."""
 

@@ -1,13 +1,15 @@
-"""One probe episode in the Drake simulation: config in, sample record out.
+"""One probe episode in simulation: config in, sample record out.
 
 The bit starts directly above the *estimated* screw pose (true pose plus the
 misalignment), descends under accommodation control to just below the seated
 depth over the estimate, and waits for the wrench to settle (paper II-B: 4 s
-descent, 2 s settle). :class:`ProbeSimulator` is the simulated
-:class:`forcealign.control.robot.Robot`: the motions are the engine-neutral
+descent, 2 s settle). :class:`SimulatedRobot` is the simulated
+:class:`forcealign.control.robot.Robot` in any engine: the episode, the cell a trial
+runs in and the reset are here once, the motions are the engine-neutral
 :class:`forcealign.control.probe.Probe`, and the record
-(:class:`forcealign.control.record.ProbeResult`) is what a second engine or a real
-robot fills too.
+(:class:`forcealign.control.record.ProbeResult`) is what every engine and a real robot
+fill. :class:`ProbeSimulator` is the Drake engine; MuJoCo's is
+``forcealign.sim.mujoco_robot`` (``forcealign.sim.engines`` picks by name).
 
 Frames: W is the world (arm base at the origin, z up). The misalignment is the
 pose estimate's error in W: estimate = true + (dx, dy, dtheta). The socket tip
