@@ -12,6 +12,7 @@ HEAVY_FIRST = (
     "test_cli.py",
     "test_robot_lcm.py",
     "test_scan_turn.py",
+    "test_engines.py",
 )
 
 

@@ -144,21 +144,63 @@ def test_a_fastening_trial_engages_in_each_engine(engine, strategy):
     assert result.peak_force < 40.0
 
 
-def test_a_drawn_cell_applies_in_mujoco():
+def test_a_drawn_cell_applies_in_mujoco_and_the_nominal_one_comes_back():
     scenario = ScenarioConfig()
     simulator = MujocoSimulator(scenario)
+    before = simulator.run(ProbeRequest(PlanarPose(x=0.002))).to_dict()
+    nominal = build_cell(scenario).model
     tilted = WorldDraw(apply_overrides(scenario, ["fastener.head_across_flats=0.0145"]), screw_tilt=(0.02, 0.0),
                        link_mass_scale=(1.1,) * 7)
     simulator.use_world(tilted)
     assert simulator.run(ProbeRequest(PlanarPose())).ok
     model = simulator.cell.model
     link = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "iiwa_link_3")
-    nominal = build_cell(scenario).model
     assert model.body_mass[link] == pytest.approx(1.1 * nominal.body_mass[link])
-    # The head's axis leans by the drawn tilt.
-    R = np.zeros(9)
+    R = np.zeros(9)  # the head's axis leans by the drawn tilt
     mujoco.mju_quat2Mat(R, model.body_quat[simulator.cell.screw_body])
     assert math.acos(R.reshape(3, 3)[2, 2]) == pytest.approx(0.02, abs=1e-9)
+    # Only the masses drawn: the same cell, its derived constants recomputed; back to nominal, they return.
+    simulator.use_world(WorldDraw(scenario))
+    simulator.use_world(WorldDraw(scenario, link_mass_scale=(0.9,) * 7))
+    simulator.run(ProbeRequest(PlanarPose()))
+    assert simulator.cell.model.body_mass[link] == pytest.approx(0.9 * nominal.body_mass[link])
+    simulator.use_world(WorldDraw(scenario))
+    after = simulator.run(ProbeRequest(PlanarPose(x=0.002))).to_dict()
+    assert np.array_equal(simulator.cell.model.body_invweight0, nominal.body_invweight0)
+    for record in (before, after):
+        record.pop("compute_time")
+    assert after == before
+
+
+def test_the_sensor_bias_turns_with_the_wrist_in_both_engines():
+    """A perturbed sensor in its own frame: in free space, before any contact, the reading is
+    the bias rotated into W (the tool's pose fed to the sensor's model), the same in each engine."""
+    base = apply_overrides(ScenarioConfig(), ["perturbation.sensor.force_bias=0.4", "perturbation.sensor.torque_bias=0.02"])
+    first = {}
+    for engine in ENGINES:
+        simulator = engines.simulator(_scenario(engine, base))
+        result = simulator.run(ProbeRequest(PlanarPose(x=0.004)))
+        assert result.ok
+        times, wrenches = simulator.wrench_history(-math.inf)
+        first[engine] = wrenches[0]
+        bias_S = np.array(simulator._world.sensor_bias)
+        R_WS = simulator.tip_pose().rotation().matrix()  # the tip frame turns as S does (no yaw offset)
+        assert np.allclose(wrenches[0][:3], R_WS @ bias_S[:3], atol=0.05), (engine, wrenches[0], R_WS @ bias_S[:3])
+    assert np.allclose(first["drake"], first["mujoco"], atol=0.02)
+
+
+def test_a_mujoco_scenario_refuses_what_mujoco_cannot_simulate():
+    with pytest.raises(ValueError, match="MuJoCo has one friction coefficient"):
+        _scenario("mujoco", apply_overrides(ScenarioConfig(), ["contact.dynamic_friction=0.5"]))
+    with pytest.raises(ValueError, match="under two of its steps"):
+        _scenario("mujoco", apply_overrides(ScenarioConfig(), ["perturbation.world.modulus_scale=[0.5, 4.0]"]))
+    _scenario("drake", apply_overrides(ScenarioConfig(), ["perturbation.world.modulus_scale=[0.5, 4.0]"]))
+
+
+def test_mujoco_reads_the_modulus_as_contact_stiffness():
+    soft = apply_overrides(ScenarioConfig(), ["simulation.engine=mujoco", "contact.hydroelastic_modulus=1.25e9"])
+    timeconst = build_cell(soft).model.geom_solref[0, 0]
+    assert timeconst == pytest.approx(2.0 * ScenarioConfig().mujoco.solref_timeconst)  # a quarter of the modulus
 
 
 @pytest.mark.parametrize("engine", ENGINES)

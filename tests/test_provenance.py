@@ -33,6 +33,14 @@ def test_a_scenario_recorded_before_the_pickup_existed_keeps_the_whole_descent()
     assert "pickup_clearance" not in old["probe"]  # the record itself is left as it was
 
 
+def test_a_scenario_recorded_before_the_mujoco_engine_existed_was_simulated_in_drake(tmp_path):
+    old = ScenarioConfig().model_dump(mode="json")
+    del old["simulation"]["engine"], old["mujoco"]
+    mujoco = ScenarioConfig.model_validate({**ScenarioConfig().model_dump(mode="json"), "simulation": {"engine": "mujoco"}})
+    assert recorded_scenario(old).simulation.engine == "drake"
+    assert recorded_scenario(mujoco.model_dump(mode="json")).simulation.engine == "mujoco"
+
+
 def test_a_scenario_recorded_before_the_near_rigid_threshold_existed_keeps_drakes_default():
     old = ScenarioConfig().model_dump(mode="json")
     del old["simulation"]["sap_near_rigid_threshold"]

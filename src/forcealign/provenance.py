@@ -42,7 +42,7 @@ FORMATS: dict[str, Format] = {
     "evaluation": Format("forcealign-evaluation", 1, "1: the first manifest"),
 }
 
-PACKAGES = ("forcealign", "drake", "torch", "numpy", "pyarrow")
+PACKAGES = ("forcealign", "drake", "mujoco-core", "torch", "numpy", "pyarrow")
 
 
 def package_version(package: str) -> str:

@@ -88,10 +88,13 @@ class FastenerConfig(_Config):
         return self
 
 
+TABLE_IV_MODULUS = 5e9  # Pa: the paper's hydroelastic modulus for the screw and the bit
+
+
 class ContactConfig(_Config):
     """Contact parameters; defaults are the paper's Table IV."""
 
-    hydroelastic_modulus: float = Field(5e9, gt=0.0, description="Pa, screw and bit")
+    hydroelastic_modulus: float = Field(TABLE_IV_MODULUS, gt=0.0, description="Pa, screw and bit")
     hunt_crossley_dissipation: float = Field(
         10.0, ge=0.0, description="s/m; used by TAMSI and the lagged/similar approximations, not SAP"
     )
@@ -153,12 +156,27 @@ class SimulationConfig(_Config):
     )
 
 
+# What only Drake reads: its discrete solver and hydroelastic settings. MuJoCo has
+# its own (the mujoco section), one friction coefficient, and reads the modulus
+# relative to the Table IV one (MujocoConfig.solref_timeconst).
+DRAKE_ONLY_FIELDS: tuple[tuple[str, str], ...] = (
+    ("simulation", "solver"),
+    ("simulation", "contact_model"),
+    ("simulation", "sap_near_rigid_threshold"),
+    ("contact", "hunt_crossley_dissipation"),
+    ("contact", "resolution_hint"),
+    ("contact", "margin"),
+    ("contact", "penetration_allowance"),
+    ("contact", "stiction_tolerance"),
+)
+
+
 class MujocoConfig(_Config):
-    """The MuJoCo cell's physics (``forcealign.sim.mujoco_cell``), used when
-    ``simulation.engine`` is mujoco. The controller still runs every
-    ``simulation.time_step``; MuJoCo steps ``time_step`` in between, holding its torque.
-    The contact values are chosen by measurement against Drake's default probe
-    (docs/engines.md)."""
+    """The MuJoCo cell's physics (``forcealign.sim.mujoco_cell``), read only when
+    ``simulation.engine`` is mujoco (and then :data:`DRAKE_ONLY_FIELDS` are not). The
+    controller still runs every ``simulation.time_step``; MuJoCo steps ``time_step`` in
+    between, holding its torque. The contact values are chosen by measurement against
+    Drake's default probe (docs/engines.md)."""
 
     time_step: float = Field(0.002, gt=0.0, le=0.005, description="s; MuJoCo's own step, a divisor of simulation.time_step")
     solref_timeconst: float = Field(
@@ -166,8 +184,8 @@ class MujocoConfig(_Config):
         gt=0.0,
         le=0.1,
         description=(
-            "s; contact stiffness as a time constant (at least 2 time steps). A drawn stiffer contact "
-            "(perturbation.world.modulus_scale s) has timeconst / sqrt(s)"
+            "s; contact stiffness as a time constant (at least 2 time steps), at contact.hydroelastic_modulus's "
+            "default (Table IV); a modulus s times that, given or drawn, has timeconst / sqrt(s)"
         ),
     )
     solref_dampratio: float = Field(1.0, gt=0.0, le=5.0, description="contact damping ratio")
@@ -492,14 +510,27 @@ class ScenarioConfig(_Config):
                     f"mujoco.time_step = {mujoco.time_step} s must divide simulation.time_step = {self.simulation.time_step} s "
                     "(MuJoCo steps between two control updates)"
                 )
-            stiffest = self.perturbation.world.modulus_scale
-            if stiffest is not None and mujoco.solref_timeconst / math.sqrt(stiffest[1]) < 2.0 * mujoco.time_step - 1e-12:
+            drawn = self.perturbation.world.modulus_scale
+            stiffest = self.contact.hydroelastic_modulus * (drawn[1] if drawn is not None else 1.0)
+            timeconst = mujoco_timeconst(mujoco, stiffest)
+            if timeconst < 2.0 * mujoco.time_step - 1e-12:
                 raise ValueError(
-                    f"perturbation.world.modulus_scale up to {stiffest[1]} makes MuJoCo's contact time constant "
-                    f"{mujoco.solref_timeconst / math.sqrt(stiffest[1]):.4f} s, under two of its steps "
+                    f"a modulus of {stiffest:.3g} Pa (contact.hydroelastic_modulus, times perturbation.world.modulus_scale's "
+                    f"largest draw) makes MuJoCo's contact time constant {timeconst:.4f} s, under two of its steps "
                     f"(mujoco.time_step = {mujoco.time_step} s): take a shorter step or a longer mujoco.solref_timeconst"
                 )
+            if self.contact.dynamic_friction != self.contact.static_friction:
+                raise ValueError(
+                    f"contact.dynamic_friction = {self.contact.dynamic_friction} differs from contact.static_friction = "
+                    f"{self.contact.static_friction}: MuJoCo has one friction coefficient; give both the same"
+                )
         return self
+
+
+def mujoco_timeconst(config: MujocoConfig, modulus: float) -> float:
+    """MuJoCo's contact time constant (s) for a hydroelastic modulus (Pa): its stiffness goes
+    as 1 / timeconst^2, and ``solref_timeconst`` is the one at Table IV's modulus."""
+    return config.solref_timeconst / math.sqrt(modulus / TABLE_IV_MODULUS)
 
 
 SCENARIO_PRESET_DIR = Path(__file__).parent / "presets" / "scenarios"

@@ -92,8 +92,12 @@ def run(request: FastenRequest) -> str:
     robot_config = None if request.robot is None else RobotConfig.from_overrides(request.robot, robot_overrides)
     given = None if request.config is None else load_scenario(request.config)
     scenario = method_scenario(request.strategy, request.model, scenario=given, scenario_overrides=scenario_overrides)
-    if request.robot is not None and any(o.startswith("simulation.engine=") for o in scenario_overrides):
-        raise UsageError("--set simulation.engine: the engine is a simulation's; with --robot the arm (or its station, in drake) is at the URL")
+    # With --robot, the arm (or a station, which simulates in Drake) is at the URL: an engine asked
+    # for is refused. A model trained in MuJoCo carries its engine in its scenario; it may drive a robot.
+    asked = [o for o in scenario_overrides if o.startswith("simulation.engine=")]
+    if request.robot is not None and (asked or (given is not None and given.simulation.engine != "drake")):
+        where = f"--set {asked[0]}" if asked else f"--config {request.config} (simulation.engine = {given.simulation.engine})"  # type: ignore[union-attr]
+        raise UsageError(f"{where}: the engine is a simulation's; with --robot the arm (or its station, in drake) is at the URL")
     from forcealign.fasten import registry  # Drake, from here on
 
     # In the simulation the true pose is the nominal one moved; on a robot only a station has one
@@ -110,6 +114,11 @@ def run(request: FastenRequest) -> str:
     if robot_config is not None:
         return _on_robot(request, scenario, method, robot_config, true_pose)
     assert method is not None and true_pose is not None
+    from forcealign.sim.engines import VIEWABLE
+
+    if request.record is not None and method.scenario.simulation.engine not in VIEWABLE:
+        raise UsageError(f"--record: the trial runs in {method.scenario.simulation.engine} (the model's training engine); "
+                         "a Meshcat recording needs --engine drake")
     return _in_simulation(request, method, true_pose)
 
 

@@ -37,6 +37,7 @@ class Versions(StrictModel):
     python: str
     numpy: str
     pyarrow: str
+    mujoco: str = Field("", description="mujoco-core's version; empty in datasets made before the MuJoCo engine")
     simulation_code: str = Field(
         description="sha256 of the code a row depends on: the probe role, forcealign.provenance.role_files('probe')"
     )
@@ -70,6 +71,7 @@ def current_versions() -> Versions:
         python=platform.python_version(),
         numpy=package_version("numpy"),
         pyarrow=package_version("pyarrow"),
+        mujoco=package_version("mujoco-core"),
         simulation_code=simulation_code_hash(),
     )
 

@@ -8,6 +8,7 @@ from typing import IO
 
 import numpy as np
 import pyarrow as pa
+from pydantic import ValidationError
 
 from forcealign.data.errors import DatasetFormatError, DatasetWriteError, ResumeMismatchError
 from forcealign.data.info import INFO_FILE, DatasetInfo, info_json, new_info, read_info
@@ -28,6 +29,7 @@ from forcealign.data.storage import (
     write_shard,
     write_text_atomic,
 )
+from forcealign.provenance import recorded_scenario
 from forcealign.scenario import ScenarioConfig
 
 
@@ -38,6 +40,16 @@ def _differences(old: object, new: object, prefix: str = "") -> list[str]:
             found += _differences(old.get(key), new.get(key), f"{prefix}.{key}" if prefix else str(key))
         return found
     return [] if old == new else [f"{prefix}: {old!r} in the folder, {new!r} now"]
+
+
+def _as_recorded(scenario: dict) -> dict:
+    """A stored scenario as its version meant it (fields added since take their old
+    values), to compare with today's; one this version cannot read (a field from a later
+    one) is compared as stored, so the difference names that field."""
+    try:
+        return recorded_scenario(scenario).model_dump(mode="json")
+    except ValidationError:
+        return scenario
 
 
 class DatasetWriter:
@@ -101,11 +113,14 @@ class DatasetWriter:
         stored = read_info(folder)
         diffs = _differences(stored.spec.model_dump(mode="json"), spec.model_dump(mode="json"))
         diffs = [f"spec.{d}" for d in diffs if not d.startswith("description")]
-        diffs += [f"scenario.{d}" for d in _differences(stored.scenario, fresh.scenario)]
+        recorded = _as_recorded(stored.scenario)
+        diffs += [f"scenario.{d}" for d in _differences(recorded, fresh.scenario)]
         versions = [
             f"versions.{key}: {getattr(stored.versions, key)} in the folder, {getattr(fresh.versions, key)} now"
-            for key in ("drake", "simulation_code")
+            for key in ("drake", "mujoco", "simulation_code")
             if getattr(stored.versions, key) != getattr(fresh.versions, key)
+            # A Drake dataset does not depend on MuJoCo (and one made before it recorded none).
+            and not (key == "mujoco" and recorded.get("simulation", {}).get("engine") == "drake")
         ]
         # A complete dataset of the same spec and scenario has nothing left to simulate, so
         # no rows from two simulators can mix: it is kept as it was made (its info.json

@@ -27,7 +27,7 @@ from forcealign.learn.ood import WHITENER, fit_whitener, threshold
 from forcealign.learn.plots import write_curves
 from forcealign.learn.report import REPORT_FILE, MemberMetrics, SplitMetrics, TrainingReport
 from forcealign.provenance import recorded_scenario
-from forcealign.scenario import EngineName
+from forcealign.scenario import DRAKE_ONLY_FIELDS, EngineName, ScenarioConfig
 
 TABLE_FILE = "table2.md"
 
@@ -182,19 +182,29 @@ def _describe_all(sources: list[FeatureSource], engines: tuple[EngineName, ...])
                 f"{label} was collected in {engine}, and this model is trained on {', '.join(engines)} data only "
                 f"(--set engines=[{','.join(dict.fromkeys([*engines, engine]))}] trains across them)"
             )
-    # Read as recorded (fields added since take their old values), so old and new records of one scenario compare equal.
-    scenarios = [recorded_scenario(s).model_dump(mode="json") if s is not None else None for s in recorded]
-    scenarios = [_apart_from_engine(s) if s is not None and len(engines) > 1 else s for s in scenarios]
+    # Read as recorded (fields added since take their old values), so old and new records of
+    # one scenario compare equal, and without what the record's engine does not read.
+    scenarios = [_as_simulated(recorded_scenario(s), across_engines=len(engines) > 1) if s is not None else None for s in recorded]
     if any(s != scenarios[0] for s in scenarios[1:]):
         labels = ", ".join(label for label, _ in described)
         raise ValueError(f"the datasets {labels} were collected in different scenarios; train on one scenario at a time")
     return " + ".join(label for label, _ in described), described[0][1]
 
 
-def _apart_from_engine(scenario: dict) -> dict:
-    """A recorded scenario without what only names or tunes its engine."""
-    simulation = {k: v for k, v in scenario.get("simulation", {}).items() if k != "engine"}
-    return {**{k: v for k, v in scenario.items() if k != "mujoco"}, "simulation": simulation}
+def _as_simulated(scenario: ScenarioConfig, across_engines: bool) -> dict:
+    """The fields of ``scenario`` its engine simulates with (Drake does not read the mujoco
+    section, MuJoCo not ``DRAKE_ONLY_FIELDS``); ``across_engines`` drops the engine's own
+    settings and its name too, so that two engines' records of one cell compare equal."""
+    record = scenario.model_dump(mode="json")
+    engine = scenario.simulation.engine
+    if engine == "drake" or across_engines:
+        record.pop("mujoco")
+    if engine == "mujoco" or across_engines:
+        for section, field in DRAKE_ONLY_FIELDS:
+            record[section].pop(field)
+    if across_engines:
+        record["simulation"].pop("engine")
+    return record
 
 
 def _open(data: FeatureSource | str | Path) -> FeatureSource:

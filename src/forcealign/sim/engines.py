@@ -10,17 +10,25 @@ runs the same controller on MuJoCo's soft-constraint contact (docs/engines.md).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import get_args
 
 from pydrake.geometry import Meshcat
 
 from forcealign.scenario import EngineName, ScenarioConfig
 from forcealign.sim.episode import ProbeSimulator, SimulatedRobot
-from forcealign.sim.mujoco_robot import MujocoSimulator
 
-ENGINES: dict[EngineName, type[SimulatedRobot]] = {
-    "drake": ProbeSimulator,
-    "mujoco": MujocoSimulator,
+
+def _mujoco() -> type[SimulatedRobot]:
+    # Imported when asked for, so a Drake-only run does not load MuJoCo.
+    from forcealign.sim.mujoco_robot import MujocoSimulator
+
+    return MujocoSimulator
+
+
+ENGINES: dict[EngineName, Callable[[], type[SimulatedRobot]]] = {
+    "drake": lambda: ProbeSimulator,
+    "mujoco": _mujoco,
 }
 assert set(ENGINES) == set(get_args(EngineName)), "every EngineName needs a simulator"
 # The engines that draw in Meshcat (a recording, a live view).
@@ -35,4 +43,4 @@ def simulator(scenario: ScenarioConfig, *, tareable: bool = False, meshcat: Mesh
         if engine not in VIEWABLE:
             raise ValueError(f"simulation.engine = {engine}: a Meshcat view or recording needs one of {', '.join(sorted(VIEWABLE))}")
         return ProbeSimulator(scenario, meshcat=meshcat, tareable=tareable)
-    return ENGINES[engine](scenario, tareable=tareable)
+    return ENGINES[engine]()(scenario, tareable=tareable)

@@ -11,9 +11,10 @@ Frames and names follow the Drake model: bodies ``iiwa_link_0`` ... ``iiwa_link_
 ``iiwa_joint_7``; the wrist sensor is a force and a torque sensor at site ``wrist_ft``
 (frame S), which read what the flange exerts on the tool and everything below it.
 
-Contact: MuJoCo's soft constraints, one material for every pair (``MujocoConfig``);
-friction is the scenario's static coefficient (MuJoCo has one), the arm has no collision
-geometry, and the head and the surface do not collide with each other (the screw stands
+Contact: MuJoCo's soft constraints, one material for every pair (``MujocoConfig``),
+its stiffness from the scenario's hydroelastic modulus; friction is the scenario's one
+coefficient (the scenario refuses a dynamic one that differs); Drake's solver settings
+(``scenario.DRAKE_ONLY_FIELDS``) are not read. The arm has no collision geometry, and the head and the surface do not collide with each other (the screw stands
 in the surface by construction), as in Drake.
 """
 
@@ -30,7 +31,7 @@ from pydrake.multibody.tree import JointIndex, RevoluteJoint, SpatialInertia, We
 
 from forcealign.geometry.hexagon import prism_vertices
 from forcealign.models.arm import ARM_JOINTS, FLANGE_OFFSET, build_control_plant, tool_inertia
-from forcealign.scenario import FastenerConfig, ScenarioConfig
+from forcealign.scenario import FastenerConfig, ScenarioConfig, mujoco_timeconst
 from forcealign.sim.parts import FLOOR_THICKNESS, chamfered_wall_vertices
 from forcealign.sim.world import ARM_LINKS
 
@@ -147,12 +148,11 @@ def _add_arm(spec: mujoco.MjSpec, fastener: FastenerConfig) -> None:
                               ctrllimited=mujoco.mjtLimited.mjLIMITED_FALSE)
 
 
-def _contact(geom, config, friction: float, bits: tuple[int, int], stiffness_scale: float) -> None:
+def _contact(geom, config, friction: float, bits: tuple[int, int], timeconst: float) -> None:
     geom.contype, geom.conaffinity = bits
     geom.condim = 3
     geom.friction = [friction, 0.0, 0.0]
-    # MuJoCo's contact stiffness goes as 1 / timeconst^2: a modulus s times Drake's is timeconst / sqrt(s).
-    geom.solref = [config.solref_timeconst / math.sqrt(stiffness_scale), config.solref_dampratio]
+    geom.solref = [timeconst, config.solref_dampratio]
     geom.solimp = [config.solimp_dmin, config.solimp_dmax, config.solimp_width, 0.5, 2.0]
     geom.margin = 0.0
 
@@ -163,12 +163,13 @@ def _mesh(spec: mujoco.MjSpec, name: str, vertices: np.ndarray) -> str:
     return name
 
 
-def build_cell(scenario: ScenarioConfig, screw_tilt: tuple[float, float] = (0.0, 0.0), stiffness_scale: float = 1.0) -> MujocoCell:
+def build_cell(scenario: ScenarioConfig, screw_tilt: tuple[float, float] = (0.0, 0.0)) -> MujocoCell:
     """The cell of ``scenario`` (a drawn world's scenario for a perturbed trial): the arm
     and tool, the socket, the screw (upright, or tilted by ``screw_tilt`` about its foot,
-    a rotation vector about W's x and y) and the work surface. ``stiffness_scale``: the
-    drawn hydroelastic modulus over the nominal one, applied to MuJoCo's contact stiffness."""
+    a rotation vector about W's x and y) and the work surface. The contact's stiffness
+    follows the scenario's hydroelastic modulus (``scenario.mujoco_timeconst``)."""
     fastener, contact, config = scenario.fastener, scenario.contact, scenario.mujoco
+    timeconst = mujoco_timeconst(config, contact.hydroelastic_modulus)
     spec = mujoco.MjSpec()
     spec.modelname = "forcealign_probe_cell"
     spec.compiler.degree = False  # joint ranges in rad, as everywhere in forcealign (MJCF's default is degrees)
@@ -207,11 +208,11 @@ def build_cell(scenario: ScenarioConfig, screw_tilt: tuple[float, float] = (0.0,
                 pos=[(apothem + wall / 2.0) * math.cos(angle), (apothem + wall / 2.0) * math.sin(angle), tip - wall_height / 2.0],
                 quat=[math.cos(angle / 2.0), 0.0, 0.0, math.sin(angle / 2.0)],
             )
-        _contact(geom, config, friction, _TOOL_BITS, stiffness_scale)
+        _contact(geom, config, friction, _TOOL_BITS, timeconst)
     floor_top = tip - fastener.socket_depth
     floor = prism_vertices(2.0 * (apothem + wall), floor_top - FLOOR_THICKNESS, floor_top)
     floor_geom = tool.add_geom(name="socket_floor", type=mujoco.mjtGeom.mjGEOM_MESH, meshname=_mesh(spec, "socket_floor", floor))
-    _contact(floor_geom, config, friction, _TOOL_BITS, stiffness_scale)
+    _contact(floor_geom, config, friction, _TOOL_BITS, timeconst)
 
     # The screw: its frame on the surface at the planar pose (set per episode in the
     # model's body_pos and body_quat), the head above it.
@@ -223,7 +224,7 @@ def build_cell(scenario: ScenarioConfig, screw_tilt: tuple[float, float] = (0.0,
         mujoco.mju_axisAngle2Quat(foot_quat, tilt / angle, angle)
     head = prism_vertices(fastener.head_across_flats, 0.0, fastener.head_height)
     head_geom = screw.add_geom(name="screw_head", type=mujoco.mjtGeom.mjGEOM_MESH, meshname=_mesh(spec, "screw_head", head))
-    _contact(head_geom, config, friction, _WORLD_BITS, stiffness_scale)
+    _contact(head_geom, config, friction, _WORLD_BITS, timeconst)
 
     nominal = scenario.scene.screw_pose
     thickness = 0.04
@@ -233,7 +234,7 @@ def build_cell(scenario: ScenarioConfig, screw_tilt: tuple[float, float] = (0.0,
         size=[0.15, 0.15, thickness / 2.0],
         pos=[nominal.x, nominal.y, scenario.scene.surface_height - thickness / 2.0],
     )
-    _contact(surface, config, friction, _WORLD_BITS, stiffness_scale)
+    _contact(surface, config, friction, _WORLD_BITS, timeconst)
 
     model = spec.compile()
     joint_ids = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, name) for name in ARM_JOINTS]

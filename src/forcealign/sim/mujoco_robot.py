@@ -3,12 +3,15 @@
 The controller is Drake's, the same systems the Drake simulation and the robot over LCM
 run (``forcealign.control.controller.add_controller``), with the sensor's model and the
 wrench log, in a small Drake diagram of their own whose inputs are the arm's state and
-the wrist wrench. MuJoCo is the world: every control period (``simulation.time_step``)
-the diagram's torque is applied and MuJoCo steps ``mujoco.time_step`` at a time until
-the next, holding it. The order within a period is the Drake plant's: the torque comes
-from the state at the period's start and the controller's state before its update;
-the wrist wrench the controller then reads is MuJoCo's first step of the period under
-that torque; then the controller updates.
+the wrist wrench. MuJoCo is the world: at every control time (the multiples of
+``simulation.time_step``, as Drake's periodic events) the diagram's torque is applied
+and MuJoCo steps ``mujoco.time_step`` at a time to the next, holding it. The period
+reads as a step of Drake's discrete plant does: the torque comes from the state at the
+period's start and the controller's state before its update; the wrench the
+controller reads at that time (and the log records) is the mean over the period's
+MuJoCo steps, as Drake's reaction force at a time is that of the step from it; then
+the controller updates. Between control times nothing moves, so ``advance_to`` stops
+on any time, as Drake's simulator does.
 
 The wrist sensor is MuJoCo's force and torque sensors at the sensor face S: what the
 flange exerts on the tool, in S. As in ``forcealign.sim.wrist_sensor``, the reading is
@@ -18,6 +21,7 @@ tool's weight.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import mujoco
@@ -96,13 +100,13 @@ class MujocoSimulator(SimulatedRobot):
         self._control = build_control(scenario, tareable)
         self._context = self._control.diagram.CreateDefaultContext()
         self._substeps = int(round(scenario.simulation.time_step / scenario.mujoco.time_step))
+        self._next = 0  # the next control time, as a multiple of the period
         self._times: list[float] = []
         self._wrenches: list[np.ndarray] = []
         self._rebuild(self._world)
 
     def _rebuild(self, world: WorldDraw) -> None:
-        stiffness = world.scenario.contact.hydroelastic_modulus / self.scenario.contact.hydroelastic_modulus
-        self.cell: MujocoCell = build_cell(world.scenario, world.screw_tilt, stiffness)
+        self.cell: MujocoCell = build_cell(world.scenario, world.screw_tilt)
         self.data = mujoco.MjData(self.cell.model)
         model = self.cell.model
         self._arm_bodies = np.array([mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, name) for name in ARM_LINKS])
@@ -129,7 +133,7 @@ class MujocoSimulator(SimulatedRobot):
         return self.data.xmat[self.cell.tool_body].reshape(3, 3)
 
     def _raw_wrench(self) -> np.ndarray:
-        """F_So_W on the tool from its contacts (mj_step's sensors, of the state it stepped from)."""
+        """F_So_W on the tool from its contacts (mj_step's sensors and poses, of the state it stepped from)."""
         data, cell = self.data, self.cell
         R_WS = self._R_WS()
         flange_W = np.concatenate([R_WS @ data.sensordata[cell.force_sensor], R_WS @ data.sensordata[cell.torque_sensor]])
@@ -139,43 +143,55 @@ class MujocoSimulator(SimulatedRobot):
         data, cell = self.data, self.cell
         self._control.arm_state.FixValue(self._context, np.concatenate([data.qpos[cell.qpos], data.qvel[cell.dof]]))
 
-    def _fix_reading(self, raw: np.ndarray) -> None:
+    def _tool_pose(self) -> RigidTransform:
+        """X_WS now (the poses MuJoCo last computed: of the state now, after mj_kinematics)."""
+        return RigidTransform(RotationMatrix(self._R_WS().copy()), self.data.xpos[self.cell.tool_body].copy())
+
+    def _fix_reading(self, raw: np.ndarray, tool_pose: RigidTransform) -> None:
         control = self._control
         control.raw_wrench.FixValue(self._context, raw)
         if control.tool_pose is not None:
-            pose = RigidTransform(RotationMatrix(self._R_WS().copy()), self.data.xpos[self.cell.tool_body].copy())
-            control.tool_pose.FixValue(self._context, AbstractValue.Make([pose]))
+            control.tool_pose.FixValue(self._context, AbstractValue.Make([tool_pose]))
 
     def _tick(self) -> None:
-        """One control period: the torque from the state now, MuJoCo's first step under
-        it gives the wrench the controller reads and logs, the controller updates, MuJoCo
-        steps to the period's end."""
+        """The control time ``_next``: the torque from the state there, MuJoCo's steps to
+        the next control time under it, their mean wrench read and logged at this one, and
+        the controller's update."""
         control, context, data, model = self._control, self._context, self.data, self.cell.model
+        t = self._next * self.sample_period
+        context.SetTime(t)
         self._fix_state()
+        tool_pose = self._tool_pose()
         data.ctrl[:] = control.torque.Eval(context)
-        mujoco.mj_step(model, data)
-        self._fix_reading(self._raw_wrench())
-        t = context.get_time()
+        total = np.zeros(6)
+        for _ in range(self._substeps):
+            mujoco.mj_step(model, data)
+            total += self._raw_wrench()
+        mujoco.mj_kinematics(model, data)  # the poses of the state stepped to, for tip_pose and the next period
+        self._fix_reading(total / self._substeps, tool_pose)
         self._times.append(t)
         self._wrenches.append(control.reading.get_output_port().Eval(control.reading.GetMyContextFromRoot(context)).copy())
         context.SetDiscreteState(control.diagram.EvalUniquePeriodicDiscreteUpdate(context))
-        for _ in range(self._substeps - 1):
-            mujoco.mj_step(model, data)
-        context.SetTime(t + self.sample_period)
+        self._next += 1
 
     def advance_to(self, t: float, poll_period: float | None = None) -> bool:
-        if poll_period is None:
+        if poll_period is not None:
+            # As the Drake simulation polls: run to the next poll (or t), then look.
             while self.time < t - 1e-9:
-                self._tick()
+                self.advance_to(min(self.time + poll_period, t))
+                if self.aborted():
+                    return False
             return True
-        # As the Drake simulation polls: run to the next poll (or t), then look.
-        while self.time < t - 1e-9:
-            until = min(self.time + poll_period, t)
-            while self.time < until - 1e-9:
-                self._tick()
-            if self.aborted():
-                return False
+        # The control times before t, as Drake's simulator runs the events before the time it stops at.
+        while self._next * self.sample_period < t - 1e-9:
+            self._tick()
+        self._context.SetTime(max(t, self.time))
         return True
+
+    def wrench(self) -> np.ndarray:
+        # The last reading logged: the wrench of the period that ended now (Drake's reads the
+        # step that begins now, which MuJoCo has not taken yet).
+        return self._wrenches[-1].copy() if self._wrenches else super().wrench()
 
     def tip_pose(self) -> RigidTransform:
         R_WS, p_WSo = self._R_WS(), self.data.xpos[self.cell.tool_body]
@@ -220,8 +236,10 @@ class MujocoSimulator(SimulatedRobot):
         data.qpos[cell.qpos] = q0
         data.qvel[cell.dof] = v0
         mujoco.mj_forward(model, data)
+        # The first control time at or after t0 (Drake's periodic events are at the period's multiples).
+        self._next = math.ceil(t0 / self.sample_period - 1e-9)
 
     def _initialize(self) -> None:
-        # The sensor reads nothing before the first step (the log starts with the first period).
+        # Before the first control time the sensor reads no contact (the log starts there).
         self._fix_state()
-        self._fix_reading(np.zeros(6))
+        self._fix_reading(np.zeros(6), self._tool_pose())
