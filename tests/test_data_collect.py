@@ -193,3 +193,21 @@ def test_a_mujoco_collection_records_its_engine_and_its_rows_do_not_depend_on_wo
     assert deterministic(first.table).equals(deterministic(second.table))
     wrench = first.arrays(["wrench"])["wrench"]
     assert np.median(wrench[:, 2]) > 1.0  # the head pushes the bit up, as in Drake
+
+
+@pytest.mark.slow
+def test_a_mujoco_collection_on_ray_gives_the_process_pool_rows(tmp_path):
+    pytest.importorskip("ray")
+    spec = SMALL_SPEC.with_overrides(["simulation.engine=mujoco"])
+    collect(spec, tmp_path / "pool", workers=2, progress=False)
+    folder = tmp_path / "ray"
+    script = (
+        "from test_data_helpers import SMALL_SPEC\n"
+        "from forcealign.data import collect\n"
+        "spec = SMALL_SPEC.with_overrides(['simulation.engine=mujoco'])\n"
+        f"report = collect(spec, {str(folder)!r}, workers=2, backend='ray', progress=False)\n"
+        "assert report.complete, report\n"
+    )
+    done = run_without_network(script)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert deterministic(load_dataset(folder).table).equals(deterministic(load_dataset(tmp_path / "pool").table))

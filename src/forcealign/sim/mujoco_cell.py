@@ -51,8 +51,7 @@ class MujocoCell:
     model: mujoco.MjModel
     qpos: np.ndarray  # the arm's qpos addresses, joint 1 first
     dof: np.ndarray  # the arm's dof addresses
-    force_sensor: slice  # sensordata slice of the wrist force (site frame S)
-    torque_sensor: slice
+    wrist_sensor: slice  # sensordata slice of the wrist force, then torque (site frame S)
     tool_body: int
     screw_body: int
     screw_foot_quat: np.ndarray  # wxyz: the screw's tilt about its foot (identity if upright)
@@ -241,12 +240,12 @@ def build_cell(scenario: ScenarioConfig, screw_tilt: tuple[float, float] = (0.0,
     force_id = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SENSOR, "wrist_force")
     torque_id = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SENSOR, "wrist_torque")
     force_at, torque_at = int(model.sensor_adr[force_id]), int(model.sensor_adr[torque_id])
+    assert torque_at == force_at + 3, "the torque sensor follows the force sensor"
     return MujocoCell(
         model=model,
         qpos=np.array([model.jnt_qposadr[j] for j in joint_ids]),
         dof=np.array([model.jnt_dofadr[j] for j in joint_ids]),
-        force_sensor=slice(force_at, force_at + 3),
-        torque_sensor=slice(torque_at, torque_at + 3),
+        wrist_sensor=slice(force_at, force_at + 6),
         tool_body=mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, TOOL_BODY),
         screw_body=mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, SCREW_BODY),
         screw_foot_quat=foot_quat,

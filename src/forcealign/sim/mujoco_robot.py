@@ -101,6 +101,8 @@ class MujocoSimulator(SimulatedRobot):
         self._context = self._control.diagram.CreateDefaultContext()
         self._substeps = int(round(scenario.simulation.time_step / scenario.mujoco.time_step))
         self._next = 0  # the next control time, as a multiple of the period
+        self._R_steps = np.zeros((self._substeps, 3, 3))  # R_WS and the sensor's reading at each MuJoCo step of a period
+        self._flange_steps = np.zeros((self._substeps, 6))
         self._times: list[float] = []
         self._wrenches: list[np.ndarray] = []
         self._rebuild(self._world)
@@ -132,12 +134,13 @@ class MujocoSimulator(SimulatedRobot):
     def _R_WS(self) -> np.ndarray:
         return self.data.xmat[self.cell.tool_body].reshape(3, 3)
 
-    def _raw_wrench(self) -> np.ndarray:
-        """F_So_W on the tool from its contacts (mj_step's sensors and poses, of the state it stepped from)."""
-        data, cell = self.data, self.cell
-        R_WS = self._R_WS()
-        flange_W = np.concatenate([R_WS @ data.sensordata[cell.force_sensor], R_WS @ data.sensordata[cell.torque_sensor]])
-        return -flange_W - weight_wrench(self._tool_weight_W, R_WS @ self._p_SoScm_S)
+    def _contact_wrench(self, R_WS: np.ndarray, flange_S: np.ndarray) -> np.ndarray:
+        """F_So_W on the tool from its contacts, over a period's MuJoCo steps: each step's
+        sensor reading (what the flange exerts, in S, of the state it stepped from) turned
+        into W with that state's R_WS, averaged, negated, less the tool's weight."""
+        n = len(R_WS)
+        flange_W = np.concatenate([np.einsum("kij,kj->i", R_WS, flange_S[:, :3]), np.einsum("kij,kj->i", R_WS, flange_S[:, 3:])]) / n
+        return -flange_W - weight_wrench(self._tool_weight_W, R_WS.mean(axis=0) @ self._p_SoScm_S)
 
     def _fix_state(self) -> None:
         data, cell = self.data, self.cell
@@ -163,12 +166,14 @@ class MujocoSimulator(SimulatedRobot):
         self._fix_state()
         tool_pose = self._tool_pose()
         data.ctrl[:] = control.torque.Eval(context)
-        total = np.zeros(6)
-        for _ in range(self._substeps):
+        R_WS, flange_S = self._R_steps, self._flange_steps
+        tool, sensor = self.cell.tool_body, self.cell.wrist_sensor
+        for k in range(self._substeps):
             mujoco.mj_step(model, data)
-            total += self._raw_wrench()
+            R_WS[k] = data.xmat[tool].reshape(3, 3)
+            flange_S[k] = data.sensordata[sensor]
         mujoco.mj_kinematics(model, data)  # the poses of the state stepped to, for tip_pose and the next period
-        self._fix_reading(total / self._substeps, tool_pose)
+        self._fix_reading(self._contact_wrench(R_WS, flange_S), tool_pose)
         self._times.append(t)
         self._wrenches.append(control.reading.get_output_port().Eval(control.reading.GetMyContextFromRoot(context)).copy())
         context.SetDiscreteState(control.diagram.EvalUniquePeriodicDiscreteUpdate(context))
