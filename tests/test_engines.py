@@ -211,3 +211,23 @@ def test_a_chamfered_socket_seats_when_aligned_and_rests_on_the_head_when_not(en
     aligned, off = simulator.run(ProbeRequest(PlanarPose())), simulator.run(ProbeRequest(PlanarPose(x=0.004)))
     assert aligned.ok and aligned.engaged and aligned.peak_force < 40.0
     assert off.ok and not off.engaged and off.wrench[2] > 3.0
+
+
+def test_every_realistic_cell_of_the_scan_sets_builds_and_probes_in_mujoco():
+    """The scan sets' realistic cells (presets/datasets.yaml) drawn as a collection draws
+    them: each builds in MuJoCo (a drawn cell is checked as drawn), and a scan runs in one."""
+    from forcealign.data import preset
+    from forcealign.sim.world import draw_world
+
+    scenario = preset("scan-coarse").with_overrides(["simulation.engine=mujoco"]).scenario_config()
+    draws = [draw_world(scenario, index, "sample") for index in range(100)]
+    moduli = [draw.scenario.contact.hydroelastic_modulus for draw in draws]
+    assert max(moduli) > 1.8 * scenario.contact.hydroelastic_modulus  # the stiff end of the range is drawn
+    for draw in draws:
+        assert draw.scenario.perturbation.world.nominal
+        build_cell(draw.scenario, draw.screw_tilt)
+    simulator = MujocoSimulator(scenario)
+    simulator.use_world(draws[int(np.argmax(moduli))])
+    result = simulator.run(ProbeRequest(PlanarPose(x=0.002, theta=0.2)))
+    assert result.ok, result.error
+    assert len(result.scan) == 19 and np.isfinite(result.scan[0])

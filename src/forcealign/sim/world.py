@@ -28,7 +28,7 @@ _PURPOSES: tuple[Purpose, ...] = ("trial", "sample")
 
 @dataclass(frozen=True)
 class WorldDraw:
-    scenario: ScenarioConfig  # what the plant is built from
+    scenario: ScenarioConfig  # what the plant is built from: the drawn cell, its own world perturbation cleared
     screw_tilt: tuple[float, float] = (0.0, 0.0)  # rad, rotation vector (about x, about y in W) of the screw axis
     link_mass_scale: tuple[float, ...] = (1.0,) * len(ARM_LINKS)
     sensor_bias: tuple[float, ...] = (0.0,) * 6  # N, N m, in the sensor frame S: left after the cell's last tare
@@ -79,7 +79,11 @@ def draw_world(scenario: ScenarioConfig, index: int, purpose: Purpose = "trial")
     bias = tuple(
         float((2.0 * b - 1.0) * (sensor.force_bias if k < 3 else sensor.torque_bias)) for k, b in enumerate(bias_u)
     )
-    physical = apply_overrides(scenario, overrides) if overrides else scenario
+    # The cell as drawn: its world is no longer a distribution to draw from (a drawn modulus,
+    # say, is checked as it is, not times the largest draw again).
+    cell = scenario.model_dump(mode="json")
+    cell["perturbation"]["world"] = {}
+    physical = apply_overrides(cell, overrides)
     return WorldDraw(physical, tilt, masses, bias, int(rng.integers(2**31)))
 
 
