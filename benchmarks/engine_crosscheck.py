@@ -27,8 +27,8 @@ def near_misalignments(count: int, seed: int) -> list[PlanarPose]:
                                                             rng.uniform(-np.pi / 18, np.pi / 18, count))]
 
 
-def per_axis(candidate, reference) -> str:
-    ok = [(c, r) for c, r in zip(candidate, reference) if c.ok and r.ok]
+def per_axis(candidate, reference, same_flag: bool = False) -> str:
+    ok = [(c, r) for c, r in zip(candidate, reference) if c.ok and r.ok and (c.engaged == r.engaged or not same_flag)]
     d = np.abs(np.array([c.wrench for c, _ in ok]) - [r.wrench for _, r in ok])
     dz = np.abs(np.array([c.tip_position[2] for c, _ in ok]) - [r.tip_position[2] for _, r in ok])
     names = ("fx", "fy", "fz", "tx", "ty", "tz")
@@ -51,6 +51,11 @@ def main() -> None:
         print(f"{name}: Drake {drake_cost:.3f} core-s/probe, MuJoCo {mujoco_cost:.3f} (x{drake_cost / mujoco_cost:.2f} of Drake's; "
               f"x{PAPER_CORE_SECONDS_PER_SAMPLE / mujoco_cost:.0f} cheaper than the paper's)")
         print("  per axis |MuJoCo - Drake|: " + per_axis(mujoco, drake))
+        for m, c, r in zip(misalignments, mujoco, drake):
+            if c.ok and r.ok and c.engaged != r.engaged:
+                print(f"  engaged in {'MuJoCo' if c.engaged else 'Drake'} only at ({m.x * 1e3:.2f} mm, {m.y * 1e3:.2f} mm, "
+                      f"{np.degrees(m.theta):.1f} deg): tip {c.tip_position[2] * 1e3:.2f} mm in MuJoCo, {r.tip_position[2] * 1e3:.2f} in Drake")
+        print("  per axis, where both agree on the engaged flag: " + per_axis(mujoco, drake, same_flag=True))
         print_report(f"  MuJoCo against Drake's default ({name}):", compare(mujoco, drake, tolerance), tolerance)
     if args.scans:
         scan = load_scenario("scan")
