@@ -33,12 +33,12 @@ from pydrake.systems.framework import Context, Diagram, DiagramBuilder, InputPor
 from pydrake.systems.primitives import PassThrough
 
 from forcealign.control.accommodation import AccommodationController
-from forcealign.control.controller import add_controller
-from forcealign.models.arm import JOINTS, ArmHandles, build_control_plant, weight_wrench
+from forcealign.models.arm import JOINTS, ArmHandles, weight_wrench
 from forcealign.scenario import PlanarPose, ScenarioConfig
 from forcealign.sim.episode import ControlSystems, SimulatedRobot
 from forcealign.sim.mujoco_cell import MujocoCell, build_cell
-from forcealign.sim.world import ARM_LINKS, SensorModel, WorldDraw
+from forcealign.sim.scene import add_control_side
+from forcealign.sim.world import ARM_LINKS, WorldDraw
 
 
 @dataclass(frozen=True)
@@ -61,19 +61,12 @@ def build_control(scenario: ScenarioConfig, tareable: bool) -> MujocoControl:
     """The controller's half of ``forcealign.sim.scene.build_probe_scene``, with the plant's
     outputs as the diagram's inputs."""
     builder = DiagramBuilder()
-    period = scenario.simulation.time_step
     state = builder.AddSystem(PassThrough(2 * JOINTS))
     raw = builder.AddSystem(PassThrough(6))
-    reading: LeafSystem = raw
-    tool_pose = None
-    if tareable or not scenario.perturbation.sensor.nominal:
-        model = builder.AddSystem(SensorModel(period, scenario.perturbation.sensor, 0))
-        builder.Connect(raw.get_output_port(), model.get_input_port(0))
-        tool_pose = builder.ExportInput(model.body_poses_input(), "tool_pose")
-        reading = model
-    control_plant, control_arm = build_control_plant(scenario.fastener)
-    controller = add_controller(builder, control_plant, control_arm.tip_frame, scenario, period=period, arm_state=state.get_output_port())
-    builder.Connect(reading.get_output_port(), controller.wrench)
+    # The sensor's model reads the tool's pose from a list of one pose: the diagram's input.
+    side = add_control_side(builder, scenario, raw, state.get_output_port(), 0, tareable)
+    tool_pose = None if side.sensor_model is None else builder.ExportInput(side.sensor_model.body_poses_input(), "tool_pose")
+    controller = side.controller
     arm_state = builder.ExportInput(state.get_input_port(), "arm_state")
     raw_wrench = builder.ExportInput(raw.get_input_port(), "raw_wrench")
     torque = builder.ExportOutput(controller.torque, "torque")
@@ -81,9 +74,9 @@ def build_control(scenario: ScenarioConfig, tareable: bool) -> MujocoControl:
     return MujocoControl(
         diagram=diagram,
         accommodation=controller.accommodation,
-        reading=reading,
-        control_plant=control_plant,
-        control_arm=control_arm,
+        reading=side.reading,
+        control_plant=side.control_plant,
+        control_arm=side.control_arm,
         arm_state=diagram.get_input_port(arm_state),
         raw_wrench=diagram.get_input_port(raw_wrench),
         tool_pose=diagram.get_input_port(tool_pose) if tool_pose is not None else None,

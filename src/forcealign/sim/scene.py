@@ -14,11 +14,11 @@ from pydrake.geometry import CollisionFilterDeclaration, GeometrySet, Meshcat, M
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant, MultibodyPlantConfig
 from pydrake.multibody.tree import FixedOffsetFrame, ModelInstanceIndex, PlanarJoint, SpatialInertia, UnitInertia
-from pydrake.systems.framework import Diagram, DiagramBuilder
+from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem, OutputPort
 from pydrake.systems.primitives import VectorLogSink
 
 from forcealign.control.accommodation import AccommodationController
-from forcealign.control.controller import add_controller
+from forcealign.control.controller import Controller, add_controller
 from forcealign.control.impedance import CartesianImpedanceController
 from forcealign.models.arm import SENSOR_JOINT, ArmHandles, add_arm_with_tool, build_control_plant
 from forcealign.scenario import ScenarioConfig
@@ -40,7 +40,7 @@ class ProbeScene:
     accommodation: AccommodationController
     impedance: CartesianImpedanceController
     sensor: WristForceTorqueSensor
-    reading: WristForceTorqueSensor | SensorModel  # what the controller reads: the sensor, or its model under a perturbation
+    reading: LeafSystem  # what the controller reads: the sensor, or its model (SensorModel) under a perturbation
     wrench_log: VectorLogSink
     meshcat_visualizer: MeshcatVisualizer | None
 
@@ -113,6 +113,37 @@ def add_probe_world(builder: DiagramBuilder, scenario: ScenarioConfig, screw_til
     return ProbeWorld(plant, scene_graph, arm, screw, screw_joint, sensor)
 
 
+@dataclass(frozen=True)
+class ControlSide:
+    """What the controller reads (the sensor, or its model) and the controller reading it."""
+
+    reading: LeafSystem
+    sensor_model: SensorModel | None  # its body_poses input is the caller's to connect
+    controller: Controller
+    control_plant: MultibodyPlant
+    control_arm: ArmHandles
+
+
+def add_control_side(
+    builder: DiagramBuilder, scenario: ScenarioConfig, sensor: LeafSystem, arm_state: OutputPort, tool_pose: int, tareable: bool
+) -> ControlSide:
+    """The controller's half of a simulation, the same in every engine: ``sensor``'s wrench
+    (F_So_W, its output port) read through the sensor's model where ``tareable`` or the
+    scenario perturbs the sensor (``tool_pose``: the index, in the body poses the caller
+    connects, of the body S is fixed in), and the controller from ``scenario`` reading it,
+    on ``arm_state``. The caller connects the controller's torque."""
+    reading = sensor
+    model = None
+    if tareable or not scenario.perturbation.sensor.nominal:
+        model = builder.AddSystem(SensorModel(scenario.simulation.time_step, scenario.perturbation.sensor, tool_pose))
+        builder.Connect(sensor.get_output_port(), model.get_input_port(0))
+        reading = model
+    control_plant, control_arm = build_control_plant(scenario.fastener)
+    controller = add_controller(builder, control_plant, control_arm.tip_frame, scenario, period=scenario.simulation.time_step, arm_state=arm_state)
+    builder.Connect(reading.get_output_port(), controller.wrench)
+    return ControlSide(reading, model, controller, control_plant, control_arm)
+
+
 def build_probe_scene(
     scenario: ScenarioConfig, meshcat: Meshcat | None = None, world_draw: WorldDraw | None = None, tareable: bool = False
 ) -> ProbeScene:
@@ -124,19 +155,11 @@ def build_probe_scene(
     drawn = world_draw or nominal_world(scenario)
     world = add_probe_world(builder, drawn.scenario, drawn.screw_tilt)
     plant, scene_graph, arm, sensor = world.plant, world.scene_graph, world.arm, world.sensor
-    reading: WristForceTorqueSensor | SensorModel = sensor
-    if tareable or not scenario.perturbation.sensor.nominal:
-        reading = builder.AddSystem(SensorModel(scenario.simulation.time_step, scenario.perturbation.sensor, int(arm.tool.index())))
-        builder.Connect(sensor.get_output_port(), reading.get_input_port(0))
-        builder.Connect(plant.get_body_poses_output_port(), reading.body_poses_input())
-
-    control_plant, control_arm = build_control_plant(scenario.fastener)
-    controller = add_controller(
-        builder, control_plant, control_arm.tip_frame, scenario,
-        period=scenario.simulation.time_step, arm_state=plant.get_state_output_port(arm.arm),
-    )
+    side = add_control_side(builder, scenario, sensor, plant.get_state_output_port(arm.arm), int(arm.tool.index()), tareable)
+    if side.sensor_model is not None:
+        builder.Connect(plant.get_body_poses_output_port(), side.sensor_model.body_poses_input())
+    reading, controller = side.reading, side.controller
     builder.Connect(controller.torque, plant.get_actuation_input_port(arm.arm))
-    builder.Connect(reading.get_output_port(), controller.wrench)
     # Every step is logged: the peak force needs the full rate; the series is downsampled later.
     wrench_log = builder.AddSystem(VectorLogSink(6, publish_period=scenario.simulation.time_step))
     builder.Connect(reading.get_output_port(), wrench_log.get_input_port())
@@ -152,8 +175,8 @@ def build_probe_scene(
         arm=arm,
         screw=world.screw,
         screw_joint=world.screw_joint,
-        control_plant=control_plant,
-        control_arm=control_arm,
+        control_plant=side.control_plant,
+        control_arm=side.control_arm,
         accommodation=controller.accommodation,
         impedance=controller.impedance,
         sensor=sensor,
