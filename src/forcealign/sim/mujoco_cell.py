@@ -32,7 +32,7 @@ from pydrake.multibody.tree import JointIndex, RevoluteJoint, SpatialInertia, We
 from forcealign.geometry.hexagon import prism_vertices
 from forcealign.models.arm import ARM_JOINTS, FLANGE_OFFSET, build_control_plant, tool_inertia
 from forcealign.scenario import FastenerConfig, ScenarioConfig, mujoco_timeconst
-from forcealign.sim.parts import FLOOR_THICKNESS, chamfered_wall_vertices
+from forcealign.sim.parts import SURFACE_SIZE, socket_pieces, surface_pose
 from forcealign.sim.world import ARM_LINKS
 
 SENSOR_SITE = "wrist_ft"
@@ -188,30 +188,14 @@ def build_cell(scenario: ScenarioConfig, screw_tilt: tuple[float, float] = (0.0,
     spec.add_sensor(name="wrist_force", type=mujoco.mjtSensor.mjSENS_FORCE, objtype=mujoco.mjtObj.mjOBJ_SITE, objname=SENSOR_SITE)
     spec.add_sensor(name="wrist_torque", type=mujoco.mjtSensor.mjSENS_TORQUE, objtype=mujoco.mjtObj.mjOBJ_SITE, objname=SENSOR_SITE)
 
-    # The socket at the tool's +z end, as forcealign.sim.parts.register_socket builds it.
-    tip = fastener.bit_length
-    apothem = fastener.socket_across_flats / 2.0
-    wall = fastener.socket_wall_thickness
-    wall_height = fastener.socket_depth + FLOOR_THICKNESS
-    wall_length = 2.0 * (apothem + wall) * math.tan(math.radians(30.0))
-    for k in range(6):
-        angle = math.radians(60.0 * k)
-        if fastener.socket_chamfer > 0.0:
-            vertices = chamfered_wall_vertices(apothem, wall, tip, wall_height, fastener.socket_chamfer, angle)
-            geom = tool.add_geom(name=f"socket_wall_{k}", type=mujoco.mjtGeom.mjGEOM_MESH, meshname=_mesh(spec, f"socket_wall_{k}", vertices))
+    # The socket at the tool's +z end, the pieces Drake's has (forcealign.sim.parts).
+    for piece in socket_pieces(fastener):
+        if isinstance(piece.shape, tuple):
+            geom = tool.add_geom(name=piece.name, type=mujoco.mjtGeom.mjGEOM_BOX, size=[side / 2.0 for side in piece.shape],
+                                 pos=list(piece.p_TP), quat=[math.cos(piece.yaw / 2.0), 0.0, 0.0, math.sin(piece.yaw / 2.0)])
         else:
-            geom = tool.add_geom(
-                name=f"socket_wall_{k}",
-                type=mujoco.mjtGeom.mjGEOM_BOX,
-                size=[wall / 2.0, wall_length / 2.0, wall_height / 2.0],
-                pos=[(apothem + wall / 2.0) * math.cos(angle), (apothem + wall / 2.0) * math.sin(angle), tip - wall_height / 2.0],
-                quat=[math.cos(angle / 2.0), 0.0, 0.0, math.sin(angle / 2.0)],
-            )
+            geom = tool.add_geom(name=piece.name, type=mujoco.mjtGeom.mjGEOM_MESH, meshname=_mesh(spec, piece.name, piece.shape))
         _contact(geom, config, friction, _TOOL_BITS, timeconst)
-    floor_top = tip - fastener.socket_depth
-    floor = prism_vertices(2.0 * (apothem + wall), floor_top - FLOOR_THICKNESS, floor_top)
-    floor_geom = tool.add_geom(name="socket_floor", type=mujoco.mjtGeom.mjGEOM_MESH, meshname=_mesh(spec, "socket_floor", floor))
-    _contact(floor_geom, config, friction, _TOOL_BITS, timeconst)
 
     # The screw: its frame on the surface at the planar pose (set per episode in the
     # model's body_pos and body_quat), the head above it.
@@ -226,12 +210,12 @@ def build_cell(scenario: ScenarioConfig, screw_tilt: tuple[float, float] = (0.0,
     _contact(head_geom, config, friction, _WORLD_BITS, timeconst)
 
     nominal = scenario.scene.screw_pose
-    thickness = 0.04
+    X_WSurface = surface_pose((nominal.x, nominal.y), scenario.scene.surface_height)
     surface = spec.worldbody.add_geom(
         name="work_surface",
         type=mujoco.mjtGeom.mjGEOM_BOX,
-        size=[0.15, 0.15, thickness / 2.0],
-        pos=[nominal.x, nominal.y, scenario.scene.surface_height - thickness / 2.0],
+        size=[side / 2.0 for side in SURFACE_SIZE],
+        pos=X_WSurface.translation(),
     )
     _contact(surface, config, friction, _WORLD_BITS, timeconst)
 

@@ -33,6 +33,7 @@ DARK_STEEL = np.array([0.35, 0.36, 0.38, 1.0])
 SURFACE = np.array([0.55, 0.45, 0.35, 1.0])
 SHAFT_RADIUS = 0.008
 FLOOR_THICKNESS = 0.003
+SURFACE_SIZE = (0.3, 0.3, 0.04)  # m: the work surface's slab, centred under the nominal screw
 
 
 def compliant_properties(contact: ContactConfig) -> ProximityProperties:
@@ -52,49 +53,65 @@ class SocketGeometry:
     geometry_ids: tuple[GeometryId, ...]
 
 
-def register_socket(
-    plant: MultibodyPlant, tool: Body, fastener: FastenerConfig, contact: ContactConfig
-) -> SocketGeometry:
-    """A hex socket at the +z end of ``tool``: six walls and a hexagonal floor.
+@dataclass(frozen=True)
+class SocketPiece:
+    """One of the socket's seven collision pieces, in the tool frame: a box (``shape`` its
+    full size, centred at ``p_TP`` and turned by ``yaw`` about tool z) or a convex prism
+    (``shape`` its (3, N) vertices, in the tool frame)."""
 
-    The tool frame's origin is the sensor face and the socket tip is at
+    name: str
+    shape: tuple[float, float, float] | np.ndarray
+    p_TP: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    yaw: float = 0.0  # rad
+
+    @property
+    def X_TP(self) -> RigidTransform:
+        return RigidTransform(RotationMatrix.MakeZRotation(self.yaw), list(self.p_TP))
+
+
+def socket_pieces(fastener: FastenerConfig) -> list[SocketPiece]:
+    """The socket at the +z end of the tool: six walls and a hexagonal floor, the same in
+    every engine. The tool frame's origin is the sensor face and the socket tip is at
     z = bit_length; the socket's flats face 0, 60, ... 300 degrees about tool z.
     Without a chamfer each wall is a box; with one (``fastener.socket_chamfer``) each
     is a convex prism mitred at 30 degrees to meet its neighbours, its inner edge at
-    the tip bevelled at 45 degrees.
-    """
-    props = compliant_properties(contact)
+    the tip bevelled at 45 degrees."""
     tip = fastener.bit_length
     apothem = fastener.socket_across_flats / 2.0
     wall = fastener.socket_wall_thickness
     wall_height = fastener.socket_depth + FLOOR_THICKNESS
     # A box wall is long enough to close the outer corners; the overlap lies inside the next wall.
     wall_length = 2.0 * (apothem + wall) * math.tan(math.radians(30.0))
-    ids: list[GeometryId] = []
+    pieces = []
     for k in range(6):
         angle = math.radians(60.0 * k)
-        shape: Box | Convex
         if fastener.socket_chamfer > 0.0:
-            # Its vertices are in the tool frame already.
-            X_TW = RigidTransform()
-            shape = Convex(chamfered_wall_vertices(apothem, wall, tip, wall_height, fastener.socket_chamfer, angle), f"socket_wall_{k}")
+            vertices = chamfered_wall_vertices(apothem, wall, tip, wall_height, fastener.socket_chamfer, angle)
+            pieces.append(SocketPiece(f"socket_wall_{k}", vertices))
         else:
-            X_TW = RigidTransform(
-                RotationMatrix.MakeZRotation(angle),
-                [
-                    (apothem + wall / 2.0) * math.cos(angle),
-                    (apothem + wall / 2.0) * math.sin(angle),
-                    tip - wall_height / 2.0,
-                ],
-            )
-            shape = Box(wall, wall_length, wall_height)
-        ids.append(plant.RegisterCollisionGeometry(tool, X_TW, shape, f"socket_wall_{k}", props))
-        plant.RegisterVisualGeometry(tool, X_TW, shape, f"socket_wall_{k}", DARK_STEEL)
+            p_TP = ((apothem + wall / 2.0) * math.cos(angle), (apothem + wall / 2.0) * math.sin(angle), tip - wall_height / 2.0)
+            pieces.append(SocketPiece(f"socket_wall_{k}", (wall, wall_length, wall_height), p_TP, angle))
     floor_top = tip - fastener.socket_depth
-    floor = Convex(prism_vertices(2.0 * (apothem + wall), floor_top - FLOOR_THICKNESS, floor_top), "socket_floor")
-    ids.append(plant.RegisterCollisionGeometry(tool, RigidTransform(), floor, "socket_floor", props))
-    plant.RegisterVisualGeometry(tool, RigidTransform(), floor, "socket_floor", DARK_STEEL)
-    shaft_length = floor_top - FLOOR_THICKNESS
+    floor = prism_vertices(2.0 * (apothem + wall), floor_top - FLOOR_THICKNESS, floor_top)
+    return [*pieces, SocketPiece("socket_floor", floor)]
+
+
+def surface_pose(center_xy: tuple[float, float], height: float) -> RigidTransform:
+    """X_W of the work surface's slab (``SURFACE_SIZE``), its top face at ``height``."""
+    return RigidTransform(RollPitchYaw(0, 0, 0), [center_xy[0], center_xy[1], height - SURFACE_SIZE[2] / 2.0])
+
+
+def register_socket(
+    plant: MultibodyPlant, tool: Body, fastener: FastenerConfig, contact: ContactConfig
+) -> SocketGeometry:
+    """A hex socket at the +z end of ``tool``: :func:`socket_pieces`, and a visual shaft."""
+    props = compliant_properties(contact)
+    ids: list[GeometryId] = []
+    for piece in socket_pieces(fastener):
+        shape = Box(*piece.shape) if isinstance(piece.shape, tuple) else Convex(piece.shape, piece.name)
+        ids.append(plant.RegisterCollisionGeometry(tool, piece.X_TP, shape, piece.name, props))
+        plant.RegisterVisualGeometry(tool, piece.X_TP, shape, piece.name, DARK_STEEL)
+    shaft_length = fastener.bit_length - fastener.socket_depth - FLOOR_THICKNESS
     plant.RegisterVisualGeometry(
         tool,
         RigidTransform([0.0, 0.0, shaft_length / 2.0]),
@@ -152,9 +169,8 @@ def register_surface(
     slab against the thin-walled socket made a contact so stiff that at a 10 ms step
     the landing bounced and spiked past 100 N (1 ms: under 20 N).
     """
-    thickness = 0.04
-    X_WS = RigidTransform(RollPitchYaw(0, 0, 0), [center_xy[0], center_xy[1], height - thickness / 2.0])
-    shape = Box(0.3, 0.3, thickness)
+    X_WS = surface_pose(center_xy, height)
+    shape = Box(*SURFACE_SIZE)
     world = plant.world_body()
     surface_id = plant.RegisterCollisionGeometry(world, X_WS, shape, "work_surface", compliant_properties(contact))
     plant.RegisterVisualGeometry(world, X_WS, shape, "work_surface", SURFACE)
