@@ -115,17 +115,23 @@ def test_an_injected_simulation_failure_becomes_a_failed_row(reference, tmp_path
 
 # Ray starts a local cluster in a network namespace (about 20 s on 2 cores): make test-slow runs it.
 @pytest.mark.slow
-def test_ray_backend_gives_the_process_pool_rows(reference, tmp_path):
-    pytest.importorskip("ray")
-    folder = tmp_path / "ds"
+def _collect_on_ray(folder: Path, overrides: list[str] | None = None) -> None:
+    """SMALL_SPEC (with ``overrides``) collected on a local Ray with two workers, in a network namespace."""
     script = (
         "from test_data_helpers import SMALL_SPEC\n"
         "from forcealign.data import collect\n"
-        f"report = collect(SMALL_SPEC, {str(folder)!r}, workers=2, backend='ray', progress=False)\n"
+        f"spec = SMALL_SPEC.with_overrides({list(overrides or [])!r})\n"
+        f"report = collect(spec, {str(folder)!r}, workers=2, backend='ray', progress=False)\n"
         "assert report.complete, report\n"
     )
     done = run_without_network(script)
     assert done.returncode == 0, done.stderr[-2000:]
+
+
+def test_ray_backend_gives_the_process_pool_rows(reference, tmp_path):
+    pytest.importorskip("ray")
+    folder = tmp_path / "ds"
+    _collect_on_ray(folder)
     assert deterministic(load_dataset(folder).table).equals(deterministic(reference.table))
 
 
@@ -201,13 +207,5 @@ def test_a_mujoco_collection_on_ray_gives_the_process_pool_rows(tmp_path):
     spec = SMALL_SPEC.with_overrides(["simulation.engine=mujoco"])
     collect(spec, tmp_path / "pool", workers=2, progress=False)
     folder = tmp_path / "ray"
-    script = (
-        "from test_data_helpers import SMALL_SPEC\n"
-        "from forcealign.data import collect\n"
-        "spec = SMALL_SPEC.with_overrides(['simulation.engine=mujoco'])\n"
-        f"report = collect(spec, {str(folder)!r}, workers=2, backend='ray', progress=False)\n"
-        "assert report.complete, report\n"
-    )
-    done = run_without_network(script)
-    assert done.returncode == 0, done.stderr[-2000:]
+    _collect_on_ray(folder, ["simulation.engine=mujoco"])
     assert deterministic(load_dataset(folder).table).equals(deterministic(load_dataset(tmp_path / "pool").table))

@@ -139,11 +139,14 @@ class MujocoSimulator(SimulatedRobot):
         data, cell = self.data, self.cell
         self._control.arm_state.FixValue(self._context, np.concatenate([data.qpos[cell.qpos], data.qvel[cell.dof]]))
 
-    def _tool_pose(self) -> RigidTransform:
-        """X_WS now (the poses MuJoCo last computed: of the state now, after mj_kinematics)."""
+    def _tool_pose(self) -> RigidTransform | None:
+        """X_WS now (the poses MuJoCo last computed: of the state now, after mj_kinematics),
+        where the sensor's model reads it."""
+        if self._control.tool_pose is None:
+            return None
         return RigidTransform(RotationMatrix(self._R_WS().copy()), self.data.xpos[self.cell.tool_body].copy())
 
-    def _fix_reading(self, raw: np.ndarray, tool_pose: RigidTransform) -> None:
+    def _fix_reading(self, raw: np.ndarray, tool_pose: RigidTransform | None) -> None:
         control = self._control
         control.raw_wrench.FixValue(self._context, raw)
         if control.tool_pose is not None:
