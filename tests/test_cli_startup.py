@@ -42,7 +42,17 @@ CASES = {
         ["station", "--robot", "udpm://239.255.76.67:7667?ttl=0", "--status-delay-periods", "-1"], "--status-delay-periods = -1: give 0 to 100"),
     "evaluate, a fine model for the paper's method": (
         ["evaluate", "--model", "m", "--task", "fixed", "--out", "o", "--fine-model", "f"], "--fine-model is for a scan strategy"),
-    "robustness, no model": (["robustness", "--out", "o"], "give --paper-model, --scan-model or both"),
+    "robustness, no model": (["robustness", "--out", "o"], "give --paper-model, --scan-model (or --scan-reference) or both"),
+    "robustness, a scan model and a reference": (
+        ["robustness", "--out", "o", "--scan-model", "m", "--scan-reference", "oracle"], "give one of --scan-model or --scan-reference"),
+    "robustness, an oracle spread too wide": (
+        ["robustness", "--out", "o", "--scan-reference", "oracle", "--oracle-error", "0.003", "0.02"], "--oracle-error 0.02: each spread"),
+    "evaluate, neither a model nor a reference": (["evaluate", "--task", "xyt", "--out", "o"], "give exactly one of --model DIR or --reference"),
+    "evaluate, an oracle error without the oracle": (
+        ["evaluate", "--task", "xyt", "--out", "o", "--reference", "zero", "--oracle-error", "0.001", "0.001"],
+        "--oracle-error goes with --reference oracle"),
+    "evaluate, a non-finite oracle error": (
+        ["evaluate", "--task", "xyt", "--out", "o", "--reference", "oracle", "--oracle-error", "nan", "0"], "--oracle-error nan"),
     "robustness, an unknown level": (["robustness", "--out", "o", "--paper-model", "m", "--level", "thrice"], "--level"),
     "robustness, an unknown perturbation": (["robustness", "--out", "o", "--paper-model", "m", "--perturb", "rain"], "unknown perturbation 'rain'"),
     "reproduce, an unknown scale": (["reproduce", "--scale", "huge", "--out", "o"], "huge"),

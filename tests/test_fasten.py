@@ -27,22 +27,11 @@ def _trials(count: int, seed: int, vary_screw: bool) -> list[FasteningTrial]:
     return trials
 
 
-class _PerTrialOracle:
-    """The oracle needs each trial's truth; the simulator is reused across trials."""
-
-    def __init__(self):
-        self.true_pose = NOMINAL
-
-    def estimate(self, features):
-        return OraclePredictor(self.true_pose).estimate(features)
-
-
 @pytest.mark.parametrize("vary_screw", [False, True], ids=["fixed", "xy"])
 def test_an_oracle_fastens_every_trial_in_at_most_two_attempts(vary_screw):
-    oracle = _PerTrialOracle()
-    simulator = FasteningSimulator(ScenarioConfig(), FasteningConfig(), oracle)
+    # Told no pose: the simulation tells the oracle each trial's as it stands the screw there.
+    simulator = FasteningSimulator(ScenarioConfig(), FasteningConfig(), OraclePredictor())
     for trial in _trials(4, seed=1 + vary_screw, vary_screw=vary_screw):
-        oracle.true_pose = trial.true_pose
         result = simulator.run(trial)
         assert result.status == "ok", result.error
         assert result.success and result.attempts <= 2, result.to_dict()
@@ -50,6 +39,31 @@ def test_an_oracle_fastens_every_trial_in_at_most_two_attempts(vary_screw):
         assert result.peak_force < 40.0
         final = np.subtract(result.final_estimate, result.true_pose)
         assert np.allclose(final, 0.0, atol=1e-9)
+
+
+def test_an_oracle_with_an_error_answers_with_its_far_and_near_spreads_and_the_same_answers_on_a_rerun():
+    true = NOMINAL + PlanarPose(x=0.004, y=-0.002, theta=0.3)
+    bit = np.array((true + PlanarPose(x=0.006, y=0.001, theta=-0.2)).as_tuple())
+    oracle = OraclePredictor(target="misalignment_E", error=(0.003, 0.0006))
+    with pytest.raises(RuntimeError, match="has not been told the true pose"):
+        oracle.estimate({"estimated_pose": bit})
+    exact = OraclePredictor(true, "misalignment_E").estimate({"estimated_pose": bit}).mean
+
+    def answers(trial_id: int, prior: float, count: int = 400) -> np.ndarray:
+        oracle.place(true, trial_id)
+        return np.array([oracle.estimate({"estimated_pose": bit, "prior_radius": np.asarray(prior)}).mean for _ in range(count)])
+
+    far, near = answers(3, np.inf), answers(3, 0.003)
+    for said, spread in ((far, 0.003), (near, 0.0006)):
+        error = said - exact
+        assert np.all(np.abs(error.mean(axis=0)[:2]) < 0.25 * spread)  # unbiased
+        assert np.allclose(error.std(axis=0)[:2], spread, rtol=0.15)
+        assert np.all(error[:, 2] == 0.0)  # the yaw is answered exactly
+    assert np.array_equal(answers(3, np.inf), far)  # placed again: the same stream
+    assert not np.array_equal(answers(4, np.inf), far)  # another trial: another
+    # The paper's loop gives no prior: its answers are the far ones.
+    oracle.place(true, 3)
+    assert np.array_equal(oracle.estimate({"estimated_pose": bit}).mean, far[0])
 
 
 def test_with_zero_predictions_success_is_what_the_clearance_allows():

@@ -3,6 +3,7 @@ the plant is built from beside the controller's belief, heavy-tailed estimates, 
 readings, and the robustness study's rows."""
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -227,7 +228,10 @@ def test_the_robustness_study_runs_both_rows_on_the_same_trials_and_resumes(tmp_
     ]
     assert seen == [[("wrench-bias", 2)], [("wrench-bias", 2), ("estimate-tails", 2)]]
     table = (tmp_path / "robustness.md").read_text()
-    assert "| wrench-bias | realistic | paper | 2 |" in table and "| estimate-tails | realistic | paper | 2 |" in table
+    # A reference row says what answered in the model's place.
+    assert "| wrench-bias | realistic | paper (zero) | 2 |" in table and "| estimate-tails | realistic | paper (zero) | 2 |" in table
+    assert MethodSetup("scan-turn", reference="oracle", oracle_error=(0.003, 0.0006)).reference_label == "oracle, 3.0 / 0.6 mm"
+    assert MethodSetup("scan-turn", reference="oracle").reference_label == "oracle" and MethodSetup("paper", Path("m")).reference_label == ""
     assert "Source:" in table
     assert_figure(tmp_path / "robustness.png")
     # A hand-written page's marked block takes the table; the rest of the page stays.
@@ -239,7 +243,7 @@ def test_the_robustness_study_runs_both_rows_on_the_same_trials_and_resumes(tmp_
     update_document(page, rows)
     written = page.read_text()
     assert written.startswith("# Notes\n\nbefore\n") and written.endswith(f"{TABLE_END}\nafter\n") and "| old |" not in written
-    assert "| wrench-bias | realistic | paper | 2 |" in written and "Source:" not in written
+    assert "| wrench-bias | realistic | paper (zero) | 2 |" in written and "Source:" not in written
     update_document(page, rows)
     assert page.read_text() == written  # rewriting it again changes nothing
     page.write_text("no block here\n")
@@ -303,17 +307,13 @@ def test_touching_off_the_surface_finds_its_real_height_and_fastens_where_the_co
     scenario = apply_overrides(load_scenario("scan"), ["perturbation.world.surface_height_error=0.002"])
     true = scenario.scene.screw_pose + PlanarPose(x=0.003)
 
-    class Oracle:
-        def estimate(self, features):
-            return OraclePredictor(true, "misalignment_E").estimate(features)
-
     fastener = scenario.fastener
     # Engaged means within 1 mm below the seated depth: a surface more than that low misleads.
     for trial_id in [i for i in range(40) if draw_world(scenario, i).scenario.scene.surface_height < -0.0012][:1]:
         real_surface = draw_world(scenario, trial_id).scenario.scene.surface_height
         trial = FasteningTrial(trial_id, true, true + PlanarPose(x=0.004, theta=0.3))
         strategy = ScanTurnConfig(touch_off=True)
-        touching = FasteningSimulator(scenario, FasteningConfig(strategy=strategy), Oracle())
+        touching = FasteningSimulator(scenario, FasteningConfig(strategy=strategy), OraclePredictor(true, "misalignment_E"))
         result = touching.run(trial)
         assert result.success and result.attempts <= 2, result.to_dict()
         # The touch-off alone, in the same cell: it finds the real surface, which the trial then believes.

@@ -45,5 +45,10 @@ def test_the_strategy_picks_the_predictor_its_models_need(tmp_path):
     assert registry.predictor("zero") == Zero()
     oracle = registry.predictor("oracle", true_pose=(0.5, 0.0, 0.1), target="misalignment_E")
     assert isinstance(oracle, Oracle) and oracle.fingerprint()["target"] == "misalignment_E"
+    # In simulation the oracle is told each trial's pose; its error is part of what a resume compares.
+    per_trial = registry.method("scan-turn", reference="oracle", oracle_error=(0.003, 0.0006)).predictor
+    assert per_trial.fingerprint() == {"kind": "oracle", "true_pose": None, "target": "misalignment_E", "error": [0.003, 0.0006]}
+    with pytest.raises(ValueError, match="an oracle error goes with the oracle reference"):
+        registry.method("scan-turn", reference="zero", oracle_error=(0.003, 0.0))
     with pytest.raises(ValueError, match="unknown predictor 'psychic'"):
         registry.predictor("psychic")

@@ -86,6 +86,11 @@ ScrewXOption = Annotated[float, _option("True screw x offset from the nominal po
 ScrewYOption = Annotated[float, _option("True screw y offset from the nominal pose (m).")]
 ScrewThetaOption = Annotated[float, _option("True screw rotation offset (rad).")]
 ReferenceOption = Annotated[Optional[ReferenceName], _option("Instead of a model: oracle (told the true pose) or zero; checks the loop.")]
+OracleErrorOption = Annotated[
+    Optional[tuple[float, float]],
+    _option("With --reference oracle: m, per-axis spread of its x-y answers with no prior (a coarse scan model's) and after "
+            "a re-alignment (a fine one's), e.g. 0.003 0.0006: what a scan model of that accuracy would buy."),
+]
 RobotOption = Annotated[
     Optional[str],
     _option("Fasten on a KUKA iiwa and wrist F/T sensor over LCM at this URL (drake-iiwa-driver's messages; --set robot.FIELD=VALUE "
@@ -140,6 +145,21 @@ def _pose(options: dict[str, float], unit: str) -> PlanarPose:
 
 def _misalignment(dx: float, dy: float, dtheta: float) -> PlanarPose:
     return _pose({"--dx": dx, "--dy": dy, "--dtheta": dtheta}, "m for --dx/--dy, rad for --dtheta")
+
+
+ORACLE_ERROR_LIMIT = 0.015  # m: the estimate noise's half-range; a larger spread is no model at all
+
+
+def _oracle_error(value: Optional[tuple[float, float]], reference: Optional[str], option: str = "--reference") -> tuple[float, float]:
+    """--oracle-error checked: with the oracle only, each spread finite and in [0, 15 mm]."""
+    if value is None:
+        return (0.0, 0.0)
+    if reference != "oracle":
+        raise UsageError(f"--oracle-error goes with {option} oracle")
+    for spread in value:
+        if not 0.0 <= spread <= ORACLE_ERROR_LIMIT:
+            raise UsageError(f"--oracle-error {spread}: each spread must be in [0, {ORACLE_ERROR_LIMIT}] m")
+    return (float(value[0]), float(value[1]))
 
 
 def _with_engine(overrides: Optional[list[str]], engine: Optional[EngineName], record: Optional[Path] = None) -> list[str]:
@@ -358,9 +378,13 @@ def station(
 @app.command()
 @one_line_errors
 def evaluate(
-    model: Annotated[Path, _option("Trained model folder (`forcealign train --out`); the coarse scan model for scan-turn.")],
     task: Annotated[str, _option("fixed, xy or xyt (presets/tasks.yaml), or a task YAML.")],
     out: Annotated[Path, _option("Evaluation folder; rerun to resume or extend.")],
+    model: Annotated[
+        Optional[Path], _option("Trained model folder (`forcealign train --out`); the coarse scan model for scan-turn.")
+    ] = None,
+    reference: ReferenceOption = None,
+    oracle_error: OracleErrorOption = None,
     trials: Annotated[int, _option("Number of fastening trials.")] = 200,
     workers: WorkersOption = 2,
     seed: SeedOption = 0,
@@ -371,16 +395,21 @@ def evaluate(
     engine: EngineOption = None,
     progress: ProgressOption = True,
 ) -> None:
-    """Run fastening trials with a trained model and print the Table III row beside the paper's."""
+    """Run fastening trials with a trained model (or a reference predictor) and print the Table III row beside the paper's."""
     _output_folder(out)
+    if (model is None) == (reference is None):
+        raise UsageError("give exactly one of --model DIR or --reference oracle|zero")
     if fine_model is not None and strategy != "scan-turn":
         raise UsageError(f"--fine-model is for a scan strategy (scan-turn), not --strategy {strategy}")
+    if fine_model is not None and model is None:
+        raise UsageError("--fine-model goes with --model: a reference needs no scan models")
+    error = _oracle_error(oracle_error, reference)
     from forcealign.evaluate import evaluate as run_evaluation
     from forcealign.fasten import registry
     from forcealign.fasten.tasks import load_task
 
     task_spec = load_task(task)
-    method = registry.method(strategy, model, fine_model, strategy_overrides=strategy_set or [],
+    method = registry.method(strategy, model, fine_model, reference=reference, oracle_error=error, strategy_overrides=strategy_set or [],
                              scenario_overrides=_with_engine(set_, engine))
     summary = run_evaluation(method.predictor, task_spec, out, trials=trials, workers=workers, seed=seed, scenario=method.scenario,
                              fastening=method.fastening, progress=progress, log=typer.echo)
@@ -394,6 +423,10 @@ def robustness(
     paper_model: Annotated[Optional[Path], _option("The paper method's model (xyt); omit to skip the method.")] = None,
     scan_model: Annotated[Optional[Path], _option("Scan and turn's coarse scan model; omit to skip the method.")] = None,
     scan_fine_model: Annotated[Optional[Path], _option("Scan and turn's fine scan model.")] = None,
+    scan_reference: Annotated[
+        Optional[ReferenceName], _option("Instead of --scan-model: scan and turn with a reference predictor (oracle or zero).")
+    ] = None,
+    oracle_error: OracleErrorOption = None,
     perturb: Annotated[Optional[list[str]], _option("A perturbation of presets/perturbations.yaml (repeatable; default: all).")] = None,
     level: Annotated[Optional[list[str]], _option("realistic or twice (repeatable; default: both).")] = None,
     task: Annotated[str, _option("The task whose trials every row runs.")] = "xyt",
@@ -409,13 +442,19 @@ def robustness(
     """Both methods under each perturbation at its realistic level and twice it (presets/perturbations.yaml):
     success with its interval, descents, peak force; a table and a figure in --out."""
     _output_folder(out)
-    if scan_model is None and (scan_fine_model is not None or scan_set or scan_strategy_set):
-        raise UsageError("--scan-fine-model, --scan-set and --scan-strategy-set go with --scan-model")
-    if paper_model is None and scan_model is None:
-        raise UsageError("give --paper-model, --scan-model or both")
+    if scan_model is not None and scan_reference is not None:
+        raise UsageError("give one of --scan-model or --scan-reference")
+    if scan_fine_model is not None and scan_model is None:
+        raise UsageError("--scan-fine-model goes with --scan-model")
+    if scan_model is None and scan_reference is None and (scan_set or scan_strategy_set):
+        raise UsageError("--scan-set and --scan-strategy-set go with --scan-model or --scan-reference")
+    if paper_model is None and scan_model is None and scan_reference is None:
+        raise UsageError("give --paper-model, --scan-model (or --scan-reference) or both")
+    error = _oracle_error(oracle_error, scan_reference, "--scan-reference")
     from forcealign.cli.studies import run_robustness
 
     typer.echo(run_robustness(out=out, paper_model=paper_model, scan_model=scan_model, scan_fine_model=scan_fine_model,
+                              scan_reference=scan_reference, oracle_error=error,
                               perturbations=perturb, levels=level, task=task, trials=trials, twice_trials=twice_trials, workers=workers,
                               seed=seed, scan_overrides=scan_set or [], scan_strategy_overrides=scan_strategy_set or [], progress=progress,
                               update=update))

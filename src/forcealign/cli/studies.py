@@ -19,6 +19,7 @@ from forcealign.parallel import Backend
 from forcealign.pipeline.perturbations import LEVELS, Level, load_perturbation, perturbation_presets
 
 if TYPE_CHECKING:
+    from forcealign.fasten.config import ReferenceName
     from forcealign.pipeline.fasteners import FitConfig
     from forcealign.pipeline.study_config import Size, XyStudyConfig
 
@@ -55,10 +56,12 @@ def run_xy_study(
 
 def run_robustness(
     *, out: Path, paper_model: Path | None, scan_model: Path | None, scan_fine_model: Path | None, perturbations: list[str] | None,
+    scan_reference: ReferenceName | None = None, oracle_error: tuple[float, float] = (0.0, 0.0),
     levels: list[str] | None, task: str, trials: int, twice_trials: int, workers: int, seed: int, scan_overrides: list[str],
     scan_strategy_overrides: list[str], progress: bool, update: list[Path] | None = None,
 ) -> str:
-    """Every row of the robustness study (both methods that have a model); the table and
+    """Every row of the robustness study (both methods that have a model, scan and turn
+    instead with ``scan_reference``'s predictor where given); the table and
     figure are redrawn after each row, and the table printed at the end. ``update``: pages
     whose marked table block is rewritten with the rows (checked before anything runs)."""
     from forcealign.reports.document import check_document
@@ -78,8 +81,9 @@ def run_robustness(
     methods = []
     if paper_model is not None:
         methods.append(MethodSetup("paper", paper_model))
-    if scan_model is not None:
-        methods.append(MethodSetup("scan-turn", scan_model, scan_fine_model, tuple(scan_overrides), tuple(scan_strategy_overrides)))
+    if scan_model is not None or scan_reference is not None:
+        methods.append(MethodSetup("scan-turn", scan_model, scan_fine_model, tuple(scan_overrides), tuple(scan_strategy_overrides),
+                                   scan_reference, oracle_error))
     chosen_levels = tuple(dict.fromkeys(cast(list[Level], levels) or LEVELS))
     rows = run_study(out=out, methods=methods, perturbations=names, levels=chosen_levels, task=task, trials=trials,
                      twice_trials=twice_trials, workers=workers, seed=seed, progress=progress, log=typer.echo,

@@ -47,21 +47,46 @@ def _certain(mean: np.ndarray) -> Estimate:
     return Estimate(mean=mean, std=np.zeros(3), spread=np.asarray(0.0), mahalanobis=np.asarray(0.0), ood=np.asarray(False))
 
 
+# The oracle's error stream, apart from every other seeded stream: trial i's answers are
+# drawn from (this, i), so a rerun gives the same answers.
+_ORACLE_STREAM = 0x0AC1E
+
+
 class OraclePredictor:
     """Returns the true misalignment, in W or (``target="misalignment_E"``) in the
-    estimate's frame. A test device: it is built from the true pose, which the
-    controller itself never receives."""
+    estimate's frame. A test device: the controller itself never receives the true pose.
+    It is told it at construction or, built without one (``per_trial``), trial by
+    trial by :meth:`place`, which the simulation calls as it stands each trial's screw.
 
-    def __init__(self, true_pose: PlanarPose, target: Target = "misalignment"):
-        self._true = np.array(true_pose.as_tuple())
+    ``error`` (m) makes it a model of a given accuracy: the standard deviation per axis
+    of a Gaussian error added to the x-y answer, the first for answers asked with no
+    prior (a trial's first scan, or the first after a miss: the coarse scan model's
+    regime; every answer of the paper's loop, which gives none) and the second for
+    answers asked within a prior radius (after a re-alignment: the fine model's). So an
+    evaluation measures what a scan model of that accuracy would buy, with no model."""
+
+    def __init__(self, true_pose: PlanarPose | None = None, target: Target = "misalignment", error: tuple[float, float] = (0.0, 0.0)):
+        self._true = None if true_pose is None else np.array(true_pose.as_tuple())
+        self.per_trial = true_pose is None
         self.target = target
+        self._error = error
+        self._rng = np.random.default_rng([_ORACLE_STREAM, 0])
+
+    def place(self, true_pose: PlanarPose, trial_id: int) -> None:
+        """The truth of trial ``trial_id``, whose answers' errors then come from its own stream."""
+        self._true = np.array(true_pose.as_tuple())
+        self._rng = np.random.default_rng([_ORACLE_STREAM, trial_id])
 
     def estimate(self, features: Mapping[str, np.ndarray]) -> Estimate:
+        if self._true is None:
+            raise RuntimeError("the oracle has not been told the true pose: place() it for the trial first")
         estimate = np.asarray(features["estimated_pose"], dtype=float)
         error = estimate - self._true
         if self.target == "misalignment_E":
             c, s = np.cos(estimate[2]), np.sin(estimate[2])
             error = np.array([c * error[0] + s * error[1], -s * error[0] + c * error[1], error[2]])
+        near = bool(np.isfinite(features.get("prior_radius", np.inf)))
+        error[:2] += self._rng.normal(0.0, self._error[int(near)], 2)
         return _certain(error)
 
 
@@ -161,17 +186,25 @@ class ScanModels:
 
 @dataclass(frozen=True)
 class Oracle:
-    """The oracle for one trial's true pose (a test device: the controller never has it)."""
+    """The oracle (a test device: the controller never has the true pose): of one screw
+    pose, or with ``true_pose`` None told each trial's by the simulation; ``error`` as
+    :class:`OraclePredictor`'s."""
 
-    true_pose: tuple[float, float, float]
+    true_pose: tuple[float, float, float] | None = None
     target: Target = "misalignment"
+    error: tuple[float, float] = (0.0, 0.0)
 
     def fingerprint(self) -> dict[str, Any]:
-        return {"kind": "oracle", "true_pose": list(self.true_pose), "target": self.target}
+        return {
+            "kind": "oracle",
+            "true_pose": None if self.true_pose is None else list(self.true_pose),
+            "target": self.target,
+            "error": list(self.error),
+        }
 
     def __call__(self) -> Predictor:
-        x, y, theta = self.true_pose
-        return OraclePredictor(PlanarPose(x=x, y=y, theta=theta), self.target)
+        pose = None if self.true_pose is None else PlanarPose(x=self.true_pose[0], y=self.true_pose[1], theta=self.true_pose[2])
+        return OraclePredictor(pose, self.target, self.error)
 
 
 @dataclass(frozen=True)

@@ -97,6 +97,7 @@ def method(
     *,
     reference: ReferenceName | None = None,
     true_pose: PlanarPose | None = None,
+    oracle_error: tuple[float, float] = (0.0, 0.0),
     strategy_overrides: Sequence[str] = (),
     scenario: ScenarioConfig | None = None,
     scenario_overrides: Sequence[str] = (),
@@ -105,7 +106,9 @@ def method(
     """The one place a method is decided: strategy ``name`` (with ``strategy_overrides``)
     reading its trained ``model`` (and, for scan and turn, ``fine_model``), or instead a
     ``reference`` predictor that checks the loop without learning ('oracle', told
-    ``true_pose``, or 'zero'), in the scenario :func:`method_scenario` gives. ``fastening``
+    ``true_pose`` or, in simulation, each trial's, and answering with ``oracle_error``'s
+    per-axis spread, far and near, as :class:`~forcealign.fasten.predictors.OraclePredictor`;
+    or 'zero'), in the scenario :func:`method_scenario` gives. ``fastening``
     sets the loop (default :class:`FasteningConfig`'s), its strategy replaced by this one.
     Model paths are resolved, so the factory works from any worker's directory."""
     strategy = load(name, overrides=strategy_overrides)
@@ -113,13 +116,14 @@ def method(
         raise ValueError("a method needs exactly one of a trained model or a reference predictor (oracle or zero)")
     if fine_model is not None and model is None:
         raise ValueError("a fine model goes with a trained (coarse) model: a reference needs no scan models")
+    if oracle_error != (0.0, 0.0) and reference != "oracle":
+        raise ValueError("an oracle error goes with the oracle reference")
     factory: PredictorFactory
     if model is not None:
         factory = predictor_for(strategy, str(Path(model).resolve()), None if fine_model is None else str(Path(fine_model).resolve()))
     elif reference == "oracle":
-        if true_pose is None:
-            raise ValueError("the oracle reference needs the true screw pose")
-        factory = predictor("oracle", true_pose=true_pose.as_tuple(), target=strategy.target)
+        factory = predictor("oracle", true_pose=None if true_pose is None else true_pose.as_tuple(), target=strategy.target,
+                            error=tuple(oracle_error))
     else:
         factory = predictor("zero")
     chosen = method_scenario(name, model, scenario=scenario, scenario_overrides=scenario_overrides)

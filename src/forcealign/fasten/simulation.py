@@ -13,7 +13,7 @@ from pydrake.geometry import Meshcat
 
 from forcealign.fasten.config import FasteningConfig
 from forcealign.fasten.loop import FasteningLoop
-from forcealign.fasten.predictors import Predictor
+from forcealign.fasten.predictors import OraclePredictor, Predictor
 from forcealign.fasten.records import FasteningTrial, TrialResult
 from forcealign.scenario import ScenarioConfig
 from forcealign.sim import engines
@@ -36,4 +36,6 @@ class FasteningSimulator:
             raise ValueError(f"trial {trial.trial_id}: a simulated trial needs the screw's true pose")
         self.robot.use_world(draw_world(self.scenario, trial.trial_id))
         self.robot.place_screw(trial.true_pose)
+        if isinstance(self.loop.predictor, OraclePredictor) and self.loop.predictor.per_trial:  # a test device, told each trial's truth
+            self.loop.predictor.place(trial.true_pose, trial.trial_id)
         return self.loop.run(trial)

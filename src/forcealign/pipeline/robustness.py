@@ -43,6 +43,15 @@ class MethodSetup:
     overrides: tuple[str, ...] = ()
     strategy_overrides: tuple[str, ...] = ()
     reference: ReferenceName | None = None
+    oracle_error: tuple[float, float] = (0.0, 0.0)  # the oracle reference's spread (fasten.predictors.OraclePredictor)
+
+    @property
+    def reference_label(self) -> str:
+        """What answers in place of a model, for the table ("" for a model)."""
+        if self.reference == "oracle":
+            far, near = (1e3 * spread for spread in self.oracle_error)
+            return f"oracle, {far:.1f} / {near:.1f} mm" if (far, near) != (0.0, 0.0) else "oracle"
+        return self.reference or ""
 
 
 @dataclass(frozen=True)
@@ -51,16 +60,19 @@ class Row:
     level: Level
     method: Method
     summary: EvaluationSummary
+    reference: str = ""  # MethodSetup.reference_label: a reference predictor in the model's place
 
     def to_dict(self) -> dict:
-        return {"perturbation": self.perturbation, "level": self.level, "method": self.method, "summary": self.summary.model_dump(mode="json")}
+        return {"perturbation": self.perturbation, "level": self.level, "method": self.method, "reference": self.reference,
+                "summary": self.summary.model_dump(mode="json")}
 
 
 def row_setup(method: MethodSetup, preset: PerturbationPreset, level: Level, task: str | TaskSpec, seed: int = 0) -> tuple[registry.Method, TaskSpec]:
     """The method (scenario, fastening config, predictor factory) and the task one row evaluates."""
     overrides = preset.at(level)
     chosen = registry.method(
-        method.name, method.model, method.fine_model, reference=method.reference, strategy_overrides=method.strategy_overrides,
+        method.name, method.model, method.fine_model, reference=method.reference, oracle_error=method.oracle_error,
+        strategy_overrides=method.strategy_overrides,
         # The cells follow the trials' seed: another --seed draws other trials in other cells.
         scenario_overrides=[*method.overrides, *overrides.scenario, f"perturbation.seed={seed}"],
     )
@@ -98,7 +110,7 @@ def run(
                 log(f"{preset.name} ({level}), {method.name}: {count} trials into {folder}")
                 summary = evaluate(chosen.predictor, spec, folder, trials=count, workers=workers, seed=seed, scenario=chosen.scenario,
                                    fastening=chosen.fastening, progress=progress, log=log)
-                rows.append(Row(preset.name, level, method.name, summary))
+                rows.append(Row(preset.name, level, method.name, summary, method.reference_label))
                 write_rows(out, rows)
                 if on_rows is not None:
                     on_rows(list(rows))

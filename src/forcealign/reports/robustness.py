@@ -59,7 +59,7 @@ def table_markdown(rows: Sequence[Row]) -> str:
         descents = "-" if s.mean_attempts is None else f"{s.mean_attempts:.2f} / {s.mean_realignments:.2f}"
         peak = "-" if s.max_peak_force is None else f"{s.max_peak_force:.1f} N"
         lines.append(
-            f"| {row.perturbation} | {row.level} | {row.method} | {s.trials} | {100 * s.success_rate:.1f} % "
+            f"| {row.perturbation} | {row.level} | {row.method}{f' ({row.reference})' if row.reference else ''} | {s.trials} | {100 * s.success_rate:.1f} % "
             f"({100 * low:.1f}-{100 * high:.1f}) | {descents} | {peak} |"
         )
     return "\n".join(lines) + "\n"
