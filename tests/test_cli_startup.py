@@ -51,6 +51,12 @@ CASES = {
     "evaluate, an oracle error without the oracle": (
         ["evaluate", "--task", "xyt", "--out", "o", "--reference", "zero", "--oracle-error", "0.001", "0.001"],
         "--oracle-error goes with --reference oracle"),
+    "evaluate, a fine model with a reference": (
+        ["evaluate", "--task", "xyt", "--out", "o", "--reference", "oracle", "--strategy", "scan-turn", "--fine-model", "f"],
+        "--fine-model goes with --model"),
+    "robustness, a fine model alone": (["robustness", "--out", "o", "--scan-fine-model", "f"], "--scan-fine-model goes with --scan-model"),
+    "robustness, an oracle error without the oracle": (
+        ["robustness", "--out", "o", "--paper-model", "m", "--oracle-error", "0.001", "0"], "--oracle-error goes with --scan-reference oracle"),
     "evaluate, a non-finite oracle error": (
         ["evaluate", "--task", "xyt", "--out", "o", "--reference", "oracle", "--oracle-error", "nan", "0"], "--oracle-error nan"),
     "robustness, an unknown level": (["robustness", "--out", "o", "--paper-model", "m", "--level", "thrice"], "--level"),

@@ -43,14 +43,15 @@ def test_an_oracle_fastens_every_trial_in_at_most_two_attempts(vary_screw):
 
 def test_an_oracle_with_an_error_answers_with_its_far_and_near_spreads_and_the_same_answers_on_a_rerun():
     true = NOMINAL + PlanarPose(x=0.004, y=-0.002, theta=0.3)
-    bit = np.array((true + PlanarPose(x=0.006, y=0.001, theta=-0.2)).as_tuple())
+    aim = true + PlanarPose(x=0.006, y=0.001, theta=-0.2)
+    bit = np.array(aim.as_tuple())
     oracle = OraclePredictor(target="misalignment_E", error=(0.003, 0.0006))
     with pytest.raises(RuntimeError, match="has not been told the true pose"):
         oracle.estimate({"estimated_pose": bit})
     exact = OraclePredictor(true, "misalignment_E").estimate({"estimated_pose": bit}).mean
 
-    def answers(trial_id: int, prior: float, count: int = 400) -> np.ndarray:
-        oracle.place(true, trial_id)
+    def answers(trial_id: int, prior: float, estimate: PlanarPose = aim, count: int = 400) -> np.ndarray:
+        oracle.start_trial(trial_id, true, estimate)
         return np.array([oracle.estimate({"estimated_pose": bit, "prior_radius": np.asarray(prior)}).mean for _ in range(count)])
 
     far, near = answers(3, np.inf), answers(3, 0.003)
@@ -59,11 +60,36 @@ def test_an_oracle_with_an_error_answers_with_its_far_and_near_spreads_and_the_s
         assert np.all(np.abs(error.mean(axis=0)[:2]) < 0.25 * spread)  # unbiased
         assert np.allclose(error.std(axis=0)[:2], spread, rtol=0.15)
         assert np.all(error[:, 2] == 0.0)  # the yaw is answered exactly
-    assert np.array_equal(answers(3, np.inf), far)  # placed again: the same stream
-    assert not np.array_equal(answers(4, np.inf), far)  # another trial: another
+    assert np.array_equal(answers(3, np.inf), far)  # the same trial again: the same stream
+    assert not np.array_equal(answers(4, np.inf), far)  # another trial number: another
+    assert not np.array_equal(answers(3, np.inf, aim + PlanarPose(x=1e-4)), far)  # another trial (another seed's): another
     # The paper's loop gives no prior: its answers are the far ones.
-    oracle.place(true, 3)
+    oracle.start_trial(3, true, aim)
     assert np.array_equal(oracle.estimate({"estimated_pose": bit}).mean, far[0])
+    # An oracle of one fixed pose keeps it, and still draws each trial's errors from that trial's stream.
+    fixed = OraclePredictor(true, "misalignment_E", error=(0.003, 0.0006))
+    fixed.start_trial(3, true, aim)
+    assert np.array_equal(fixed.estimate({"estimated_pose": bit}).mean, far[0])
+    exact_fixed = OraclePredictor(true, "misalignment_E")
+    exact_fixed.start_trial(3, NOMINAL, aim)  # told another pose: its own stands
+    assert np.array_equal(exact_fixed.estimate({"estimated_pose": bit}).mean, exact)
+    with pytest.raises(ValueError, match="each spread must be a finite number"):
+        OraclePredictor(error=(0.003, float("nan")))
+
+
+def test_an_evaluation_with_an_oracle_of_stated_error_does_not_depend_on_the_worker_count(tmp_path):
+    from forcealign.evaluate import evaluate
+    from forcealign.fasten import registry
+
+    # The paper's loop on the fixed pose: cheap probes, and a 2 mm error makes it re-align.
+    method = registry.method("paper", reference="oracle", oracle_error=(0.002, 0.0))
+    runs = {
+        (workers, seed): evaluate(method.predictor, "fixed", tmp_path / f"w{workers}-s{seed}", trials=3, workers=workers, seed=seed,
+                                  scenario=method.scenario, fastening=method.fastening, progress=False)
+        for workers, seed in ((1, 5), (2, 5))
+    }
+    assert runs[1, 5] == runs[2, 5]
+    assert runs[1, 5].mean_attempts is not None and runs[1, 5].mean_attempts > 1.0  # the error made it re-align
 
 
 def test_with_zero_predictions_success_is_what_the_clearance_allows():

@@ -15,6 +15,7 @@ so a resumed evaluation can refuse a different one.
 from __future__ import annotations
 
 import hashlib
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -47,16 +48,23 @@ def _certain(mean: np.ndarray) -> Estimate:
     return Estimate(mean=mean, std=np.zeros(3), spread=np.asarray(0.0), mahalanobis=np.asarray(0.0), ood=np.asarray(False))
 
 
-# The oracle's error stream, apart from every other seeded stream: trial i's answers are
-# drawn from (this, i), so a rerun gives the same answers.
+# The oracle's error stream, apart from every other seeded stream. A trial's answers are
+# drawn from a stream of the trial itself (its number, true pose and estimate, which depend
+# only on the evaluation's seed and the number), so a rerun or a resume gives the same
+# answers and another seed other ones.
 _ORACLE_STREAM = 0x0AC1E
+
+
+def _trial_stream(trial_id: int, true_pose: PlanarPose, estimate: PlanarPose) -> np.random.Generator:
+    words = np.frombuffer(np.array([*true_pose.as_tuple(), *estimate.as_tuple()]).tobytes(), dtype=np.uint32)
+    return np.random.default_rng([_ORACLE_STREAM, trial_id, *words.tolist()])
 
 
 class OraclePredictor:
     """Returns the true misalignment, in W or (``target="misalignment_E"``) in the
     estimate's frame. A test device: the controller itself never receives the true pose.
-    It is told it at construction or, built without one (``per_trial``), trial by
-    trial by :meth:`place`, which the simulation calls as it stands each trial's screw.
+    It is told it at construction or, built without one (``per_trial``), by
+    :meth:`start_trial`, which the simulation calls for every trial as it stands the screw.
 
     ``error`` (m) makes it a model of a given accuracy: the standard deviation per axis
     of a Gaussian error added to the x-y answer, the first for answers asked with no
@@ -66,27 +74,33 @@ class OraclePredictor:
     evaluation measures what a scan model of that accuracy would buy, with no model."""
 
     def __init__(self, true_pose: PlanarPose | None = None, target: Target = "misalignment", error: tuple[float, float] = (0.0, 0.0)):
+        if not all(math.isfinite(spread) and spread >= 0.0 for spread in error):
+            raise ValueError(f"oracle error {error}: each spread must be a finite number of metres >= 0")
         self._true = None if true_pose is None else np.array(true_pose.as_tuple())
         self.per_trial = true_pose is None
         self.target = target
         self._error = error
-        self._rng = np.random.default_rng([_ORACLE_STREAM, 0])
+        self._rng: np.random.Generator | None = None
 
-    def place(self, true_pose: PlanarPose, trial_id: int) -> None:
-        """The truth of trial ``trial_id``, whose answers' errors then come from its own stream."""
-        self._true = np.array(true_pose.as_tuple())
-        self._rng = np.random.default_rng([_ORACLE_STREAM, trial_id])
+    def start_trial(self, trial_id: int, true_pose: PlanarPose, estimate: PlanarPose) -> None:
+        """Trial ``trial_id`` begins: its truth (if this oracle is told each trial's), and its answers' errors from its own stream."""
+        if self.per_trial:
+            self._true = np.array(true_pose.as_tuple())
+        self._rng = _trial_stream(trial_id, true_pose, estimate)
 
     def estimate(self, features: Mapping[str, np.ndarray]) -> Estimate:
         if self._true is None:
-            raise RuntimeError("the oracle has not been told the true pose: place() it for the trial first")
+            raise RuntimeError("the oracle has not been told the true pose: start_trial() first")
         estimate = np.asarray(features["estimated_pose"], dtype=float)
         error = estimate - self._true
         if self.target == "misalignment_E":
             c, s = np.cos(estimate[2]), np.sin(estimate[2])
             error = np.array([c * error[0] + s * error[1], -s * error[0] + c * error[1], error[2]])
-        near = bool(np.isfinite(features.get("prior_radius", np.inf)))
-        error[:2] += self._rng.normal(0.0, self._error[int(near)], 2)
+        if self._error != (0.0, 0.0):
+            if self._rng is None:
+                raise RuntimeError("an oracle with an error draws it per trial: start_trial() first")
+            near = bool(np.isfinite(features.get("prior_radius", np.inf)))
+            error[:2] += self._rng.normal(0.0, self._error[int(near)], 2)
         return _certain(error)
 
 
@@ -193,6 +207,9 @@ class Oracle:
     true_pose: tuple[float, float, float] | None = None
     target: Target = "misalignment"
     error: tuple[float, float] = (0.0, 0.0)
+
+    def __post_init__(self) -> None:
+        self()  # an error out of range is refused here, not in a worker
 
     def fingerprint(self) -> dict[str, Any]:
         return {

@@ -36,6 +36,6 @@ class FasteningSimulator:
             raise ValueError(f"trial {trial.trial_id}: a simulated trial needs the screw's true pose")
         self.robot.use_world(draw_world(self.scenario, trial.trial_id))
         self.robot.place_screw(trial.true_pose)
-        if isinstance(self.loop.predictor, OraclePredictor) and self.loop.predictor.per_trial:  # a test device, told each trial's truth
-            self.loop.predictor.place(trial.true_pose, trial.trial_id)
+        if isinstance(self.loop.predictor, OraclePredictor):  # a test device: each trial's truth and error stream
+            self.loop.predictor.start_trial(trial.trial_id, trial.true_pose, trial.estimate)
         return self.loop.run(trial)

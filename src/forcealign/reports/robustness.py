@@ -32,7 +32,7 @@ def write_report(rows: Sequence[Row], out: Path) -> tuple[Path, Path]:
     table = out / TABLE_FILE
     table.write_text(to_markdown(rows))
     points = [
-        (row.perturbation, 1 if row.level == "realistic" else 2, row.method, row.summary.success_rate, *row.summary.success_rate_interval)
+        (row.perturbation, 1 if row.level == "realistic" else 2, method_label(row), row.summary.success_rate, *row.summary.success_rate_interval)
         for row in rows
     ]
     return table, plot_robustness(points, out / FIGURE_FILE)
@@ -47,6 +47,11 @@ def to_markdown(rows: Sequence[Row]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def method_label(row: Row) -> str:
+    """The method, and what answered in its model's place where that was a reference predictor."""
+    return f"{row.method} ({row.reference})" if row.reference else row.method
+
+
 def table_markdown(rows: Sequence[Row]) -> str:
     """One line per row: success with its interval, descents and re-alignments, peak force."""
     lines = [
@@ -59,7 +64,7 @@ def table_markdown(rows: Sequence[Row]) -> str:
         descents = "-" if s.mean_attempts is None else f"{s.mean_attempts:.2f} / {s.mean_realignments:.2f}"
         peak = "-" if s.max_peak_force is None else f"{s.max_peak_force:.1f} N"
         lines.append(
-            f"| {row.perturbation} | {row.level} | {row.method}{f' ({row.reference})' if row.reference else ''} | {s.trials} | {100 * s.success_rate:.1f} % "
+            f"| {row.perturbation} | {row.level} | {method_label(row)} | {s.trials} | {100 * s.success_rate:.1f} % "
             f"({100 * low:.1f}-{100 * high:.1f}) | {descents} | {peak} |"
         )
     return "\n".join(lines) + "\n"
