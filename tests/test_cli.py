@@ -245,8 +245,8 @@ def test_robot_problems_are_one_line_and_exit_2(args, expected):
 @pytest.mark.parametrize(
     "args, expected",
     [
-        ([], "give --paper-model, --scan-model or both"),
-        (["--scan-set", "probe.scan.read_samples=10"], "--scan-fine-model, --scan-set and --scan-strategy-set go with --scan-model"),
+        ([], "give --paper-model, --scan-model (or --scan-reference) or both"),
+        (["--scan-set", "probe.scan.read_samples=10"], "--scan-set and --scan-strategy-set go with --scan-model or --scan-reference"),
         (["--scan-model", "{tmp}", "--level", "nope"], "--level nope: the levels are realistic, twice"),
         (["--scan-model", "{tmp}", "--perturb", "noise"], "unknown perturbation 'noise'; the perturbations are: wrench-noise"),
     ],

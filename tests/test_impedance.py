@@ -48,3 +48,35 @@ def test_the_robot_refuses_joint_damping_compensation_before_it_connects():
     scenario = apply_overrides(load_scenario("scan"), ["controller.compensate_joint_damping=true"])
     with pytest.raises(ValueError, match="compensate_joint_damping = true"):
         LcmRobot(scenario, RobotConfig(), bus=None)  # type: ignore[arg-type]
+
+
+def test_a_reference_scales_the_lateral_stiffness_in_the_task_frame_and_nothing_else():
+    # At rest at the posture, with the command off the tip: the torque beyond the zero-error
+    # one is J^T Lambda K e, so scaling K_x and K_y in the task frame scales the x-y part and
+    # leaves an error along the bit (z) alone.
+    import numpy as np
+
+    from forcealign.control.impedance import CartesianImpedanceController
+    from forcealign.models.arm import build_control_plant
+
+    scenario = load_scenario("scan")
+    plant, arm = build_control_plant(scenario.fastener)
+    q = np.array(scenario.scene.arm_home)
+    controller = CartesianImpedanceController(plant, arm.tip_frame, scenario.controller, q)
+    context = controller.CreateDefaultContext()
+    controller.arm_state_input().FixValue(context, np.concatenate([q, np.zeros(plant.num_velocities())]))
+    controller.velocity_input().FixValue(context, np.zeros(6))
+    plant_context = plant.CreateDefaultContext()
+    plant.SetPositions(plant_context, q)
+    X_WT = arm.tip_frame.CalcPoseInWorld(plant_context)
+
+    def torque(offset_T, scale):
+        p_WC = X_WT.translation() + X_WT.rotation().matrix() @ np.asarray(offset_T)
+        controller.pose_input().FixValue(context, RigidTransform(X_WT.rotation(), p_WC))
+        controller.lateral_stiffness_scale_input().FixValue(context, [scale])
+        return controller.get_output_port().Eval(context)
+
+    rest = torque((0.0, 0.0, 0.0), 1.0)
+    for offset_T, factor in (((1e-3, 0.0, 0.0), 4.0), ((0.0, -1e-3, 0.0), 4.0), ((0.0, 0.0, 1e-3), 1.0)):
+        np.testing.assert_allclose(torque(offset_T, 4.0) - rest, factor * (torque(offset_T, 1.0) - rest), rtol=1e-9, atol=1e-12)
+    assert np.array_equal(torque((0.0, 0.0, 0.0), 4.0), rest)  # no error, no difference

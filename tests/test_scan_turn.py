@@ -158,3 +158,18 @@ def test_turns_that_keep_failing_where_the_fine_model_put_the_bit_hand_the_next_
     priors = model.priors
     assert priors[0] == math.inf and strategy.fine_range in priors  # the first scan knows nothing; re-aligned, the fine range
     assert (math.inf in priors[1:]) == (trusted_turns == 2), priors
+
+
+@pytest.mark.parametrize("now", [False, True], ids=["the turn as it was", "slid onto the head, then turned stiffly"])
+def test_a_bit_resting_a_little_off_the_head_is_slid_onto_it_and_turned_without_walking_off(fastening, now):
+    # 2.3 mm off at -20 deg: the clearance alone does not take the offset up, and a pressed
+    # turn at the configured stiffness drags the rim across the head's edge; slid lightly
+    # onto the head first and turned with the lateral stiffness raised, the bit fastens in
+    # the one descent.
+    simulator, oracle = fastening
+    strategy = ScanTurnConfig() if now else ScanTurnConfig(slide_within=0.0, turn_stiffness_scale=1.0)
+    turning = FasteningSimulator(SCENARIO, FasteningConfig(strategy=strategy), oracle)
+    result = _run((turning, oracle), (1.6, -1.6, -20.0))
+    assert result.success and result.peak_force < 40.0, result.to_dict()
+    assert result.attempt_log[0].turned
+    assert result.attempts == (1 if now else 2), result.to_dict()

@@ -26,8 +26,9 @@ from forcealign.control.trajectory import PoseTrajectory, Reference
 
 
 class AccommodationController(LeafSystem):
-    """Input ``wrench`` (fx, fy, fz, tx, ty, tz); outputs ``X_WC`` (commanded pose)
-    and ``V_WC`` (commanded spatial velocity, angular first).
+    """Input ``wrench`` (fx, fy, fz, tx, ty, tz); outputs ``X_WC`` (commanded pose),
+    ``V_WC`` (commanded spatial velocity, angular first) and the reference's
+    ``lateral_stiffness_scale`` for the impedance law.
 
     The reference trajectory is a context parameter, so one diagram serves every
     episode: :meth:`reset` swaps it in per episode, :meth:`set_trajectory` mid-episode.
@@ -50,6 +51,9 @@ class AccommodationController(LeafSystem):
         )
         self.DeclareVectorOutputPort("V_WC", 6, self._calc_velocity, prerequisites_of_calc={self.xd_ticket()})
         self.DeclareVectorOutputPort("scale", 1, self._calc_scale, prerequisites_of_calc={self.xd_ticket()})
+        self.DeclareVectorOutputPort(
+            "lateral_stiffness_scale", 1, self._calc_stiffness_scale, prerequisites_of_calc={self.all_parameters_ticket()}
+        )
 
     def wrench_input(self):
         return self._wrench
@@ -105,6 +109,10 @@ class AccommodationController(LeafSystem):
 
     def _calc_velocity(self, context: Context, output: BasicVector) -> None:
         output.SetFromVector(context.get_discrete_state(self._state).get_value()[7:13])
+
+    def _calc_stiffness_scale(self, context: Context, output: BasicVector) -> None:
+        trajectory: Reference = context.get_abstract_parameter(self._trajectory_index).get_value()
+        output.SetFromVector([trajectory.lateral_stiffness_scale])
 
     def _calc_scale(self, context: Context, output: BasicVector) -> None:
         output.SetFromVector(context.get_discrete_state(self._state).get_value()[13:14])

@@ -65,4 +65,5 @@ def add_controller(
     builder.Connect(arm_state, impedance.arm_state_input())
     builder.Connect(accommodation.GetOutputPort("X_WC"), impedance.pose_input())
     builder.Connect(accommodation.GetOutputPort("V_WC"), impedance.velocity_input())
+    builder.Connect(accommodation.GetOutputPort("lateral_stiffness_scale"), impedance.lateral_stiffness_scale_input())
     return Controller(accommodation, impedance, accommodation.wrench_input(), impedance.get_output_port())

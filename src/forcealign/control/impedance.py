@@ -27,7 +27,8 @@ _ORIGIN = np.zeros(3)
 
 
 class CartesianImpedanceController(LeafSystem):
-    """Inputs ``arm_state`` (q, v), ``X_WC`` and ``V_WC``; output ``torque``.
+    """Inputs ``arm_state`` (q, v), ``X_WC``, ``V_WC`` and ``lateral_stiffness_scale`` (the
+    task frame's x-y stiffness times it, damping kept at the configured ratio); output ``torque``.
 
     ``plant`` is the controller's own model of the arm and tool (no world), with as
     many positions as the arm has joints. ``compensate_gravity`` False leaves out the
@@ -53,6 +54,7 @@ class CartesianImpedanceController(LeafSystem):
         self._frame = task_frame
         self._n = plant.num_positions()
         self._K = np.concatenate([config.rotational_stiffness, config.translational_stiffness])
+        self._damping_ratio = config.damping_ratio
         self._B = 2.0 * config.damping_ratio * np.sqrt(self._K)
         # Equal gains on all three axes of a block are frame-independent: skip the rotations.
         self._isotropic = bool(np.all(self._K[:3] == self._K[0]) and np.all(self._K[3:] == self._K[3]))
@@ -70,6 +72,7 @@ class CartesianImpedanceController(LeafSystem):
         self._state = self.DeclareVectorInputPort("arm_state", 2 * self._n)
         self._X_WC = self.DeclareAbstractInputPort("X_WC", AbstractValue.Make(RigidTransform()))
         self._V_WC = self.DeclareVectorInputPort("V_WC", 6)
+        self._lateral_scale = self.DeclareVectorInputPort("lateral_stiffness_scale", 1)
         self.DeclareVectorOutputPort("torque", self._n, self._calc_torque)
 
     def arm_state_input(self):
@@ -80,6 +83,9 @@ class CartesianImpedanceController(LeafSystem):
 
     def velocity_input(self):
         return self._V_WC
+
+    def lateral_stiffness_scale_input(self):
+        return self._lateral_scale
 
     def _calc_torque(self, context: Context, output: BasicVector) -> None:
         x = self._state.Eval(context)
@@ -100,15 +106,22 @@ class CartesianImpedanceController(LeafSystem):
             [rotation_error(X_WC.rotation(), X_WT.rotation()), X_WC.translation() - X_WT.translation()]
         )
         velocity_error = V_WC - J @ v
-        if self._isotropic:
-            F = self._K * error + self._B * velocity_error
+        K, B, isotropic = self._K, self._B, self._isotropic
+        scale = float(self._lateral_scale.Eval(context)[0])
+        if scale != 1.0:  # the reference stiffens (or softens) x-y in the task frame
+            K = K.copy()
+            K[3:5] *= scale
+            B = 2.0 * self._damping_ratio * np.sqrt(K)
+            isotropic = False
+        if isotropic:
+            F = K * error + B * velocity_error
         else:
             # Gains are diagonal in the task frame T: K_W = R_WT K_T R_WT^T per 3x3 block.
             R_WT = X_WT.rotation().matrix()
             F = np.concatenate(
                 [
-                    R_WT @ (self._K[:3] * (R_WT.T @ error[:3]) + self._B[:3] * (R_WT.T @ velocity_error[:3])),
-                    R_WT @ (self._K[3:] * (R_WT.T @ error[3:]) + self._B[3:] * (R_WT.T @ velocity_error[3:])),
+                    R_WT @ (K[:3] * (R_WT.T @ error[:3]) + B[:3] * (R_WT.T @ velocity_error[:3])),
+                    R_WT @ (K[3:] * (R_WT.T @ error[3:]) + B[3:] * (R_WT.T @ velocity_error[3:])),
                 ]
             )
         # J^T Lambda F + N^T tau_posture with the dynamically consistent null-space

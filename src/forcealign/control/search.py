@@ -27,10 +27,13 @@ from forcealign.scenario import AxialForceConfig
 
 @dataclass(frozen=True)
 class ForceRegulated:
-    """``trajectory``'s rotation and x-y motion, with z servoed to ``axial.force``."""
+    """``trajectory``'s rotation and x-y motion, with z servoed to ``axial.force``; the
+    impedance's x-y stiffness times ``lateral_stiffness_scale`` meanwhile (a turn on a
+    tilted head drags the bit sideways by its friction over the stiffness)."""
 
     trajectory: PoseTrajectory
     axial: AxialForceConfig
+    lateral_stiffness_scale: float = 1.0
 
     accommodated = False  # the axial force is regulated here, not by Eq. 1
 

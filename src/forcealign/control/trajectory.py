@@ -60,6 +60,7 @@ class PoseTrajectory:
     """Piecewise pose reference X_WT(t); holds its last pose after the end."""
 
     accommodated = True  # the accommodation controller scales its steps by Eq. 1
+    lateral_stiffness_scale = 1.0  # the configured impedance
 
     def __init__(self, X_start: RigidTransform, start_time: float = 0.0):
         self._segments: list[Segment] = []
@@ -158,6 +159,11 @@ class Reference(Protocol):
 
     @property
     def end_time(self) -> float: ...
+
+    @property
+    def lateral_stiffness_scale(self) -> float:
+        """What the impedance law's x-y stiffness (task frame) is multiplied by while this reference is followed."""
+        ...
 
     def displacement(self, t0: float, t1: float, wrench: np.ndarray) -> tuple[np.ndarray, np.ndarray]: ...
 

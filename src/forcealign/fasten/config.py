@@ -53,6 +53,28 @@ class ScanTurnConfig(BaseModel):
     drop_duration: float = Field(
         1.0, ge=0.0, le=10.0, description="s held after the turn, for a head that came into line at its end to drop in"
     )
+    slide_within: float = Field(
+        0.005,
+        ge=0.0,
+        le=0.01,
+        description=(
+            "m: before a turn, slide the bit across the head by the scan's offset where that is at most this, "
+            "pressed lightly (slide_force); 0 turns where the bit rests"
+        ),
+    )
+    slide_force: float = Field(
+        1.0, gt=0.0, le=10.0, description="N pressed while sliding: at the turn's 8 N, friction holds a bit resting on the head's corners"
+    )
+    slide_duration: float = Field(0.5, gt=0.0, le=5.0, description="s for the slide (minimum jerk), after 0.3 s to lighten the press")
+    turn_stiffness_scale: float = Field(
+        4.0,
+        ge=1.0,
+        le=5.0,
+        description=(
+            "the impedance's x-y stiffness times this while the bit turns: turning on a tilted head, the rim's friction "
+            "drags the bit sideways by its force over the stiffness, a few millimetres at the configured one"
+        ),
+    )
     # Firmer than the scan's 5 N: corners that wedge in the 13-17 degree band are pushed past.
     axial: AxialForceConfig = AxialForceConfig(force=8.0, max_speed=0.008)
     fine_range: float = Field(

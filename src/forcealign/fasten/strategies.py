@@ -223,12 +223,19 @@ class ScanTurnTrial:
         if strategy.turn and (offset <= strategy.turn_within or prior <= strategy.fine_range):
             record.turned = True
             direction = -math.copysign(1.0, record.correction[2])
+            # Where the scan says the bit is off but close, it slides onto the head first: a
+            # turn takes up only what the clearance allows.
+            slid = 0.0 < offset <= strategy.slide_within
+            if slid and not self._slide((-record.correction[0], -record.correction[1])):
+                record.aborted = True  # the force limit stopped the slide: re-align to where the scan put the head
+                self.prior_radius = strategy.fine_range
+                return PlanarPose(x=head.x, y=head.y, theta=estimate.theta)
             # A turn that ends without the head dropping in turns back, which passes every
             # rotation again (a wedged corner can give way the other way) and leaves the
             # bit level at its old yaw for the next scan.
             if self._turn(direction) or (not self._aborted() and self._turn(-direction)):
                 record.engaged = True
-                return estimate
+                return PlanarPose(x=head.x, y=head.y, theta=estimate.theta) if slid else estimate
             record.aborted = self._aborted()
             self.failed_turns += int(prior <= strategy.fine_range)  # a turn where the fine model had put the bit
             if not record.aborted:
@@ -283,6 +290,21 @@ class ScanTurnTrial:
     def _aborted(self) -> bool:
         return self.context.robot.aborted()
 
+    def _slide(self, shift: tuple[float, float]) -> bool:
+        """Lighten the press to ``slide_force``, then move the bit ``shift`` (m, W) across the
+        head and hold 0.2 s; False where the force limit aborted it."""
+        context, strategy = self.context, self.config
+        robot = context.robot
+        X_start = robot.commanded_pose()
+        X_end = RigidTransform(X_start.rotation(), X_start.translation() + np.array([shift[0], shift[1], 0.0]))
+        path = PoseTrajectory(X_start, start_time=robot.time).then_hold(0.3).then_move_to(X_end, strategy.slide_duration).then_hold(0.2)
+        robot.follow(ForceRegulated(path, strategy.axial.model_copy(update={"force": strategy.slide_force})))
+        poll = context.config.poll_period
+        while robot.time < path.end_time - 1e-9:
+            if not robot.advance_to(min(robot.time + poll, path.end_time), poll):
+                return False
+        return True
+
     def _turn(self, direction: float) -> bool:
         """Turn the bit in place about its axis under a regulated axial force until the
         head drops into the socket (True) or the turn ends (False); then settle."""
@@ -295,7 +317,7 @@ class ScanTurnTrial:
             .then_move_to(RigidTransform(R_end, X_start.translation()), strategy.turn_duration)
             .then_hold(strategy.drop_duration)
         )
-        robot.follow(ForceRegulated(turn, strategy.axial))
+        robot.follow(ForceRegulated(turn, strategy.axial, strategy.turn_stiffness_scale))
         poll = context.config.poll_period
         engaged = False
         while not engaged and robot.time < turn.end_time - 1e-9:
