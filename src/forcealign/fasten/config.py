@@ -65,7 +65,7 @@ class ScanTurnConfig(BaseModel):
     slide_force: float = Field(
         1.0, gt=0.0, le=10.0, description="N pressed while sliding: at the turn's 8 N, friction holds a bit resting on the head's corners"
     )
-    slide_duration: float = Field(0.5, gt=0.0, le=5.0, description="s for the slide (minimum jerk), after 0.3 s to lighten the press")
+    slide_duration: float = Field(0.5, gt=0.0, le=5.0, description="s for the slide (minimum jerk), after the press is lightened")
     turn_stiffness_scale: float = Field(
         4.0,
         ge=1.0,

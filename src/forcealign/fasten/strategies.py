@@ -192,6 +192,12 @@ class ScanTurnStrategy(Strategy):
         return touch(last)
 
 
+# s: before a slide, for the force regulation to lift the command off the press (the arm
+# gives about 2 mm at 8 N, the regulation moves it at most 8 mm/s); after it, for the
+# lateral impedance to settle the tip on its command.
+_SLIDE_LIGHTEN, _SLIDE_SETTLE = 0.3, 0.2
+
+
 @dataclass
 class ScanTurnTrial:
     """One trial of scan and turn: the first estimate (where the corners are looked for
@@ -297,7 +303,12 @@ class ScanTurnTrial:
         robot = context.robot
         X_start = robot.commanded_pose()
         X_end = RigidTransform(X_start.rotation(), X_start.translation() + np.array([shift[0], shift[1], 0.0]))
-        path = PoseTrajectory(X_start, start_time=robot.time).then_hold(0.3).then_move_to(X_end, strategy.slide_duration).then_hold(0.2)
+        path = (
+            PoseTrajectory(X_start, start_time=robot.time)
+            .then_hold(_SLIDE_LIGHTEN)
+            .then_move_to(X_end, strategy.slide_duration)
+            .then_hold(_SLIDE_SETTLE)
+        )
         robot.follow(ForceRegulated(path, strategy.axial.model_copy(update={"force": strategy.slide_force})))
         poll = context.config.poll_period
         while robot.time < path.end_time - 1e-9:
