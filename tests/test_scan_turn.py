@@ -44,6 +44,15 @@ def _run(fastening, misalignment_mm_deg, true_pose=SCREW, trial_id=0):
     return simulator.run(trial)
 
 
+def _assert_seated_on_the_head(simulator, screw):
+    """A success the loop judged by the tip's height is a bit over the head: its axis within
+    the socket's radial play of the screw's (half the across-corners difference: 0.87 mm here)."""
+    fastener = SCENARIO.fastener
+    play = (fastener.socket_across_flats - fastener.head_across_flats) / math.sqrt(3.0)
+    p_WT = simulator.robot.tip_pose().translation()
+    assert math.hypot(p_WT[0] - screw.x, p_WT[1] - screw.y) < play, (p_WT, screw)
+
+
 # (misalignment in mm, mm, deg), most descents allowed, whether the bit must have turned
 HARD_CASES = {
     "theta +29 deg, centred": ((0.0, 0.0, 29.0), 1, True),
@@ -63,6 +72,7 @@ def test_hard_cases_fasten_within_the_force_limit(fastening, case):
     assert result.attempts <= most_descents
     assert result.peak_force < 40.0
     assert any(a.turned for a in result.attempt_log) == must_turn
+    _assert_seated_on_the_head(fastening[0], SCREW)
     if misalignment[0] == 14.5:
         assert result.attempt_log[0].landed == "surface"
 
@@ -173,3 +183,4 @@ def test_a_bit_resting_a_little_off_the_head_is_slid_onto_it_and_turned_without_
     assert result.success and result.peak_force < 40.0, result.to_dict()
     assert result.attempt_log[0].turned
     assert result.attempts == (1 if now else 2), result.to_dict()
+    _assert_seated_on_the_head(turning, SCREW)
