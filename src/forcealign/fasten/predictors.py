@@ -60,6 +60,11 @@ def _trial_stream(trial_id: int, true_pose: PlanarPose, estimate: PlanarPose) ->
     return np.random.default_rng([_ORACLE_STREAM, trial_id, *words.tolist()])
 
 
+def _check_error(error: tuple[float, float]) -> None:
+    if not all(math.isfinite(spread) and spread >= 0.0 for spread in error):
+        raise ValueError(f"oracle error {error}: each spread must be a finite number of metres >= 0")
+
+
 class OraclePredictor:
     """Returns the true misalignment, in W or (``target="misalignment_E"``) in the
     estimate's frame. A test device: the controller itself never receives the true pose.
@@ -74,8 +79,7 @@ class OraclePredictor:
     evaluation measures what a scan model of that accuracy would buy, with no model."""
 
     def __init__(self, true_pose: PlanarPose | None = None, target: Target = "misalignment", error: tuple[float, float] = (0.0, 0.0)):
-        if not all(math.isfinite(spread) and spread >= 0.0 for spread in error):
-            raise ValueError(f"oracle error {error}: each spread must be a finite number of metres >= 0")
+        _check_error(error)
         self._true = None if true_pose is None else np.array(true_pose.as_tuple())
         self.per_trial = true_pose is None
         self.target = target
@@ -209,7 +213,7 @@ class Oracle:
     error: tuple[float, float] = (0.0, 0.0)
 
     def __post_init__(self) -> None:
-        self()  # an error out of range is refused here, not in a worker
+        _check_error(self.error)  # refused where the factory is made, not in a worker
 
     def fingerprint(self) -> dict[str, Any]:
         return {

@@ -310,11 +310,7 @@ class ScanTurnTrial:
             .then_hold(_SLIDE_SETTLE)
         )
         robot.follow(ForceRegulated(path, strategy.axial.model_copy(update={"force": strategy.slide_force})))
-        poll = context.config.poll_period
-        while robot.time < path.end_time - 1e-9:
-            if not robot.advance_to(min(robot.time + poll, path.end_time), poll):
-                return False
-        return True
+        return robot.advance_to(path.end_time, context.config.poll_period)
 
     def _turn(self, direction: float) -> bool:
         """Turn the bit in place about its axis under a regulated axial force until the
