@@ -6,15 +6,19 @@ import math
 
 import numpy as np
 import pytest
+from pydrake.math import RigidTransform
 
+from forcealign.control.probe import SurfaceBelief
 from forcealign.fasten import loop as fasten_loop
 from forcealign.fasten.config import FasteningConfig, ScanTurnConfig
 from forcealign.fasten.predictors import CoarseToFine, OraclePredictor
-from forcealign.fasten.records import FasteningTrial
+from forcealign.fasten.records import AttemptRecord, FasteningTrial
 from forcealign.fasten.simulation import FasteningSimulator
+from forcealign.fasten.strategies import ScanTurnTrial, TrialContext
 from forcealign.learn import Estimate
-from forcealign.scenario import PlanarPose, ScenarioConfig, load_scenario
+from forcealign.scenario import PlanarPose, ScenarioConfig, apply_overrides, load_scenario
 from forcealign.sim import episode as probe_episode
+from forcealign.sim.world import WorldDraw
 
 SCENARIO = load_scenario("scan")  # the protocol of the scan presets' models
 SCREW = SCENARIO.scene.screw_pose + PlanarPose(x=0.02, y=-0.03, theta=math.radians(20.0))
@@ -184,3 +188,115 @@ def test_a_bit_resting_a_little_off_the_head_is_slid_onto_it_and_turned_without_
     assert result.attempt_log[0].turned
     assert result.attempts == (1 if now else 2), result.to_dict()
     _assert_seated_on_the_head(turning, SCREW)
+
+
+
+class _Timid(_Oracle):
+    """The oracle's answer at half the offset, in the right direction: the fine model reads
+    a bit beyond its range so (4-7 mm as 2-3 mm, the demo-sized models in the realistic cell)."""
+
+    def estimate(self, features):
+        said = super().estimate(features)
+        return Estimate(mean=np.array([0.5 * said.mean[0], 0.5 * said.mean[1], said.mean[2]]), std=said.std,
+                        spread=said.spread, mahalanobis=said.mahalanobis, ood=said.ood)
+
+
+@pytest.mark.parametrize("rescans", [0, 2], ids=["one slide", "slides checked by rescans"])
+def test_a_slide_read_short_is_checked_by_another_scan_and_finished(rescans):
+    # 4.8 mm off at -20 deg on a head tilted 1.7 deg, friction 0.8 (the realistic cell's
+    # upper end), read as 2.4 mm: one slide leaves the bit beyond the socket's play and
+    # the turn fails; a scan after each long slide reads what is left, and the bit
+    # fastens in the one descent. (Nominally the turn walks it on either way.)
+    timid = _Timid()
+    cell = apply_overrides(SCENARIO, ["contact.static_friction=0.8", "contact.dynamic_friction=0.8"])
+    simulator = FasteningSimulator(cell, FasteningConfig(strategy=ScanTurnConfig(rescans=rescans)), timid)
+    simulator.robot.use_world(WorldDraw(cell, screw_tilt=(0.03, 0.0)))
+    simulator.robot.place_screw(SCREW)
+    misaligned = SCREW + PlanarPose(x=0.0034, y=-0.0034, theta=math.radians(-20.0))
+    result = simulator.loop.run(FasteningTrial(0, SCREW, misaligned))
+    assert result.success and result.peak_force < 40.0, result.to_dict()
+    assert result.attempt_log[0].turned
+    assert (result.attempts == 1) == (rescans > 0), result.to_dict()
+    _assert_seated_on_the_head(simulator, SCREW)
+
+
+class _ExactArm:
+    """A stand-in robot whose tip is wherever its reference puts it, with a probe whose
+    head drops in on a turn begun within the socket's radial play of it: the strategy's
+    decisions alone, on no physics."""
+
+    def __init__(self, p_WT, head):
+        self.belief = SurfaceBelief.of(SCENARIO)
+        self.X_cmd = RigidTransform(np.array([*p_WT, self.belief.head_top]))  # resting on the head
+        fastener = SCENARIO.fastener
+        self.play = (fastener.socket_across_flats - fastener.head_across_flats) / math.sqrt(3.0)
+        self.head, self.time, self.reference, self.turned_at = np.array(head), 0.0, None, []
+
+    # Robot
+    def commanded_pose(self):
+        return self.X_cmd
+
+    tip_pose = commanded_pose
+
+    def follow(self, reference):
+        self.reference = reference
+
+    def advance_to(self, t, poll_period=None):
+        self.X_cmd = self.reference.trajectory.pose(min(t, self.reference.end_time))
+        self.time = t
+        return True
+
+    def aborted(self):
+        return False
+
+    # Probe
+    scenario = SCENARIO
+
+    def scan(self, yaw, config):
+        return np.zeros(19)
+
+    def is_engaged(self):
+        return bool(self.turned_at) and float(np.linalg.norm(self.turned_at[-1] - self.head)) < self.play
+
+    def settle(self, deadline):
+        self.time = deadline
+
+
+class _Scaled:
+    """Puts the head at ``gain`` times its true offset from the bit (E = W at yaw 0)."""
+
+    def __init__(self, head, gain):
+        self.head, self.gain = np.array(head), gain
+
+    def estimate(self, features):
+        bit = np.asarray(features["estimated_pose"])[:2]
+        offset = self.gain * (bit - self.head)
+        return Estimate(mean=np.array([*offset, 0.1]), std=np.zeros(3), spread=np.float64(0), mahalanobis=np.float64(0),
+                        ood=np.bool_(False))
+
+
+@pytest.mark.parametrize("rescans", [0, 2], ids=["one slide", "rescans"])
+@pytest.mark.parametrize("gain", [0.5, 2.0], ids=["read short", "read long"])
+def test_rescans_bring_the_bit_onto_the_head_whether_the_scan_reads_short_or_long(gain, rescans):
+    # 2.4 mm off after a re-alignment. Read short, each rescan reads what is left and the
+    # slides close in; read long, the rescan from beyond the head points back, and the bit
+    # goes halfway between the two estimates, which straddle the head. One slide leaves
+    # it 1.2 or 2.4 mm off, beyond the socket's play.
+    head, bit = (0.0, 0.0), (0.0024, 0.0)
+    arm = _ExactArm(bit, head)
+    turn = ScanTurnTrial._turn
+
+    def turn_noting_where(self, direction, turns=1.0):
+        arm.turned_at.append(arm.X_cmd.translation()[:2].copy())
+        return turn(self, direction, turns)
+
+    config = FasteningConfig(strategy=ScanTurnConfig(touch_off=False, rescans=rescans))
+    trial = ScanTurnTrial(TrialContext(arm, arm, _Scaled(head, gain), config), config.strategy, PlanarPose(x=bit[0]))
+    trial.prior_radius = config.strategy.fine_range  # as after a re-alignment
+    record = AttemptRecord(estimate=(*bit, 0.0), wrench=(0.0,) * 6, engaged=False, peak_force=8.0, aborted=False, landed="head")
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(ScanTurnTrial, "_turn", turn_noting_where)
+        trial.correct(PlanarPose(x=bit[0]), record, None)
+    assert record.turned and record.engaged == (rescans > 0), arm.turned_at
+    if rescans and gain > 1.0:  # halfway between estimates that straddle the head by as much: on it
+        assert np.linalg.norm(arm.turned_at[0] - np.array(head)) < 1e-6

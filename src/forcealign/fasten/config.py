@@ -30,12 +30,13 @@ class ScanTurnConfig(BaseModel):
     After a descent that rests on the head, a tilt scan (the scenario's
     ``probe.scan``) tells the model where the head is. If it says the bit is
     nearly centred, or the descent followed a re-alignment (the head is then near
-    whatever the scan says), the bit turns in place under an axial force through a full
-    60 degree period of the hexagon, so the head drops in whatever its rotation,
-    and turns back if it did not; otherwise the bit re-aligns in x-y (never in yaw:
-    the turn takes care of that) and descends again. A descent that lands on the
-    surface beside the head felt nothing of it; the next ones try ``miss_offsets``
-    from the first estimate.
+    whatever the scan says), the bit slides onto the head by the scan's offset
+    (checked by further scans after a long slide) and turns in place under an axial
+    force through a full 60 degree period of the hexagon, so the head drops in whatever
+    its rotation, and turns back through its start and as far beyond if it did not;
+    otherwise the bit re-aligns in x-y (never in yaw: the turn takes care of that) and
+    descends again. A descent that lands on the surface beside the head felt nothing of
+    it; the next ones try ``miss_offsets`` from the first estimate.
     """
 
     model_config = ConfigDict(extra="forbid", frozen=True)
@@ -48,7 +49,12 @@ class ScanTurnConfig(BaseModel):
         le=0.005,
         description="m: turn when the predicted x-y offset is this small (a turn that fails costs time, not a descent)",
     )
-    turn_angle: float = Field(math.radians(62.0), gt=0.0, le=math.radians(180.0), description="rad; 60 deg passes every rotation")
+    turn_angle: float = Field(
+        math.radians(62.0),
+        gt=0.0,
+        le=math.radians(180.0),
+        description="rad; 60 deg passes every rotation (the tool's yaw lags behind: the turn back goes twice as far)",
+    )
     turn_duration: float = Field(3.0, gt=0.0, le=30.0, description="s for the turn (minimum jerk)")
     drop_duration: float = Field(
         1.0, ge=0.0, le=10.0, description="s held after the turn, for a head that came into line at its end to drop in"
@@ -58,14 +64,28 @@ class ScanTurnConfig(BaseModel):
         ge=0.0,
         le=0.01,
         description=(
-            "m: before a turn, slide the bit across the head by the scan's offset where that is at most this, "
-            "pressed lightly (slide_force); 0 turns where the bit rests"
+            "m: before a turn, slide the bit across the head to where the scan puts the head where that is at most "
+            "this far, pressed lightly (slide_force) and under the turn's lateral stiffness; 0 turns where the bit rests"
         ),
     )
     slide_force: float = Field(
         1.0, gt=0.0, le=10.0, description="N pressed while sliding: at the turn's 8 N, friction holds a bit resting on the head's corners"
     )
     slide_duration: float = Field(0.5, gt=0.0, le=5.0, description="s for the slide (minimum jerk), after the press is lightened")
+    rescans: int = Field(
+        2,
+        ge=0,
+        le=5,
+        description=(
+            "scans (fine model) after a slide longer than rescan_beyond, each followed by a slide to where it puts "
+            "the head, before the turn: beyond its range the fine model reads a bit 4-7 mm off as 2-3 mm, right in "
+            "direction, so each slide leaves less and the next scan reads it within range; a scan that points back "
+            "the way the bit came puts the head halfway between its estimate and the one before"
+        ),
+    )
+    rescan_beyond: float = Field(
+        0.001, ge=0.0, le=0.005, description="m: a slide at most this long is not checked by another scan"
+    )
     turn_stiffness_scale: float = Field(
         4.0,
         ge=1.0,

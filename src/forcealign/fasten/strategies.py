@@ -147,9 +147,9 @@ class ScanTurnStrategy(Strategy):
 
     After a descent that rests on the head, a tilt scan (the scenario's ``probe.scan``)
     tells the scan models where the head is. If they say the bit is nearly centred, or
-    the descent followed a re-alignment, the bit turns in place under an axial force
-    through a full period of the hexagon, and back if the head did not drop in;
-    otherwise it re-aligns in x-y only and descends again. A descent that lands beside
+    the descent followed a re-alignment, the bit slides onto the head (rescanned after a
+    long slide) and turns in place under an axial force through a full period of the
+    hexagon, and back past its start if the head did not drop in; otherwise it re-aligns in x-y only and descends again. A descent that lands beside
     the head tries the configured offsets from the first estimate in turn."""
 
     name: ClassVar[StrategyName] = "scan-turn"
@@ -231,15 +231,18 @@ class ScanTurnTrial:
             direction = -math.copysign(1.0, record.correction[2])
             # Where the scan says the bit is off but close, it slides onto the head first: a
             # turn takes up only what the clearance allows.
-            slid = 0.0 < offset <= strategy.slide_within
-            if slid and not self._slide((-record.correction[0], -record.correction[1])):
-                record.aborted = True  # the force limit stopped the slide: re-align to where the scan put the head
+            onto = self._slide_onto(estimate.theta, record, head)
+            if onto is None:
+                record.aborted = True  # the force limit stopped a slide: re-align to where the scan put the head
                 self.prior_radius = strategy.fine_range
                 return PlanarPose(x=head.x, y=head.y, theta=estimate.theta)
-            # A turn that ends without the head dropping in turns back, which passes every
-            # rotation again (a wedged corner can give way the other way) and leaves the
-            # bit level at its old yaw for the next scan.
-            if self._turn(direction) or (not self._aborted() and self._turn(-direction)):
+            head, slid = onto
+            # A turn that ends without the head dropping in turns back through its start and
+            # as far beyond: friction and the arm's damping leave the tool's yaw 20-50 deg
+            # behind its command, so one turn can end short of the rotation the head needs,
+            # on either side of the start (a wedged corner can also give way the other way).
+            # The socket ends a period of the hexagon from where it began, for the next scan.
+            if self._turn(direction) or (not self._aborted() and self._turn(-direction, 2.0)):
                 record.engaged = True
                 return PlanarPose(x=head.x, y=head.y, theta=estimate.theta) if slid else estimate
             record.aborted = self._aborted()
@@ -248,6 +251,49 @@ class ScanTurnTrial:
                 head, _ = self._locate(estimate.theta, record, self._prior(strategy.fine_range))
         self.prior_radius = strategy.fine_range
         return PlanarPose(x=head.x, y=head.y, theta=estimate.theta)
+
+    def _slide_onto(self, yaw: float, record: AttemptRecord, head: PlanarPose) -> tuple[PlanarPose, bool] | None:
+        """Slide the bit onto ``head`` where it is at most ``slide_within`` away. A slide
+        longer than ``rescan_beyond`` is checked by another scan from where it ended (the
+        fine model reads a bit beyond its range as nearer than it is, in the right
+        direction), and slid on to what that scan says, ``rescans`` times at most. A scan
+        that sends the bit back the way it came says it passed the head: the head is then
+        taken halfway between the two scans' estimates of it, and slid to without another
+        scan. A bit held part-way down over the head (a wedged corner) is not slid: it
+        would not follow. Returns where the head is believed to be and whether the bit
+        slid; None where the force limit stopped a slide."""
+        strategy = self.config
+        slid = False
+        for rescans_left in range(strategy.rescans, -1, -1):
+            step = self._to(head)
+            if not 0.0 < math.hypot(*step) <= strategy.slide_within or self._held():
+                break
+            if not self._slide_to(head):
+                return None
+            slid = True
+            if math.hypot(*step) <= strategy.rescan_beyond or not rescans_left:
+                break
+            self._press()
+            passed = head
+            head, _ = self._locate(yaw, record, self._prior(strategy.fine_range))
+            if float(self._to(head) @ step) >= 0.0:
+                continue
+            head = PlanarPose(x=0.5 * (passed.x + head.x), y=0.5 * (passed.y + head.y), theta=yaw)
+            if 0.0 < math.hypot(*self._to(head)) <= strategy.slide_within and not self._held() and not self._slide_to(head):
+                return None
+            break
+        return head, slid
+
+    def _to(self, head: PlanarPose) -> np.ndarray:
+        """From the measured tip to ``head`` (m, W, x-y)."""
+        p_WT = self.context.robot.tip_pose().translation()
+        return np.array([head.x - p_WT[0], head.y - p_WT[1]])
+
+    def _held(self) -> bool:
+        """The tip is a quarter of the socket's depth or more below the head's top: the
+        socket is part-way over the head, held by it."""
+        belief = self.context.probe.belief
+        return bool(self.context.robot.tip_pose().translation()[2] < belief.head_top - 0.25 * belief.fastener.socket_depth)
 
     def _prior(self, near: float | None = None) -> float:
         """How far off the next scan may take the bit to be: ``near`` (default: what the last
@@ -296,32 +342,45 @@ class ScanTurnTrial:
     def _aborted(self) -> bool:
         return self.context.robot.aborted()
 
-    def _slide(self, shift: tuple[float, float]) -> bool:
-        """Lighten the press to ``slide_force``, then move the bit ``shift`` (m, W) across the
-        head and hold 0.2 s; False where the force limit aborted it."""
+    def _slide_to(self, head: PlanarPose) -> bool:
+        """Lighten the press to ``slide_force``, then move the command to ``head``'s x-y under
+        the turn's lateral stiffness, so the tip follows it across the head's friction, and
+        hold 0.2 s; False where the force limit aborted it."""
         context, strategy = self.context, self.config
         robot = context.robot
         X_start = robot.commanded_pose()
-        X_end = RigidTransform(X_start.rotation(), X_start.translation() + np.array([shift[0], shift[1], 0.0]))
+        X_end = RigidTransform(X_start.rotation(), np.array([head.x, head.y, X_start.translation()[2]]))
         path = (
             PoseTrajectory(X_start, start_time=robot.time)
             .then_hold(_SLIDE_LIGHTEN)
             .then_move_to(X_end, strategy.slide_duration)
             .then_hold(_SLIDE_SETTLE)
         )
-        robot.follow(ForceRegulated(path, strategy.axial.model_copy(update={"force": strategy.slide_force})))
+        axial = strategy.axial.model_copy(update={"force": strategy.slide_force})
+        robot.follow(ForceRegulated(path, axial, strategy.turn_stiffness_scale))
         return robot.advance_to(path.end_time, context.config.poll_period)
 
-    def _turn(self, direction: float) -> bool:
-        """Turn the bit in place about its axis under a regulated axial force until the
-        head drops into the socket (True) or the turn ends (False); then settle."""
+    def _press(self) -> None:
+        """Press at the turn's force where the bit stands, for as long as the lightened slide
+        took to lift off (the regulation's speed over the arm's give): a scan then starts
+        from the press it starts from after a turn."""
+        context, strategy = self.context, self.config
+        robot = context.robot
+        hold = PoseTrajectory(robot.commanded_pose(), start_time=robot.time).then_hold(_SLIDE_LIGHTEN)
+        robot.follow(ForceRegulated(hold, strategy.axial))
+        robot.advance_to(hold.end_time, context.config.poll_period)
+
+    def _turn(self, direction: float, turns: float = 1.0) -> bool:
+        """Turn the bit in place about its axis, ``turns`` times ``turn_angle`` at the
+        configured rate, under a regulated axial force until the head drops into the
+        socket (True) or the turn ends (False); then settle."""
         context, strategy = self.context, self.config
         robot, probe = context.robot, context.probe
         X_start = robot.commanded_pose()
-        R_end = RotationMatrix.MakeZRotation(direction * strategy.turn_angle).multiply(X_start.rotation())
+        R_end = RotationMatrix.MakeZRotation(direction * turns * strategy.turn_angle).multiply(X_start.rotation())
         turn = (
             PoseTrajectory(X_start, start_time=robot.time)
-            .then_move_to(RigidTransform(R_end, X_start.translation()), strategy.turn_duration)
+            .then_move_to(RigidTransform(R_end, X_start.translation()), turns * strategy.turn_duration)
             .then_hold(strategy.drop_duration)
         )
         robot.follow(ForceRegulated(turn, strategy.axial, strategy.turn_stiffness_scale))
