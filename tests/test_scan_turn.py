@@ -63,7 +63,9 @@ HARD_CASES = {
     "theta -29.5 deg, centred": ((0.0, 0.0, -29.5), 1, True),
     "theta in the wedge band (15 deg)": ((0.3, -0.2, 15.0), 1, True),
     "offset at the range's edge, theta 25 deg": ((15.0, 0.0, 25.0), 2, True),
-    "corner of the range: lands beside the head": ((14.5, -14.5, 10.0), 5, False),
+    # Beside the head: the sweep's two contacts put the next descent on it.
+    "corner of the range: lands beside the head": ((14.5, -14.5, 10.0), 2, True),
+    "an estimate tail 21.5 mm off: lands beside the head": ((-20.0, 8.0, -15.0), 2, True),
 }
 
 
@@ -77,8 +79,17 @@ def test_hard_cases_fasten_within_the_force_limit(fastening, case):
     assert result.peak_force < 40.0
     assert any(a.turned for a in result.attempt_log) == must_turn
     _assert_seated_on_the_head(fastening[0], SCREW)
-    if misalignment[0] == 14.5:
-        assert result.attempt_log[0].landed == "surface"
+    assert (result.attempt_log[0].landed == "surface") == (math.hypot(*misalignment[:2]) > 18.0)
+
+
+def test_without_the_sweep_a_bit_beside_the_head_looks_at_the_corners():
+    oracle = _Oracle()
+    simulator = FasteningSimulator(SCENARIO, FasteningConfig(strategy=ScanTurnConfig(sweep_radius=None)), oracle)
+    result = _run((simulator, oracle), (14.5, -14.5, 10.0))
+    assert result.success and 2 < result.attempts <= 5, result.to_dict()
+    corner = ScanTurnConfig().miss_offsets[0]
+    second = result.attempt_log[1].estimate
+    assert second[:2] == pytest.approx((SCREW.x + 0.0145 + corner[0], SCREW.y - 0.0145 + corner[1]))
 
 
 def test_the_controller_never_reads_the_true_pose(fastening, monkeypatch):

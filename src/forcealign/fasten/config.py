@@ -126,12 +126,28 @@ class ScanTurnConfig(BaseModel):
         ),
     )
     touch_off_reach: float = Field(0.006, gt=0.0, le=0.02, description="m below the configured surface to look for it")
+    sweep_radius: float | None = Field(
+        0.0215,
+        gt=0.0,
+        le=0.05,
+        description=(
+            "m: after the first descent that lands beside the head, the bit, raised to half the head's height over "
+            "the surface, circles the first estimate at this radius until its side meets the head, and the next "
+            "descent goes where the head must be. A miss is an estimate more than the socket's reach (~18 mm) off; "
+            "the x-y-theta noise square's corners and the estimate tails reach 21 and 25 mm, so a circle at 21.5 mm "
+            "passes within 3.5 mm of any such head. null: the miss_offsets alone"
+        ),
+    )
+    sweep_speed: float = Field(0.03, gt=0.0, le=0.1, description="m/s, tip speed on the sweep")
+    sweep_force: float = Field(
+        1.0, gt=0.0, le=10.0, description="N of lateral force over free space that says the bit's side met the head on the sweep"
+    )
     miss_offsets: tuple[tuple[float, float], ...] = Field(
         ((0.0125, 0.0125), (-0.0125, 0.0125), (-0.0125, -0.0125), (0.0125, -0.0125)),
         description=(
-            "m, W: where to look after landing beside the head, as offsets of the head from the first "
-            "estimate. A miss means the estimate is off by more than the socket's reach (~18 mm), which "
-            "within the +-15 mm noise square leaves its corners"
+            "m, W: where to look after landing beside the head where the sweep met nothing (or the swept estimate "
+            "landed beside it too), as offsets of the head from the first estimate: within the +-15 mm noise "
+            "square, a miss leaves its corners"
         ),
     )
 

@@ -26,7 +26,7 @@ from forcealign.control.record import ProbeResult, in_frame_of
 from forcealign.control.robot import Robot
 from forcealign.control.search import ForceRegulated
 from forcealign.control.touch_off import HeadInTheWay, touch_surface
-from forcealign.control.trajectory import PoseTrajectory
+from forcealign.control.trajectory import PoseTrajectory, move_duration, move_time
 from forcealign.fasten.config import FasteningConfig, PaperConfig, ScanTurnConfig, StrategyConfig, StrategyName
 from forcealign.fasten.predictors import Predictor
 from forcealign.fasten.records import AttemptRecord
@@ -196,6 +196,14 @@ class ScanTurnStrategy(Strategy):
 # gives about 2 mm at 8 N, the regulation moves it at most 8 mm/s); after it, for the
 # lateral impedance to settle the tip on its command.
 _SLIDE_LIGHTEN, _SLIDE_SETTLE = 0.3, 0.2
+# m: how far outside the socket's reach of the head the sweep's second approach starts.
+_SWEEP_CLEAR = 0.004
+
+
+def _turned(v: np.ndarray, angle: float) -> np.ndarray:
+    """``v`` (x-y) turned by ``angle`` (rad) about z."""
+    c, s = math.cos(angle), math.sin(angle)
+    return np.array([c * v[0] - s * v[1], s * v[0] + c * v[1]])
 
 
 @dataclass
@@ -211,15 +219,24 @@ class ScanTurnTrial:
     corners_tried: int = 0
     prior_radius: float = field(default=math.inf)
     failed_turns: int = 0  # turns in a row that failed where the fine model had put the bit
+    swept: bool = False  # the sweep beside the head has run (once a trial)
 
     def correct(self, estimate: PlanarPose, record: AttemptRecord, reading: ProbeResult) -> PlanarPose | None:
         strategy = self.config
         if record.landed == "surface":
+            self.prior_radius, self.failed_turns = math.inf, 0
+            if strategy.sweep_radius is not None and not self.swept:
+                self.swept = True
+                found = self._sweep(strategy.sweep_radius)
+                if found is not None:
+                    head, crossed = found
+                    # Two contacts put the head within the fine model's range: the next scan asks it.
+                    self.prior_radius = strategy.fine_range if crossed else math.inf
+                    return head
             if self.corners_tried == len(strategy.miss_offsets):
                 return None
             corner = strategy.miss_offsets[self.corners_tried]
             self.corners_tried += 1
-            self.prior_radius, self.failed_turns = math.inf, 0
             return PlanarPose(x=self.first.x + corner[0], y=self.first.y + corner[1], theta=self.first.theta)
         prior = self._prior()
         head, offset = self._locate(estimate.theta, record, prior)
@@ -283,6 +300,87 @@ class ScanTurnTrial:
                 return None
             break
         return head, slid
+
+    def _sweep(self, radius: float) -> tuple[PlanarPose, bool] | None:
+        """The bit rests on the surface beside the head. Raised to half the head's height
+        over the surface, it moves out to the circle of ``radius`` about the first estimate
+        and around it until its side meets the head (the lateral force rises by
+        ``sweep_force`` over what it read at rest there). The socket's outer hexagon
+        touches the head at about the same distance each time (``reach``: the mean of flat
+        on flat and corner on corner), so the head is first put that far past the tip,
+        against the force; friction tilts that force towards the motion, by up to 45 deg.
+        The bit then backs off, goes 50 deg around that estimate and comes in towards it
+        until it meets the head again: the head is where circles of ``reach`` about the
+        two contacts meet, on the side the forces point away from. Returns the estimate and
+        whether it crossed two contacts at least 8 mm apart (then good to a millimetre or
+        two), or None where the circle met nothing."""
+        context = self.context
+        robot, probe, limits = context.robot, context.probe, context.config
+        fastener = probe.belief.fastener
+        X_rest = robot.commanded_pose()
+        p_WT = robot.tip_pose().translation()
+        z = probe.belief.surface_height + 0.5 * fastener.head_height
+        X_up = RigidTransform(X_rest.rotation(), np.array([p_WT[0], p_WT[1], z]))
+        rise = PoseTrajectory(X_rest, start_time=robot.time).then_move_to(X_up, move_time(X_rest, X_up, limits)).then_hold(_SLIDE_LIGHTEN)
+        robot.follow(rise)
+        robot.advance_to(rise.end_time)
+        baseline = robot.readings_between(robot.time - 0.5 * _SLIDE_LIGHTEN, robot.time)[:, :2].mean(axis=0)
+
+        centre = np.array([self.first.x, self.first.y])
+        out = p_WT[:2] - centre
+        start = math.atan2(out[1], out[0]) if math.hypot(*out) > 1e-3 else math.pi / 4.0
+        circle = [centre + radius * np.array([math.cos(a), math.sin(a)]) for a in start + np.radians(np.arange(0.0, 361.0, 30.0))]
+        first = self._feel_along(circle, z, baseline)
+        if first is None:
+            return None
+        p_W1, F_W1 = first
+        outer = fastener.socket_across_flats + 2.0 * fastener.socket_wall_thickness
+        reach = 0.25 * (1.0 + 2.0 / math.sqrt(3.0)) * (outer + fastener.head_across_flats)
+        n_1 = F_W1 / np.linalg.norm(F_W1)  # the force on the bit points away from the head
+        head = p_W1 - reach * n_1
+        around = [_turned(n_1, math.radians(angle)) for angle in (0.0, 25.0, 50.0)]
+        # Out, around at a clearance, and in all the way to where the head was put.
+        second = self._feel_along([head + (reach + _SWEEP_CLEAR) * n for n in around] + [head], z, baseline)
+        if second is None:
+            return PlanarPose(x=float(head[0]), y=float(head[1]), theta=self.first.theta), False
+        p_W2, F_W2 = second
+        n_2 = F_W2 / np.linalg.norm(F_W2)
+        chord = p_W2 - p_W1
+        half = 0.5 * float(np.linalg.norm(chord))
+        if not _SWEEP_CLEAR < half < reach:  # too close together to cross well: each contact's own estimate
+            head = 0.5 * (p_W1 + p_W2) - 0.5 * reach * (n_1 + n_2)
+            return PlanarPose(x=float(head[0]), y=float(head[1]), theta=self.first.theta), False
+        across = np.array([-chord[1], chord[0]]) / (2.0 * half)
+        side = 1.0 if float(across @ (n_1 + n_2)) <= 0.0 else -1.0
+        head = 0.5 * (p_W1 + p_W2) + side * math.sqrt(reach**2 - half**2) * across
+        return PlanarPose(x=float(head[0]), y=float(head[1]), theta=self.first.theta), True
+
+    def _feel_along(self, points: list[np.ndarray], z: float, baseline: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+        """Move through ``points`` (x-y, m, W) at height ``z`` until the lateral force rises
+        by ``sweep_force`` over ``baseline``; then back off onto the tip where it stands.
+        Returns the tip's x-y and the force there, or None at the end of the path."""
+        context, strategy = self.context, self.config
+        robot, probe, limits = context.robot, context.probe, context.config
+        X_from = robot.commanded_pose()
+        path = PoseTrajectory(X_from, start_time=robot.time)
+        for p in points:
+            X_to = RigidTransform(X_from.rotation(), np.array([p[0], p[1], z]))
+            distance = float(np.linalg.norm(X_to.translation() - X_from.translation()))
+            path.then_move_to(X_to, move_duration(distance, strategy.sweep_speed, limits.max_acceleration))
+            X_from = X_to
+        robot.follow(path)
+        samples = probe.scenario.probe.read_samples
+        while robot.time < path.end_time - 1e-9:
+            robot.advance_to(min(robot.time + limits.poll_period, path.end_time))
+            F_W = probe.reading(samples)[:2] - baseline
+            if math.hypot(*F_W) > strategy.sweep_force:
+                p_WT = robot.tip_pose().translation()
+                X_here = RigidTransform(X_from.rotation(), np.array([p_WT[0], p_WT[1], z]))
+                back = PoseTrajectory(robot.commanded_pose(), start_time=robot.time).then_move_to(X_here, _SLIDE_LIGHTEN)
+                robot.follow(back)
+                robot.advance_to(back.end_time)
+                return p_WT[:2].copy(), F_W
+        return None
 
     def _to(self, head: PlanarPose) -> np.ndarray:
         """From the measured tip to ``head`` (m, W, x-y)."""
