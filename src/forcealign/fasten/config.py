@@ -30,13 +30,14 @@ class ScanTurnConfig(BaseModel):
     After a descent that rests on the head, a tilt scan (the scenario's
     ``probe.scan``) tells the model where the head is. If it says the bit is
     nearly centred, or the descent followed a re-alignment (the head is then near
-    whatever the scan says), the bit slides onto the head by the scan's offset
+    whatever the scan says), the bit slides onto the head where the scan puts it
     (checked by further scans after a long slide) and turns in place under an axial
     force through a full 60 degree period of the hexagon, so the head drops in whatever
     its rotation, and turns back through its start and as far beyond if it did not;
     otherwise the bit re-aligns in x-y (never in yaw: the turn takes care of that) and
     descends again. A descent that lands on the surface beside the head felt nothing of
-    it; the next ones try ``miss_offsets`` from the first estimate.
+    it: the bit sweeps round beside the head until its side meets it, and where that
+    finds nothing, the next descents try ``miss_offsets`` from the first estimate.
     """
 
     model_config = ConfigDict(extra="forbid", frozen=True)

@@ -149,8 +149,10 @@ class ScanTurnStrategy(Strategy):
     tells the scan models where the head is. If they say the bit is nearly centred, or
     the descent followed a re-alignment, the bit slides onto the head (rescanned after a
     long slide) and turns in place under an axial force through a full period of the
-    hexagon, and back past its start if the head did not drop in; otherwise it re-aligns in x-y only and descends again. A descent that lands beside
-    the head tries the configured offsets from the first estimate in turn."""
+    hexagon, and back past its start if the head did not drop in; otherwise it re-aligns
+    in x-y only and descends again. After a descent that lands beside the head, the bit
+    feels round for it at half its height; where that finds nothing, the configured
+    offsets from the first estimate are tried in turn."""
 
     name: ClassVar[StrategyName] = "scan-turn"
     Config: ClassVar[type[PaperConfig | ScanTurnConfig]] = ScanTurnConfig
