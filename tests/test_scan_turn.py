@@ -202,13 +202,17 @@ def test_a_bit_resting_a_little_off_the_head_is_slid_onto_it_and_turned_without_
 
 
 
-class _Timid(_Oracle):
-    """The oracle's answer at half the offset, in the right direction: the fine model reads
-    a bit beyond its range so (4-7 mm as 2-3 mm, the demo-sized models in the realistic cell)."""
+class _Scaled:
+    """The true misalignment in the estimate's frame with its x-y times ``gain``, in the right
+    direction: the fine model reads a bit beyond its range short (4-7 mm as 2-3 mm, the
+    demo-sized models in the realistic cell) and one near the head long."""
+
+    def __init__(self, true_pose, gain):
+        self.oracle, self.gain = OraclePredictor(true_pose, "misalignment_E"), gain
 
     def estimate(self, features):
-        said = super().estimate(features)
-        return Estimate(mean=np.array([0.5 * said.mean[0], 0.5 * said.mean[1], said.mean[2]]), std=said.std,
+        said = self.oracle.estimate(features)
+        return Estimate(mean=np.array([self.gain * said.mean[0], self.gain * said.mean[1], said.mean[2]]), std=said.std,
                         spread=said.spread, mahalanobis=said.mahalanobis, ood=said.ood)
 
 
@@ -218,9 +222,9 @@ def test_a_slide_read_short_is_checked_by_another_scan_and_finished(rescans):
     # upper end), read as 2.4 mm: one slide leaves the bit beyond the socket's play and
     # the turn fails; a scan after each long slide reads what is left, and the bit
     # fastens in the one descent. (Nominally the turn walks it on either way.)
-    timid = _Timid()
+    reads_short = _Scaled(SCREW, 0.5)
     cell = apply_overrides(SCENARIO, ["contact.static_friction=0.8", "contact.dynamic_friction=0.8"])
-    simulator = FasteningSimulator(cell, FasteningConfig(strategy=ScanTurnConfig(rescans=rescans)), timid)
+    simulator = FasteningSimulator(cell, FasteningConfig(strategy=ScanTurnConfig(rescans=rescans)), reads_short)
     simulator.robot.use_world(WorldDraw(cell, screw_tilt=(0.03, 0.0)))
     simulator.robot.place_screw(SCREW)
     misaligned = SCREW + PlanarPose(x=0.0034, y=-0.0034, theta=math.radians(-20.0))
@@ -273,19 +277,6 @@ class _ExactArm:
         self.time = deadline
 
 
-class _Scaled:
-    """Puts the head at ``gain`` times its true offset from the bit (E = W at yaw 0)."""
-
-    def __init__(self, head, gain):
-        self.head, self.gain = np.array(head), gain
-
-    def estimate(self, features):
-        bit = np.asarray(features["estimated_pose"])[:2]
-        offset = self.gain * (bit - self.head)
-        return Estimate(mean=np.array([*offset, 0.1]), std=np.zeros(3), spread=np.float64(0), mahalanobis=np.float64(0),
-                        ood=np.bool_(False))
-
-
 @pytest.mark.parametrize("rescans", [0, 2], ids=["one slide", "rescans"])
 @pytest.mark.parametrize("gain", [0.5, 2.0], ids=["read short", "read long"])
 def test_rescans_bring_the_bit_onto_the_head_whether_the_scan_reads_short_or_long(gain, rescans):
@@ -302,7 +293,7 @@ def test_rescans_bring_the_bit_onto_the_head_whether_the_scan_reads_short_or_lon
         return turn(self, direction, turns)
 
     config = FasteningConfig(strategy=ScanTurnConfig(touch_off=False, rescans=rescans))
-    trial = ScanTurnTrial(TrialContext(arm, arm, _Scaled(head, gain), config), config.strategy, PlanarPose(x=bit[0]))
+    trial = ScanTurnTrial(TrialContext(arm, arm, _Scaled(PlanarPose(x=head[0], y=head[1]), gain), config), config.strategy, PlanarPose(x=bit[0]))
     trial.prior_radius = config.strategy.fine_range  # as after a re-alignment
     record = AttemptRecord(estimate=(*bit, 0.0), wrench=(0.0,) * 6, engaged=False, peak_force=8.0, aborted=False, landed="head")
     with pytest.MonkeyPatch.context() as patch:

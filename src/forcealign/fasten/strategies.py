@@ -30,6 +30,7 @@ from forcealign.control.trajectory import PoseTrajectory, move_duration, move_ti
 from forcealign.fasten.config import FasteningConfig, PaperConfig, ScanTurnConfig, StrategyConfig, StrategyName
 from forcealign.fasten.predictors import Predictor
 from forcealign.fasten.records import AttemptRecord
+from forcealign.geometry.hexagon import circumradius
 from forcealign.learn.features import Target
 from forcealign.scenario import PlanarPose, ScenarioConfig
 
@@ -202,12 +203,6 @@ _SLIDE_LIGHTEN, _SLIDE_SETTLE = 0.3, 0.2
 _SWEEP_CLEAR = 0.004
 
 
-def _turned(v: np.ndarray, angle: float) -> np.ndarray:
-    """``v`` (x-y) turned by ``angle`` (rad) about z."""
-    c, s = math.cos(angle), math.sin(angle)
-    return np.array([c * v[0] - s * v[1], s * v[0] + c * v[1]])
-
-
 @dataclass
 class ScanTurnTrial:
     """One trial of scan and turn: the first estimate (where the corners are looked for
@@ -282,7 +277,7 @@ class ScanTurnTrial:
         would not follow. Returns where the head is believed to be and whether the bit
         slid; None where the force limit stopped a slide."""
         strategy = self.config
-        slid = False
+        slid = halfway = False
         for rescans_left in range(strategy.rescans, -1, -1):
             step = self._to(head)
             if not 0.0 < math.hypot(*step) <= strategy.slide_within or self._held():
@@ -290,17 +285,14 @@ class ScanTurnTrial:
             if not self._slide_to(head):
                 return None
             slid = True
-            if math.hypot(*step) <= strategy.rescan_beyond or not rescans_left:
+            if halfway or math.hypot(*step) <= strategy.rescan_beyond or not rescans_left:
                 break
             self._press()
             passed = head
             head, _ = self._locate(yaw, record, self._prior(strategy.fine_range))
-            if float(self._to(head) @ step) >= 0.0:
-                continue
-            head = PlanarPose(x=0.5 * (passed.x + head.x), y=0.5 * (passed.y + head.y), theta=yaw)
-            if 0.0 < math.hypot(*self._to(head)) <= strategy.slide_within and not self._held() and not self._slide_to(head):
-                return None
-            break
+            if float(self._to(head) @ step) < 0.0:  # passed it: the last slide, halfway between the two
+                head = PlanarPose(x=0.5 * (passed.x + head.x), y=0.5 * (passed.y + head.y), theta=yaw)
+                halfway = True
         return head, slid
 
     def _sweep(self, radius: float) -> tuple[PlanarPose, bool] | None:
@@ -336,26 +328,27 @@ class ScanTurnTrial:
         if first is None:
             return None
         p_W1, F_W1 = first
-        outer = fastener.socket_across_flats + 2.0 * fastener.socket_wall_thickness
-        reach = 0.25 * (1.0 + 2.0 / math.sqrt(3.0)) * (outer + fastener.head_across_flats)
+        outer, head_flats = fastener.socket_across_flats + 2.0 * fastener.socket_wall_thickness, fastener.head_across_flats
+        reach = 0.5 * (0.5 * (outer + head_flats) + circumradius(outer) + circumradius(head_flats))
         n_1 = F_W1 / np.linalg.norm(F_W1)  # the force on the bit points away from the head
         head = p_W1 - reach * n_1
-        around = [_turned(n_1, math.radians(angle)) for angle in (0.0, 25.0, 50.0)]
+        around = [in_frame_of(PlanarPose(theta=-math.radians(angle)), n_1) for angle in (0.0, 25.0, 50.0)]
         # Out, around at a clearance, and in all the way to where the head was put.
         second = self._feel_along([head + (reach + _SWEEP_CLEAR) * n for n in around] + [head], z, baseline)
-        if second is None:
-            return PlanarPose(x=float(head[0]), y=float(head[1]), theta=self.first.theta), False
-        p_W2, F_W2 = second
-        n_2 = F_W2 / np.linalg.norm(F_W2)
-        chord = p_W2 - p_W1
-        half = 0.5 * float(np.linalg.norm(chord))
-        if not _SWEEP_CLEAR < half < reach:  # too close together to cross well: each contact's own estimate
-            head = 0.5 * (p_W1 + p_W2) - 0.5 * reach * (n_1 + n_2)
-            return PlanarPose(x=float(head[0]), y=float(head[1]), theta=self.first.theta), False
-        across = np.array([-chord[1], chord[0]]) / (2.0 * half)
-        side = 1.0 if float(across @ (n_1 + n_2)) <= 0.0 else -1.0
-        head = 0.5 * (p_W1 + p_W2) + side * math.sqrt(reach**2 - half**2) * across
-        return PlanarPose(x=float(head[0]), y=float(head[1]), theta=self.first.theta), True
+        crossed = False
+        if second is not None:
+            p_W2, F_W2 = second
+            n_2 = F_W2 / np.linalg.norm(F_W2)
+            chord = p_W2 - p_W1
+            half = 0.5 * float(np.linalg.norm(chord))
+            crossed = _SWEEP_CLEAR < half < reach
+            if crossed:
+                across = np.array([-chord[1], chord[0]]) / (2.0 * half)
+                side = 1.0 if float(across @ (n_1 + n_2)) <= 0.0 else -1.0
+                head = 0.5 * (p_W1 + p_W2) + side * math.sqrt(reach**2 - half**2) * across
+            else:  # too close together to cross well: each contact's own estimate
+                head = 0.5 * (p_W1 + p_W2) - 0.5 * reach * (n_1 + n_2)
+        return PlanarPose(x=float(head[0]), y=float(head[1]), theta=self.first.theta), crossed
 
     def _feel_along(self, points: list[np.ndarray], z: float, baseline: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
         """Move through ``points`` (x-y, m, W) at height ``z`` until the lateral force rises
