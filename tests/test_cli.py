@@ -249,6 +249,9 @@ def test_robot_problems_are_one_line_and_exit_2(args, expected):
         (["--scan-set", "probe.scan.read_samples=10"], "--scan-set and --scan-strategy-set go with --scan-model or --scan-reference"),
         (["--scan-model", "{tmp}", "--level", "nope"], "--level nope: the levels are realistic, twice"),
         (["--scan-model", "{tmp}", "--perturb", "noise"], "unknown perturbation 'noise'; the perturbations are: wrench-noise"),
+        (["--scan-model", "{tmp}", "--paper-trials", "100"], "--paper-trials goes with --paper-model"),
+        (["--paper-model", "{tmp}", "--paper-trials", "0"], "--paper-trials 0: a row needs at least 1 trial"),
+        (["--scan-model", "{tmp}", "--twice-trials", "-3"], "--twice-trials -3: a row needs at least 1 trial"),
     ],
 )
 def test_robustness_problems_are_one_line_and_exit_2(tmp_path, args, expected):

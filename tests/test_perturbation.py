@@ -253,6 +253,10 @@ def test_the_robustness_study_runs_both_rows_on_the_same_trials_and_resumes(tmp_
     journal = (tmp_path / "wrench-bias" / "realistic" / "paper" / "trials.jsonl").read_text()
     assert run(**kwargs)[0].summary == rows[0].summary  # resumed: nothing new to run
     assert (tmp_path / "wrench-bias" / "realistic" / "paper" / "trials.jsonl").read_text() == journal
+    # A method's own trial count (the paper's method at fewer trials beside scan and turn) overrides the study's.
+    fewer = run(**{**kwargs, "methods": [MethodSetup("paper", reference="zero", trials=1)]})
+    assert [r.summary.trials for r in fewer] == [1, 1]
+    assert (tmp_path / "wrench-bias" / "realistic" / "paper" / "trials.jsonl").read_text() == journal  # the first trial, reread
 
 
 @pytest.mark.parametrize("tare_window", [0.0, 0.1])

@@ -431,6 +431,7 @@ def robustness(
     level: Annotated[Optional[list[str]], _option("realistic or twice (repeatable; default: both).")] = None,
     task: Annotated[str, _option("The task whose trials every row runs.")] = "xyt",
     trials: Annotated[int, _option("Trials per row at the realistic level.")] = 200,
+    paper_trials: Annotated[Optional[int], _option("The paper's method's trials per realistic row (default: --trials).")] = None,
     twice_trials: Annotated[int, _option("Trials per row at twice the level.")] = 100,
     workers: WorkersOption = 2,
     seed: Annotated[int, _option("Seed of the trials.")] = 0,
@@ -450,13 +451,18 @@ def robustness(
         raise UsageError("--scan-set and --scan-strategy-set go with --scan-model or --scan-reference")
     if paper_model is None and scan_model is None and scan_reference is None:
         raise UsageError("give --paper-model, --scan-model (or --scan-reference) or both")
+    if paper_trials is not None and paper_model is None:
+        raise UsageError("--paper-trials goes with --paper-model")
+    for flag, count in (("--trials", trials), ("--paper-trials", paper_trials), ("--twice-trials", twice_trials)):
+        if count is not None and count < 1:
+            raise UsageError(f"{flag} {count}: a row needs at least 1 trial")
     error = _oracle_error(oracle_error, scan_reference, "--scan-reference")
     from forcealign.cli.studies import run_robustness
 
     typer.echo(run_robustness(out=out, paper_model=paper_model, scan_model=scan_model, scan_fine_model=scan_fine_model,
                               scan_reference=scan_reference, oracle_error=error,
-                              perturbations=perturb, levels=level, task=task, trials=trials, twice_trials=twice_trials, workers=workers,
-                              seed=seed, scan_overrides=scan_set or [], scan_strategy_overrides=scan_strategy_set or [], progress=progress,
+                              perturbations=perturb, levels=level, task=task, trials=trials, paper_trials=paper_trials, twice_trials=twice_trials,
+                              workers=workers, seed=seed, scan_overrides=scan_set or [], scan_strategy_overrides=scan_strategy_set or [], progress=progress,
                               update=update))
 
 

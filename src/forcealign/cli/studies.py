@@ -57,7 +57,7 @@ def run_xy_study(
 def run_robustness(
     *, out: Path, paper_model: Path | None, scan_model: Path | None, scan_fine_model: Path | None, perturbations: list[str] | None,
     scan_reference: ReferenceName | None = None, oracle_error: tuple[float, float] = (0.0, 0.0),
-    levels: list[str] | None, task: str, trials: int, twice_trials: int, workers: int, seed: int, scan_overrides: list[str],
+    levels: list[str] | None, task: str, trials: int, twice_trials: int, paper_trials: int | None = None, workers: int, seed: int, scan_overrides: list[str],
     scan_strategy_overrides: list[str], progress: bool, update: list[Path] | None = None,
 ) -> str:
     """Every row of the robustness study (both methods that have a model, scan and turn
@@ -80,7 +80,7 @@ def run_robustness(
 
     methods = []
     if paper_model is not None:
-        methods.append(MethodSetup("paper", paper_model))
+        methods.append(MethodSetup("paper", paper_model, trials=paper_trials))
     if scan_model is not None or scan_reference is not None:
         methods.append(MethodSetup("scan-turn", scan_model, scan_fine_model, tuple(scan_overrides), tuple(scan_strategy_overrides),
                                    scan_reference, oracle_error))

@@ -44,6 +44,7 @@ class MethodSetup:
     strategy_overrides: tuple[str, ...] = ()
     reference: ReferenceName | None = None
     oracle_error: tuple[float, float] = (0.0, 0.0)  # the oracle reference's spread (fasten.predictors.OraclePredictor)
+    trials: int | None = None  # per realistic row, where this method runs fewer or more than the study's ``trials``
 
     @property
     def reference_label(self) -> str:
@@ -106,7 +107,7 @@ def run(
             for method in methods:
                 chosen, spec = row_setup(method, preset, level, task, seed)
                 folder = out / preset.name / level / method.name
-                count = trials if level == "realistic" else twice_trials
+                count = (trials if method.trials is None else method.trials) if level == "realistic" else twice_trials
                 log(f"{preset.name} ({level}), {method.name}: {count} trials into {folder}")
                 summary = evaluate(chosen.predictor, spec, folder, trials=count, workers=workers, seed=seed, scenario=chosen.scenario,
                                    fastening=chosen.fastening, progress=progress, log=log)
