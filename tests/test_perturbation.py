@@ -377,6 +377,37 @@ def test_a_touch_off_that_meets_the_head_touches_the_next_side_instead():
     assert simulator.tip_pose().translation()[1] == pytest.approx(estimate.y + config.touch_off_offsets[1][1], abs=1e-3)
 
 
+def test_a_surface_further_off_than_half_the_reach_is_found_by_two_touches_that_agree():
+    from forcealign.control.touch_off import HeadInTheWay
+    from forcealign.fasten.config import ScanTurnConfig
+    from forcealign.fasten.strategies import ScanTurnStrategy, TrialContext
+
+    configured = load_scenario("scan")
+    high = 0.0035  # above touch_off_reach / 2 over the configured surface: one touch takes it for the head
+    cell = apply_overrides(configured, [f"scene.surface_height={configured.scene.surface_height + high}"])
+    true = configured.scene.screw_pose
+    estimate = true + PlanarPose(x=0.004, y=-0.003)
+    simulator = ProbeSimulator(cell)
+    simulator.place_screw(true)
+    fastening = FasteningConfig()
+
+    def context() -> TrialContext:
+        return TrialContext(simulator, Probe(simulator, configured), OraclePredictor(true, "misalignment_E"), fastening)
+
+    # One touch point alone: nothing to agree with, so it is refused, saying how high it felt.
+    alone = context()
+    with pytest.raises(HeadInTheWay, match=r"every touch-off felt something too high .*\(3\.[4-6] mm above it\)") as felt:
+        ScanTurnStrategy(ScanTurnConfig(touch_off_offsets=(ScanTurnConfig().touch_off_offsets[0],))).start(alone, estimate)
+    assert felt.value.height == pytest.approx(configured.scene.surface_height + high, abs=2e-4)
+    assert alone.probe.belief.surface_height == configured.scene.surface_height
+    # The default offsets: the second touch agrees with the first, and the trial believes the surface there.
+    config = ScanTurnConfig()
+    both = context()
+    ScanTurnStrategy(config).start(both, estimate)
+    assert both.probe.belief.surface_height == pytest.approx(configured.scene.surface_height + high, abs=2e-4)
+    assert simulator.tip_pose().translation()[1] == pytest.approx(estimate.y + config.touch_off_offsets[1][1], abs=1e-3)
+
+
 def test_a_tare_at_the_start_of_the_descent_takes_the_bias_out_of_the_scan():
     base = load_scenario("scan")
     biased = apply_overrides(base, ["perturbation.sensor.force_bias=0.3", "perturbation.sensor.torque_bias=0.01"])

@@ -16,7 +16,12 @@ from forcealign.scenario import PlanarPose
 
 
 class HeadInTheWay(ForcealignError, RuntimeError):
-    """The touch-off felt something too high to be the surface: the head, most likely."""
+    """The touch-off felt something too high to be the surface: the head, most likely, or
+    a surface further off than believed. ``height``: where it was felt (m, W)."""
+
+    def __init__(self, message: str, height: float):
+        super().__init__(message)
+        self.height = height
 
 
 def touch_surface(probe: Probe, at: PlanarPose, reach: float, speed: float, force_limit: float) -> SurfaceBelief:
@@ -43,7 +48,8 @@ def touch_surface(probe: Probe, at: PlanarPose, reach: float, speed: float, forc
             if found > belief.surface_height + reach / 2.0:
                 raise HeadInTheWay(
                     f"the touch-off at ({at.x:.4f}, {at.y:.4f}) m felt something {1e3 * (found - belief.surface_height):.1f} mm "
-                    "above the believed surface: the head? (strategy.touch_off_offsets)"
+                    "above the believed surface: the head? (strategy.touch_off_offsets)",
+                    found,
                 )
             return dataclasses.replace(belief, surface_height=found)
     raise RuntimeError(f"the surface was not found within {reach * 1e3:.1f} mm below {belief.surface_height:.4f} m")

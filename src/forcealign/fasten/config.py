@@ -126,7 +126,25 @@ class ScanTurnConfig(BaseModel):
             "head (40 mm clears it within the +-15 mm noise range; an estimate in the tails can put it there)"
         ),
     )
-    touch_off_reach: float = Field(0.006, gt=0.0, le=0.02, description="m below the configured surface to look for it")
+    touch_off_reach: float = Field(
+        0.006,
+        gt=0.0,
+        le=0.02,
+        description=(
+            "m below the configured surface to look for it; a touch more than half of it above the configured "
+            "surface is taken for the head, unless another touch agrees with it (touch_off_agreement)"
+        ),
+    )
+    touch_off_agreement: float = Field(
+        0.001,
+        gt=0.0,
+        le=0.005,
+        description=(
+            "m: two touches that felt something too high to be the configured surface, and agree this closely, are "
+            "the surface, further off than believed (the head is too small to stand under two touch points, and its "
+            "top is a head height above the surface)"
+        ),
+    )
     sweep_radius: float | None = Field(
         0.0215,
         gt=0.0,

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import math
 from abc import ABC, abstractmethod
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import ClassVar, Protocol
 
 import numpy as np
@@ -179,20 +179,28 @@ class ScanTurnStrategy(Strategy):
         return ScanTurnTrial(context, config, first)
 
     def _touch_off(self, context: TrialContext, first: PlanarPose) -> SurfaceBelief:
-        """The surface as touched beside the head: each offset in turn until one is clear of it."""
+        """The surface as touched beside the head: each offset in turn until one is clear of
+        it. A touch that felt something too high to be the believed surface is kept; when a
+        second one agrees with it, the surface is that high, for one point (or one head)
+        would not stand under both."""
         config = self.config
-
-        def touch(offset: tuple[float, float]) -> SurfaceBelief:
+        high: list[float] = []
+        for offset in config.touch_off_offsets:
             at = PlanarPose(x=first.x + offset[0], y=first.y + offset[1], theta=first.theta)
-            return touch_surface(context.probe, at, config.touch_off_reach, config.axial.max_speed, context.config.force_limit)
-
-        *others, last = config.touch_off_offsets
-        for offset in others:
             try:
-                return touch(offset)
-            except HeadInTheWay:
-                continue
-        return touch(last)
+                return touch_surface(context.probe, at, config.touch_off_reach, config.axial.max_speed, context.config.force_limit)
+            except HeadInTheWay as felt:
+                agreeing = [height for height in high if abs(height - felt.height) <= config.touch_off_agreement]
+                if agreeing:
+                    return replace(context.probe.belief, surface_height=0.5 * (agreeing[0] + felt.height))
+                high.append(felt.height)
+        believed = context.probe.belief.surface_height
+        felt_mm = ", ".join(f"{1e3 * (height - believed):.1f}" for height in high)
+        raise HeadInTheWay(
+            f"every touch-off felt something too high to be the believed surface ({felt_mm} mm above it) and no two agreed "
+            f"within {1e3 * config.touch_off_agreement:.1f} mm (strategy.touch_off_offsets, touch_off_agreement)",
+            high[-1],
+        )
 
 
 # s: before a slide, for the force regulation to lift the command off the press (the arm
