@@ -188,7 +188,10 @@ def test_xy_study_refuses_an_out_that_is_a_file_and_a_random_dataset(tmp_path):
     result = runner.invoke(app, ["xy-study", "--data", str(tmp_path), "--out", str(tmp_path / "taken")])
     assert result.exit_code == 2 and "is a file" in result.stderr and len(result.stderr.strip().splitlines()) == 1
     assert (tmp_path / "taken").read_text() == "keep me"
-    random = preset("smoke").model_copy(update={"sampling": "random"})  # no grid of screw poses to stand on
+    from forcealign.data import PoseSetSpec
+
+    # x-y screw poses drawn at random: no grid of them to stand on.
+    random = preset("smoke").model_copy(update={"sampling": "random", "screw_poses": PoseSetSpec(kind="xy", counts=(2, 1, 1))})
     write_fake_dataset(tmp_path / "random", random)  # refused by its spec: the physics of its rows does not matter
     result = runner.invoke(app, ["xy-study", "--data", str(tmp_path / "random"), "--out", str(tmp_path / "s")])
     assert result.exit_code == 2 and "samples its screw poses at random" in result.stderr, result.output

@@ -20,7 +20,7 @@ def _arrays(trials):
 
 
 def test_the_presets_are_the_papers_three_cases_with_their_training_ranges():
-    assert task_names() == ["fixed", "xy", "xyt", "xy-grid"]
+    assert task_names() == ["fixed", "xy", "xyt", "xy-grid", "xyt-grid"]
     for name in ("fixed", "xy", "xyt"):
         task = load_task(name)
         train = preset(task.datasets.train)
@@ -31,15 +31,25 @@ def test_the_presets_are_the_papers_three_cases_with_their_training_ranges():
     assert load_task("fixed").paper.success_rate == 0.975 and load_task("xyt").paper.mean_attempts is None
 
 
-def test_xy_grid_stands_every_screw_on_the_nine_pose_training_grid_with_the_xy_noise():
-    grid, uniform = load_task("xy-grid"), load_task("xy")
-    assert grid.screw_poses.grid == preset(grid.datasets.train).screw_poses.counts == (3, 3, 1)
+_SIXTH = round(math.pi / 6, 9)
+
+
+@pytest.mark.parametrize("name, poses", [
+    ("xy-grid", {(x, y, 0.0) for x in (-0.05, 0.0, 0.05) for y in (-0.05, 0.0, 0.05)}),  # unfixed-xy-xyt-l9's 9
+    ("xyt-grid", {(x, y, t) for x in (-0.05, 0.05) for y in (-0.05, 0.05) for t in (-_SIXTH, 0.0, _SIXTH)}),  # l12's 12
+])
+def test_a_grid_task_stands_every_screw_on_its_training_grid_with_the_uniform_tasks_noise(name, poses):
+    grid, uniform = load_task(name), load_task(name.removesuffix("-grid"))
+    assert grid.screw_poses.grid == preset(grid.datasets.train).screw_poses.counts
     nominal = np.array(ScenarioConfig().scene.screw_pose.as_tuple())
     true, noise = _arrays(make_trials(grid, 300, seed=4))
     offsets = {tuple(np.round(o, 9)) for o in true - nominal}
-    assert offsets == {(x, y, 0.0) for x in (-0.05, 0.0, 0.05) for y in (-0.05, 0.0, 0.05)}
+    assert offsets == poses
     _, uniform_noise = _arrays(make_trials(uniform, 300, seed=4))
     np.testing.assert_allclose(noise, uniform_noise)  # the same trials but for where the screw stands
+
+
+def test_a_grid_needs_a_positive_count_on_every_axis():
     with pytest.raises(ValidationError, match="screw_poses.grid"):
         ScrewPoseDistribution(kind="xy", grid=(0, 3, 1))
 

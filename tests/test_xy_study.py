@@ -62,6 +62,53 @@ def test_grid_task_puts_each_screw_on_a_training_pose_with_the_same_noise():
         on_training_grid(uniform, GRID.model_copy(update={"sampling": "random"}))
 
 
+@pytest.mark.parametrize("row, data, grid_task", [("xy", "unfixed-xy-xyt-l9", "xy-grid"), ("xyt", "unfixed-xyt-xyt-l12", "xyt-grid")])
+def test_each_rows_grid_task_is_the_studys_twin_of_its_time_consistent_set(row, data, grid_task):
+    from forcealign.data.presets import preset
+
+    spec = preset(data)
+    assert spec.sampling == "grid" and spec.screw_poses.kind == row
+    # The set the study of the x-y-theta row reads holds at least 30,000 probes.
+    assert spec.sample_count >= (30_000 if row == "xyt" else 83_349)
+    # The named grid task is the one the study derives from the set (tests/test_tasks.py checks its poses).
+    derived = on_training_grid(load_task(row), spec)
+    assert derived.name == grid_task and load_task(grid_task).trial_fields() == derived.trial_fields()
+
+
+def test_the_study_reads_the_row_from_the_data_and_refuses_a_task_of_another_kind(tmp_path):
+    from forcealign.pipeline.xy_study import _uniform_task
+
+    xyt = GRID.model_copy(update={"name": "tiny-xyt-grid", "screw_poses": PoseSetSpec(kind="xyt", counts=(2, 1, 2))})
+    assert _uniform_task(None, GRID, tmp_path).name == "xy" and _uniform_task(None, xyt, tmp_path).name == "xyt"
+    write_fake_dataset(tmp_path / "xyt", xyt)
+    with pytest.raises(ValueError, match="task 'xy' varies the screw in xy, the data .* in xyt"):
+        run(data=tmp_path / "xyt", out=tmp_path / "study", study=XyStudyConfig(task="xy"), progress=False, log=None)
+    with pytest.raises(ValueError, match="task 'xyt-grid' stands its screws on a grid"):
+        run(data=tmp_path / "xyt", out=tmp_path / "study", study=XyStudyConfig(task="xyt-grid"), progress=False, log=None)
+    fixed = GRID.model_copy(update={"name": "tiny-fixed", "screw_poses": PoseSetSpec(kind="fixed", counts=(1, 1, 1))})
+    write_fake_dataset(tmp_path / "fixed", fixed)
+    with pytest.raises(ValueError, match="its screw pose is fixed"):
+        run(data=tmp_path / "fixed", out=tmp_path / "study", study=XyStudyConfig(), progress=False, log=None)
+    assert not (tmp_path / "study").exists()  # refused before anything was written
+
+
+# One model, two evaluations on a tiny x-y-theta grid (about 15 s): make test-slow runs it.
+@pytest.mark.slow
+def test_the_study_of_the_x_y_theta_row_stands_its_grid_screws_on_the_training_rotations(tmp_path):
+    spec = GRID.model_copy(update={"name": "tiny-xyt-grid", "screw_poses": PoseSetSpec(kind="xyt", counts=(2, 1, 2))})
+    assert collect(spec, tmp_path / "grid", workers=2, progress=False).complete
+    config = XyStudyConfig(sizes=("all",), ablations={}, training_overrides=("epochs=3",), trials=3,
+                           fastening=FasteningConfig(max_attempts=2))
+    study = run(data=tmp_path / "grid", out=tmp_path, study=config, progress=False, log=None)
+    assert study.uniform_task == "xyt" and study.grid_task == "xyt-grid" and [r.samples for r in study.curve] == [72]
+    results = read_results(tmp_path / "models" / "n72" / "eval-xyt-grid")
+    trained_on = {tuple(np.round(p, 9)) for p in load_dataset(tmp_path / "grid").arrays(["screw_pose"])["screw_pose"]}
+    assert {tuple(np.round(r.true_pose, 9)) for r in results.values()} <= trained_on
+    markdown, _ = write_study_report(study, tmp_path, None)
+    text = markdown.read_text()
+    assert "The x-y-theta row, taken apart" in text and "The paper: 0 % success, no successful trial." in text
+
+
 # Three models trained and six evaluations (about 40 s on 2 cores): make test-slow runs it.
 @pytest.mark.slow
 def test_study_runs_resumes_and_reports(tmp_path):

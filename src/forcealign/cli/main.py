@@ -482,7 +482,9 @@ def compare(
 @app.command("xy-study")
 @one_line_errors
 def xy_study(
-    data: Annotated[Path, _option("The grid x-y training set, e.g. from --preset unfixed-xy-xyt-l9 (may still be collecting).")],
+    data: Annotated[Path, _option(
+        "The grid training set, x-y (--preset unfixed-xy-xyt-l9) or x-y-theta (unfixed-xyt-xyt-l12); may still be collecting."
+    )],
     out: Annotated[Path, _option("Study folder; rerun to resume or add sizes.")],
     unseen: Annotated[Optional[Path], _option("Held-out dataset for Table II's unseen loss and RMSE.")] = None,
     wrench_map: Annotated[Optional[Path], _option("Dense wrench map (--preset wrench-map-xy) for the single-wrench ceiling.")] = None,
@@ -493,12 +495,14 @@ def xy_study(
     ensemble: Annotated[int, _option("Networks per model.")] = 1,
     workers: WorkersOption = 2,
     set_: Annotated[Optional[list[str]], _option("Training override, e.g. --set epochs=50.", "--set")] = None,
+    task: Annotated[Optional[str], _option("The uniform task (default: xy or xyt, the data's screw-pose kind).")] = None,
     progress: ProgressOption = True,
 ) -> None:
-    """The paper's x-y row taken apart: learning curve, uniform vs training-pose screws, inputs, ceiling."""
+    """The paper's x-y (or x-y-theta) row taken apart: learning curve, uniform vs training-pose screws, inputs, ceiling."""
     from forcealign.cli.studies import run_xy_study, study_config
 
-    config = study_config(sizes=sizes, ablation_size=ablation_size, trials=trials, seed=seed, ensemble=ensemble, overrides=set_ or [])
+    config = study_config(sizes=sizes, ablation_size=ablation_size, trials=trials, seed=seed, ensemble=ensemble,
+                          overrides=set_ or [], task=task)
     _output_folder(out)
     typer.echo(run_xy_study(data=data, out=out, config=config, unseen=unseen, wrench_map=wrench_map, workers=workers, progress=progress))
 

@@ -33,12 +33,14 @@ def _size(text: str, option: str) -> Size:
         raise UsageError(f"{option} {text!r}: must be a sample count (e.g. 30000) or 'all'") from None
 
 
-def study_config(*, sizes: str, ablation_size: str, trials: int, seed: int, ensemble: int, overrides: list[str]) -> XyStudyConfig:
+def study_config(
+    *, sizes: str, ablation_size: str, trials: int, seed: int, ensemble: int, overrides: list[str], task: str | None = None
+) -> XyStudyConfig:
     """The x-y study's config from the command line (sizes as counts or 'all')."""
     from forcealign.pipeline.study_config import XyStudyConfig
 
     return XyStudyConfig(
-        sizes=tuple(_size(t, "--sizes") for t in sizes.split()), ablation_size=_size(ablation_size, "--ablation-size"),
+        task=task, sizes=tuple(_size(t, "--sizes") for t in sizes.split()), ablation_size=_size(ablation_size, "--ablation-size"),
         trials=trials, seed=seed, ensemble=ensemble, training_overrides=tuple(overrides),
     )
 

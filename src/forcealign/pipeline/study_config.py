@@ -19,7 +19,13 @@ Size = int | Literal["all"]
 class XyStudyConfig(StrictModel):
     """What the study runs. Sizes are sample counts of the training set, or ``all``."""
 
-    task: str = Field("xy", description="the uniform task (presets/tasks.yaml); its grid twin is derived from the data")
+    task: str | None = Field(
+        None,
+        description=(
+            "the uniform task (presets/tasks.yaml), of the data's screw-pose kind; None: the task named by that kind "
+            "(xy or xyt). Its grid twin is derived from the data"
+        ),
+    )
     sizes: tuple[Size, ...] = Field((3000, 10000, 30000, "all"), min_length=1, description="learning-curve points")
     ablation_size: Size = Field("all", description="where the input ablations are trained")
     ablations: dict[str, tuple[str, ...]] = Field(

@@ -29,7 +29,7 @@ import numpy as np
 
 from forcealign.data import load_dataset
 from forcealign.data.dataset import Dataset
-from forcealign.data.spec import StrictModel
+from forcealign.data.spec import DatasetSpec, StrictModel
 from forcealign.evaluate import EvaluationSummary, evaluate
 from forcealign.fasten import registry
 from forcealign.fasten.tasks import TaskSpec, load_task, on_training_grid
@@ -90,7 +90,7 @@ def run(
     study = study or XyStudyConfig()
     say = log or (lambda _: None)
     dataset = load_dataset(data)
-    uniform = load_task(study.task)
+    uniform = _uniform_task(study.task, dataset.info.spec, data)
     grid = on_training_grid(uniform, dataset.info.spec)
     out.mkdir(parents=True, exist_ok=True)  # once the input is known to be good
     stages = StageLog(out, {"name": "xy-study", "data": str(data)}, STAGES_FILE)
@@ -155,6 +155,21 @@ def load_wrench_map(study: XyStudy) -> WrenchMap | None:
         return None
     arrays = load_dataset(Path(study.wrench_map)).arrays(["wrench", "misalignment"])
     return WrenchMap(wrench=arrays["wrench"], misalignment=arrays["misalignment"])
+
+
+def _uniform_task(name: str | None, spec: DatasetSpec, data: Path) -> TaskSpec:
+    """The task whose screws stand anywhere, of the kind the data's screw poses vary in (x-y or x-y-theta)."""
+    kind = spec.screw_poses.kind
+    if kind == "fixed":
+        raise ValueError(f"{data}: its screw pose is fixed; the study takes a grid of x-y or x-y-theta screw poses")
+    task = load_task(name or kind)
+    if task.screw_poses.grid is not None:
+        raise ValueError(f"task {task.name!r} stands its screws on a grid: the study's uniform task has none (e.g. {kind}), "
+                         "and derives the grid from the data")
+    if task.screw_poses.kind != kind:
+        raise ValueError(f"task {task.name!r} varies the screw in {task.screw_poses.kind}, the data {data} in {kind}: "
+                         f"give a task of the data's kind (e.g. {kind})")
+    return task
 
 
 def _sizes(sizes: tuple[Size, ...], held: int, say: Callable[[str], None]) -> list[int]:

@@ -44,3 +44,14 @@ tasks:
     datasets: {train: unfixed-xy-xyt-l9, unseen: unfixed-xy-xyt-s}
     training: unfixed
     paper: {row: Unfixed (X-Y), success_rate: 0.99, mean_attempts: 1.95, trials: 200}
+
+  # Not in the paper: the x-y-theta task with every screw standing on one of the 12 screw poses
+  # of unfixed-xyt-xyt-l12 (x and y 10 cm apart, rotations -30, 0 and 30 deg), the same noise:
+  # where the x-y grid lets the tip position say the pose, does a rotation that is unknown
+  # still defeat the paper's method?
+  xyt-grid:
+    description: Screw x-y-theta on the 2 x 2 x 3 grid of unfixed-xyt-xyt-l12's screw poses.
+    screw_poses: {kind: xyt, grid: [2, 2, 3]}
+    datasets: {train: unfixed-xyt-xyt-l12, unseen: unfixed-xyt-xyt-s}
+    training: unfixed
+    paper: {row: Unfixed (X-Y-theta), success_rate: 0.0, mean_attempts: null, trials: 200}

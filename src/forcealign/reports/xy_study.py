@@ -1,4 +1,4 @@
-"""Rendering the x-y study (``pipeline.xy_study``): its tables, the learning-curve figure and the
+"""Rendering the x-y (or x-y-theta) study (``pipeline.xy_study``): its tables, the learning-curve figure and the
 wrench map, as report blocks for ``study.md`` / ``study.html`` and for the reproduction report.
 The wrench map's arrays come from ``pipeline.xy_study.load_wrench_map``: nothing here reads a dataset."""
 
@@ -13,11 +13,26 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from forcealign.evaluate import EvaluationSummary  # noqa: E402
+from forcealign.fasten.tasks import PaperResult, load_task  # noqa: E402
 from forcealign.pipeline.xy_study import StudyRow, WrenchMap, XyStudy  # noqa: E402
 from forcealign.reports.report import Block, Heading, Image, Paragraph, Table, render_html, render_markdown  # noqa: E402
 
-PAPER_XY_SUCCESS = 0.99  # Table III, Unfixed (X-Y)
-PAPER_XY_ATTEMPTS = 1.95
+
+def _row_name(study: XyStudy) -> str:
+    """The paper's row the study takes apart, by the screw-pose kind of its uniform task."""
+    return {"xy": "x-y", "xyt": "x-y-theta"}[load_task(study.uniform_task).screw_poses.kind]
+
+
+def _paper(study: XyStudy) -> PaperResult | None:
+    """The paper's Table III row for the study's task (presets/tasks.yaml)."""
+    return load_task(study.uniform_task).paper
+
+
+def _paper_says(paper: PaperResult | None) -> str:
+    if paper is None:
+        return "The paper reports no row for this task."
+    attempts = "no successful trial" if paper.mean_attempts is None else f"{paper.mean_attempts} attempts"
+    return f"The paper: {100 * paper.success_rate:.0f} % success, {attempts}."
 
 
 def _rate(s: EvaluationSummary) -> str:
@@ -65,15 +80,18 @@ def _curve_figure(study: XyStudy, path: Path) -> Path:
     for key, label, marker in (("uniform", "screw uniform over the envelope", "o"), ("grid", "screw on a training pose", "s")):
         summaries = [getattr(r, key) for r in rows]
         rate = np.array([s.success_rate for s in summaries]) * 100
-        low = rate - np.array([s.success_rate_interval[0] for s in summaries]) * 100
-        high = np.array([s.success_rate_interval[1] for s in summaries]) * 100 - rate
+        # Clipped at 0: at 0 % or 100 % the Wilson bound and the rate can differ in their last bit.
+        low = np.maximum(rate - np.array([s.success_rate_interval[0] for s in summaries]) * 100, 0.0)
+        high = np.maximum(np.array([s.success_rate_interval[1] for s in summaries]) * 100 - rate, 0.0)
         ax_s.errorbar(n, rate, yerr=[low, high], marker=marker, capsize=3, label=label)
-    ax_s.axhline(PAPER_XY_SUCCESS * 100, color="k", linestyle="--", linewidth=1, label="paper: 99 %")
+    paper = _paper(study)
+    if paper is not None:
+        ax_s.axhline(paper.success_rate * 100, color="k", linestyle="--", linewidth=1, label=f"paper: {100 * paper.success_rate:.0f} %")
     ax_s.set_xscale("log")
     ax_s.set_ylim(-2, 102)
     ax_s.set_xlabel("training samples")
     ax_s.set_ylabel("fastening success (%)")
-    ax_s.set_title(f"Table III x-y, {rows[0].uniform.trials} trials each", fontsize=10)
+    ax_s.set_title(f"Table III {_row_name(study)}, {rows[0].uniform.trials} trials each", fontsize=10)
     ax_s.legend(fontsize=8)
     unseen = [r.training.unseen for r in rows if r.training.unseen is not None]
     if len(unseen) == len(rows):
@@ -157,13 +175,12 @@ def study_blocks(study: XyStudy, figures: dict[str, Path], root: Path) -> list[B
     collected = (f"{study.data_collected:,} of {study.data_planned:,} planned samples collected"
                  if study.data_collected < study.data_planned else f"all {study.data_planned:,} samples")
     blocks: list[Block] = [
-        Heading("The x-y row, taken apart"),
+        Heading(f"The {_row_name(study)} row, taken apart"),
         Paragraph(
             f"The paper's method (its inputs, MLP and training preset) trained on nested random subsets of {study.data} "
             f"({collected}), each model evaluated on the same {study.config.trials} trials (seed {study.config.seed}) "
             f"twice: task '{study.uniform_task}' (the screw uniform over the 10 cm envelope) and task "
-            f"'{study.grid_task}' ({study.grid_description}). The paper: {100 * PAPER_XY_SUCCESS:.0f} % success, "
-            f"{PAPER_XY_ATTEMPTS} attempts."
+            f"'{study.grid_task}' ({study.grid_description}). {_paper_says(_paper(study))}"
         ),
         Heading("Learning curve", 3),
         Table(_HEADER, [_row_cells(r) for r in sorted(study.curve, key=lambda r: r.samples)]),
@@ -218,8 +235,8 @@ def write_study_report(study: XyStudy, out: Path, wrench_map: WrenchMap | None) 
     """``study.md`` and a self-contained ``study.html`` in ``out``, figures under ``out/figures``;
     ``wrench_map``: the study's wrench map's arrays (``pipeline.xy_study.load_wrench_map``)."""
     figures = study_figures(study, out / "figures", wrench_map)
-    blocks = [Heading("forcealign: the paper's x-y row", 1), *study_blocks(study, figures, out)]
+    blocks = [Heading(f"forcealign: the paper's {_row_name(study)} row", 1), *study_blocks(study, figures, out)]
     markdown, page = out / "study.md", out / "study.html"
     markdown.write_text(render_markdown(blocks))
-    page.write_text(render_html(blocks, out, "forcealign: the x-y row"))
+    page.write_text(render_html(blocks, out, f"forcealign: the {_row_name(study)} row"))
     return markdown, page
