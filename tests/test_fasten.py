@@ -118,6 +118,24 @@ def test_a_force_limit_abort_is_recorded_and_the_trial_completes():
     assert result.failure_cause == "force_limit"
 
 
+def test_a_bit_taken_for_seated_over_a_surface_lower_than_believed_is_a_false_engagement():
+    from forcealign.scenario import apply_overrides
+    from forcealign.sim.world import draw_world
+
+    # A cell whose surface lies about 3 mm below the configured one: a bit resting on the head
+    # top (4 mm off, no correction) then sits where a seated bit would over the configured surface.
+    cell = apply_overrides(ScenarioConfig(), ["perturbation.world.surface_height_error=0.004"])
+    trial_id = next(i for i in range(200) if -0.0035 < draw_world(cell, i).scenario.scene.surface_height < -0.0025)
+    trial = FasteningTrial(trial_id, NOMINAL, NOMINAL + PlanarPose(x=0.004))
+    config = FasteningConfig(max_attempts=1)
+    result = FasteningSimulator(cell, config, ZeroPredictor()).run(trial)
+    assert result.attempt_log[0].engaged  # the controller took it for seated
+    assert not result.success and result.failure_cause == "false_engagement", result.to_dict()
+    # In the nominal cell the same descent rests on the head top, and the controller says so.
+    nominal = FasteningSimulator(ScenarioConfig(), config, ZeroPredictor()).run(trial)
+    assert not nominal.attempt_log[0].engaged and nominal.failure_cause == "model_inaccuracy"
+
+
 def test_a_simulation_failure_is_recorded_with_its_cause():
     simulator = FasteningSimulator(ScenarioConfig(), FasteningConfig(), ZeroPredictor())
     result = simulator.run(FasteningTrial(7, NOMINAL, PlanarPose(x=2.0)))  # far outside the arm's reach

@@ -16,7 +16,9 @@ from forcealign.scenario import PlanarPose
 NAN3 = (math.nan,) * 3
 
 TrialStatus = Literal["ok", "failed"]  # "failed": the simulation itself broke
-FailureCause = Literal["model_inaccuracy", "force_limit", "simulation_failure", "out_of_attempts"]
+# "false_engagement": the controller took the bit for seated, and in the simulated cell it was not
+# (it judges by the surface it believes in, which a perturbed cell can put millimetres off).
+FailureCause = Literal["model_inaccuracy", "force_limit", "simulation_failure", "out_of_attempts", "false_engagement"]
 FAILURE_CAUSES: tuple[FailureCause, ...] = get_args(FailureCause)
 Landing = Literal["", "seated", "head", "surface"]  # "": not measured yet
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from pydrake.geometry import Meshcat
 
+from forcealign.control.probe import SurfaceBelief
 from forcealign.fasten.config import FasteningConfig
 from forcealign.fasten.loop import FasteningLoop
 from forcealign.fasten.predictors import OraclePredictor, Predictor
@@ -38,4 +39,14 @@ class FasteningSimulator:
         self.robot.place_screw(trial.true_pose)
         if isinstance(self.loop.predictor, OraclePredictor):  # a test device: each trial's truth and error stream
             self.loop.predictor.start_trial(trial.trial_id, trial.true_pose, trial.estimate)
-        return self.loop.run(trial)
+        result = self.loop.run(trial)
+        if result.success and not self.seated():
+            result.success, result.failure_cause = False, "false_engagement"
+        return result
+
+    def seated(self) -> bool:
+        """The bit, where it is now, in the engaged window of the real head: the trial's cell's
+        surface, which the controller knew only as well as its belief (a touch-off, or the
+        configured height)."""
+        real = SurfaceBelief.of(self.robot.world.scenario)
+        return real.is_engaged(float(self.robot.tip_pose().translation()[2]))
