@@ -18,7 +18,7 @@ from forcealign.fasten.predictors import OraclePredictor, Predictor
 from forcealign.fasten.records import FasteningTrial, TrialResult
 from forcealign.scenario import ScenarioConfig
 from forcealign.sim import engines
-from forcealign.sim.world import draw_world
+from forcealign.sim.world import WorldDraw, draw_world
 
 
 class FasteningSimulator:
@@ -31,11 +31,13 @@ class FasteningSimulator:
         # The loop may zero the sensor before each descent (config.tare_window), so it reads a tareable model.
         self.robot = engines.simulator(scenario, meshcat=meshcat, tareable=config.tare_window > 0.0)
         self.loop = FasteningLoop(self.robot, scenario, config, predictor)
+        self.world: WorldDraw = draw_world(scenario, 0)  # the cell of the trial that runs (or ran last)
 
     def run(self, trial: FasteningTrial) -> TrialResult:
         if trial.true_pose is None:
             raise ValueError(f"trial {trial.trial_id}: a simulated trial needs the screw's true pose")
-        self.robot.use_world(draw_world(self.scenario, trial.trial_id))
+        self.world = draw_world(self.scenario, trial.trial_id)
+        self.robot.use_world(self.world)
         self.robot.place_screw(trial.true_pose)
         if isinstance(self.loop.predictor, OraclePredictor):  # a test device: each trial's truth and error stream
             self.loop.predictor.start_trial(trial.trial_id, trial.true_pose, trial.estimate)
@@ -48,5 +50,5 @@ class FasteningSimulator:
         """The bit, where it is now, in the engaged window of the real head: the trial's cell's
         surface, which the controller knew only as well as its belief (a touch-off, or the
         configured height)."""
-        real = SurfaceBelief.of(self.robot.world.scenario)
+        real = SurfaceBelief.of(self.world.scenario)
         return real.is_engaged(float(self.robot.tip_pose().translation()[2]))

@@ -114,11 +114,6 @@ class SimulatedRobot(Robot):
     def _clear_log(self) -> None:
         """Forget the wrench history."""
 
-    @property
-    def world(self) -> WorldDraw:
-        """The cell the episodes run in: the scenario's nominal one, or the last :meth:`use_world`."""
-        return self._world
-
     def use_world(self, world: WorldDraw) -> None:
         """The cell the next episodes run in (``forcealign.sim.world.draw_world``); the
         cell is rebuilt only when its physics differ, the rest is set at each reset."""
