@@ -196,6 +196,9 @@ def test_xy_study_refuses_an_out_that_is_a_file_and_a_random_dataset(tmp_path):
     result = runner.invoke(app, ["xy-study", "--data", str(tmp_path / "random"), "--out", str(tmp_path / "s")])
     assert result.exit_code == 2 and "samples its screw poses at random" in result.stderr, result.output
     assert not (tmp_path / "s").exists()
+    result = runner.invoke(app, ["xy-study", "--data", str(tmp_path / "random"), "--out", str(tmp_path / "s"), "--task", "xyz"])
+    assert result.exit_code == 2 and result.stderr.startswith("error: unknown task 'xyz': not a file; the presets are fixed")
+    assert len(result.stderr.strip().splitlines()) == 1 and not (tmp_path / "s").exists()
 
 
 def test_fasten_on_a_robot_dry_run_prints_the_status_and_commands_nothing():

@@ -125,7 +125,10 @@ def test_a_bit_taken_for_seated_over_a_surface_lower_than_believed_is_a_false_en
     # A cell whose surface lies about 3 mm below the configured one: a bit resting on the head
     # top (4 mm off, no correction) then sits where a seated bit would over the configured surface.
     cell = apply_overrides(ScenarioConfig(), ["perturbation.world.surface_height_error=0.004"])
-    trial_id = next(i for i in range(200) if -0.0035 < draw_world(cell, i).scenario.scene.surface_height < -0.0025)
+    configured = cell.scene.surface_height
+    low = [i for i in range(200) if -0.0035 < draw_world(cell, i).scenario.scene.surface_height - configured < -0.0025]
+    assert low, "no cell of the first 200 has its surface 2.5-3.5 mm low"
+    trial_id = low[0]
     trial = FasteningTrial(trial_id, NOMINAL, NOMINAL + PlanarPose(x=0.004))
     config = FasteningConfig(max_attempts=1)
     result = FasteningSimulator(cell, config, ZeroPredictor()).run(trial)

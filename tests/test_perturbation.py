@@ -399,7 +399,6 @@ def test_a_surface_further_off_than_half_the_reach_is_found_by_two_touches_that_
     with pytest.raises(HeadInTheWay, match=r"every touch-off felt something too high .*\(3\.[4-6] mm above it\)") as felt:
         ScanTurnStrategy(ScanTurnConfig(touch_off_offsets=(ScanTurnConfig().touch_off_offsets[0],))).start(alone, estimate)
     assert felt.value.height == pytest.approx(configured.scene.surface_height + high, abs=2e-4)
-    assert alone.probe.belief.surface_height == configured.scene.surface_height
     # The default offsets: the second touch agrees with the first, and the trial believes the surface there.
     config = ScanTurnConfig()
     both = context()

@@ -63,7 +63,7 @@ def test_grid_task_puts_each_screw_on_a_training_pose_with_the_same_noise():
 
 
 @pytest.mark.parametrize("row, data, grid_task", [("xy", "unfixed-xy-xyt-l9", "xy-grid"), ("xyt", "unfixed-xyt-xyt-l12", "xyt-grid")])
-def test_each_rows_grid_task_is_the_studys_twin_of_its_time_consistent_set(row, data, grid_task):
+def test_each_rows_grid_task_is_the_studys_twin_of_its_study_set(row, data, grid_task):
     from forcealign.data.presets import preset
 
     spec = preset(data)
@@ -102,6 +102,7 @@ def test_the_study_of_the_x_y_theta_row_stands_its_grid_screws_on_the_training_r
     study = run(data=tmp_path / "grid", out=tmp_path, study=config, progress=False, log=None)
     assert study.uniform_task == "xyt" and study.grid_task == "xyt-grid" and [r.samples for r in study.curve] == [72]
     results = read_results(tmp_path / "models" / "n72" / "eval-xyt-grid")
+    assert len(results) == 3
     trained_on = {tuple(np.round(p, 9)) for p in load_dataset(tmp_path / "grid").arrays(["screw_pose"])["screw_pose"]}
     assert {tuple(np.round(r.true_pose, 9)) for r in results.values()} <= trained_on
     markdown, _ = write_study_report(study, tmp_path, None)

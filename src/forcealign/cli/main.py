@@ -501,6 +501,11 @@ def xy_study(
     """The paper's x-y (or x-y-theta) row taken apart: learning curve, uniform vs training-pose screws, inputs, ceiling."""
     from forcealign.cli.studies import run_xy_study, study_config
 
+    if task is not None:
+        from forcealign.fasten.tasks import load_task
+
+        load_task(task)  # an unknown name is refused before the data loads
+
     config = study_config(sizes=sizes, ablation_size=ablation_size, trials=trials, seed=seed, ensemble=ensemble,
                           overrides=set_ or [], task=task)
     _output_folder(out)

@@ -3,7 +3,8 @@
 Each row is an ordinary evaluation (``forcealign.evaluate``: parallel and resumable)
 of one method on the trials of one task, in the method's training scenario with the
 perturbation's overrides (``presets/perturbations.yaml``). Both methods run the same
-trials with the same seeds, and the perturbation's per-trial draws depend only on
+trials with the same seeds (a method with its own ``MethodSetup.trials`` the first that
+many of them), and the perturbation's per-trial draws depend only on
 (perturbation seed, trial), so the two meet the same cell on every trial. Rerunning
 the same command resumes. After each finished row the rows so far are written to
 ``robustness.json`` and handed to ``on_rows``, where the command draws the table

@@ -24,6 +24,7 @@ import shutil
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 
@@ -32,7 +33,7 @@ from forcealign.data.dataset import Dataset
 from forcealign.data.spec import DatasetSpec, StrictModel
 from forcealign.evaluate import EvaluationSummary, evaluate
 from forcealign.fasten import registry
-from forcealign.fasten.tasks import TaskSpec, load_task, on_training_grid
+from forcealign.fasten.tasks import PaperResult, TaskSpec, load_task, on_training_grid
 from forcealign.learn import TrainingReport, load_training_config
 from forcealign.learn.ceiling import Ceiling, SpacingRow, knn_ceiling, thinned_ceilings
 from forcealign.learn.io import CARD_FILE
@@ -59,6 +60,9 @@ class XyStudy(StrictModel):
     data_collected: int
     unseen: str | None
     uniform_task: str
+    uniform_description: str
+    row: Literal["xy", "xyt"]  # the paper's row the study takes apart: the screw-pose kind of its tasks
+    paper: PaperResult | None  # that row of the paper's Table III, as the uniform task gives it
     grid_task: str
     grid_description: str
     config: XyStudyConfig
@@ -127,6 +131,9 @@ def run(
         data_collected=len(dataset),
         unseen=None if unseen is None else str(unseen),
         uniform_task=uniform.name,
+        uniform_description=uniform.description,
+        row="xyt" if uniform.screw_poses.kind == "xyt" else "xy",
+        paper=uniform.paper,
         grid_task=grid.name,
         grid_description=grid.description,
         config=study,

@@ -86,13 +86,13 @@ presets:
       screw_poses: {kind: xyt, counts: [5, 4, 4]}
       misalignments: {counts: [15, 15, 15]}
 
-  # The x-y-theta row's counterpart of unfixed-xy-xyt-l9, for the x-y-theta study: fewer screw
-  # poses on a grid, the row's own 15^3 misalignments each. 2 x 2 x 3 = 12 poses (x and y 10 cm
-  # apart, the rotations -30, 0 and 30 deg) x 3,375 = 40,500 samples, the first size over the
-  # 30,000 the study's learning curve reaches with at least two values on every pose axis
-  # and three rotations; the xyt-grid task stands its screws on these poses.
+  # Not in the paper: for the study of the x-y-theta row, as unfixed-xy-xyt-l9 is for the x-y
+  # row: fewer screw poses on a grid, the row's own 15^3 misalignments each. 2 x 2 x 3 = 12
+  # poses (x and y 10 cm apart, the rotations -30, 0 and 30 deg) x 3,375 = 40,500 samples:
+  # the smallest such grid with two values on each position axis, three rotations and more
+  # than the 30,000 samples the study's learning curve reaches. The xyt-grid task stands its
+  # screws on these poses.
   unfixed-xyt-xyt-l12:
-    paper_hours: 27.0
     spec:
       description: 2 x 2 x 3 grid of screw x-y-theta poses (12 poses), 15^3 grid of misalignments each (the x-y-theta study).
       sampling: grid

@@ -13,24 +13,19 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from forcealign.evaluate import EvaluationSummary  # noqa: E402
-from forcealign.fasten.tasks import PaperResult, load_task  # noqa: E402
+from forcealign.fasten.tasks import PaperResult  # noqa: E402
 from forcealign.pipeline.xy_study import StudyRow, WrenchMap, XyStudy  # noqa: E402
 from forcealign.reports.report import Block, Heading, Image, Paragraph, Table, render_html, render_markdown  # noqa: E402
 
 
 def _row_name(study: XyStudy) -> str:
-    """The paper's row the study takes apart, by the screw-pose kind of its uniform task."""
-    return {"xy": "x-y", "xyt": "x-y-theta"}[load_task(study.uniform_task).screw_poses.kind]
-
-
-def _paper(study: XyStudy) -> PaperResult | None:
-    """The paper's Table III row for the study's task (presets/tasks.yaml)."""
-    return load_task(study.uniform_task).paper
+    """The paper's row the study takes apart."""
+    return {"xy": "x-y", "xyt": "x-y-theta"}[study.row]
 
 
 def _paper_says(paper: PaperResult | None) -> str:
     if paper is None:
-        return "The paper reports no row for this task."
+        return "The task gives no row of the paper's to compare with."
     attempts = "no successful trial" if paper.mean_attempts is None else f"{paper.mean_attempts} attempts"
     return f"The paper: {100 * paper.success_rate:.0f} % success, {attempts}."
 
@@ -84,7 +79,7 @@ def _curve_figure(study: XyStudy, path: Path) -> Path:
         low = np.maximum(rate - np.array([s.success_rate_interval[0] for s in summaries]) * 100, 0.0)
         high = np.maximum(np.array([s.success_rate_interval[1] for s in summaries]) * 100 - rate, 0.0)
         ax_s.errorbar(n, rate, yerr=[low, high], marker=marker, capsize=3, label=label)
-    paper = _paper(study)
+    paper = study.paper
     if paper is not None:
         ax_s.axhline(paper.success_rate * 100, color="k", linestyle="--", linewidth=1, label=f"paper: {100 * paper.success_rate:.0f} %")
     ax_s.set_xscale("log")
@@ -179,8 +174,8 @@ def study_blocks(study: XyStudy, figures: dict[str, Path], root: Path) -> list[B
         Paragraph(
             f"The paper's method (its inputs, MLP and training preset) trained on nested random subsets of {study.data} "
             f"({collected}), each model evaluated on the same {study.config.trials} trials (seed {study.config.seed}) "
-            f"twice: task '{study.uniform_task}' (the screw uniform over the 10 cm envelope) and task "
-            f"'{study.grid_task}' ({study.grid_description}). {_paper_says(_paper(study))}"
+            f"twice: task '{study.uniform_task}' ({study.uniform_description.rstrip('.')}) and task "
+            f"'{study.grid_task}' ({study.grid_description}). {_paper_says(study.paper)}"
         ),
         Heading("Learning curve", 3),
         Table(_HEADER, [_row_cells(r) for r in sorted(study.curve, key=lambda r: r.samples)]),
