@@ -246,6 +246,11 @@ def test_the_robustness_study_runs_both_rows_on_the_same_trials_and_resumes(tmp_
     assert "| wrench-bias | realistic | paper (zero) | 2 |" in written and "Source:" not in written
     update_document(page, rows)
     assert page.read_text() == written  # rewriting it again changes nothing
+    # A marker quoted inside a sentence is not a block's line.
+    quoted = f"See `{TABLE_BEGIN}` below.\n{TABLE_BEGIN}\n| old |\n{TABLE_END}\n"
+    page.write_text(quoted)
+    update_document(page, rows)
+    assert page.read_text().startswith(f"See `{TABLE_BEGIN}` below.\n{TABLE_BEGIN}\n| perturbation |") and "| old |" not in page.read_text()
     page.write_text("no block here\n")
     with pytest.raises(ValueError, match="needs one block from the line"):
         update_document(page, rows)
