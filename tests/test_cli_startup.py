@@ -32,6 +32,9 @@ CASES = {
         ["fasten", "--robot", "memq://", "--station", "--dry-run", "--set", "robot.max_force=-3"], "robot.max_force: Input should be greater than 0"),
     "fasten, a bad strategy value": (
         ["fasten", "--strategy", "scan-turn", "--reference", "zero", "--strategy-set", "turn_within=0.5"], "strategy.turn_within"),
+    "fasten, touch-off points that could both land on the head": (
+        ["fasten", "--strategy", "scan-turn", "--reference", "zero", "--strategy-set", "touch_off_offsets=[[0, 0.04], [0.01, 0.04]]"],
+        "strategy.touch_off_offsets (0.0, 0.04) and (0.01, 0.04) m are 10.0 mm apart"),
     "fasten, a remote station": (["fasten", "--robot", "udpm://239.255.76.67:7667", "--station", "--dry-run"], "needs --robot memq://"),
     "station, an in-process bus": (["station", "--robot", "memq://"], "a memq:// bus lives inside one process"),
     "station, a URL in --set": (

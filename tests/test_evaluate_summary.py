@@ -65,7 +65,7 @@ def test_summary_counts_mean_attempts_over_successful_trials_only():
     assert summary.mean_realignments == 1.0  # the descents after the first, measuring one
     assert summary.attempts_histogram == {1: 1, 2: 1, 3: 1}
     assert summary.failure_causes == {"model_inaccuracy": 1, "force_limit": 0, "simulation_failure": 1, "out_of_attempts": 0,
-                                       "false_engagement": 0}
+                                       "false_engagement": 0, "surface_not_found": 0}
     assert summary.max_peak_force == 33.0 and (summary.ood_trials, summary.ood_attempts) == (1, 2)
     assert summary.success_rate_interval == wilson_interval(3, 5)
     again = EvaluationSummary.model_validate_json(summary.model_dump_json())

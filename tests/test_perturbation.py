@@ -3,6 +3,7 @@ the plant is built from beside the controller's belief, heavy-tailed estimates, 
 readings, and the robustness study's rows."""
 
 import math
+import pickle
 from pathlib import Path
 
 import numpy as np
@@ -11,6 +12,7 @@ import pytest
 from forcealign.control.probe import Probe, SurfaceBelief
 from forcealign.control.touch_off import touch_surface
 from forcealign.fasten.config import FasteningConfig
+from forcealign.fasten.loop import FasteningLoop
 from forcealign.fasten.predictors import OraclePredictor
 from forcealign.fasten.records import FasteningTrial
 from forcealign.fasten.simulation import FasteningSimulator
@@ -401,9 +403,17 @@ def test_a_surface_further_off_than_half_the_reach_is_found_by_two_touches_that_
 
     # One touch point alone: nothing to agree with, so it is refused, saying how high it felt.
     alone = context()
-    with pytest.raises(HeadInTheWay, match=r"every touch-off felt something too high .*\(3\.[4-6] mm above it\)") as felt:
-        ScanTurnStrategy(ScanTurnConfig(touch_off_offsets=(ScanTurnConfig().touch_off_offsets[0],))).start(alone, estimate)
+    one = ScanTurnConfig(touch_off_offsets=(ScanTurnConfig().touch_off_offsets[0],))
+    with pytest.raises(HeadInTheWay, match=r"every touch-off felt something too high .*\(3\.[4-6] mm above it\) and no second") as felt:
+        ScanTurnStrategy(one).start(alone, estimate)
     assert felt.value.height == pytest.approx(configured.scene.surface_height + high, abs=2e-4)
+    sent_back = pickle.loads(pickle.dumps(felt.value))  # as a worker's error returns
+    assert (str(sent_back), sent_back.height) == (str(felt.value), felt.value.height)
+    # In the loop that refusal is the controller's, counted as such, not a broken simulation.
+    refused = FasteningLoop(simulator, configured, FasteningConfig(strategy=one), OraclePredictor(true, "misalignment_E")).run(
+        FasteningTrial(0, true, estimate))
+    assert (refused.status, refused.success, refused.failure_cause) == ("ok", False, "surface_not_found")
+    assert "no second touch-off could confirm it" in refused.error and refused.attempts == 0
     # The default offsets: the second touch agrees with the first, and the trial believes the surface there.
     config = ScanTurnConfig()
     both = context()

@@ -52,3 +52,24 @@ def test_the_strategy_picks_the_predictor_its_models_need(tmp_path):
         registry.method("scan-turn", reference="zero", oracle_error=(0.003, 0.0))
     with pytest.raises(ValueError, match="unknown predictor 'psychic'"):
         registry.predictor("psychic")
+
+
+def test_touch_off_points_that_could_both_land_on_the_head_are_refused_for_that_head():
+    from forcealign.scenario import load_scenario
+
+    scan = load_scenario("scan")
+    close = ["touch_off_offsets=[[0.0, 0.04], [0.03, 0.04]]"]  # 30 mm apart
+    # The paper's 9/16 in head and its socket: a bit can touch the head from up to 20.8 mm off its axis.
+    with pytest.raises(ValueError, match=r"30\.0 mm apart: both could land on the head and agree; give offsets at least 41\.7 mm"):
+        registry.method("scan-turn", reference="zero", strategy_overrides=close, scenario=scan)
+    # A smaller head and socket (M5-sized): the same points are far enough apart.
+    small = scan.model_copy(update={"fastener": scan.fastener.model_copy(
+        update={"head_across_flats": 0.008, "socket_across_flats": 0.0084, "socket_wall_thickness": 0.002})})
+    registry.method("scan-turn", reference="zero", strategy_overrides=close, scenario=small).strategy.check(small)
+    # Without the touch-off the offsets are never used, so nothing is refused.
+    registry.method("scan-turn", reference="zero", strategy_overrides=[*close, "touch_off=false"], scenario=scan)
+    # The defaults hold for every fastener preset.
+    from forcealign.pipeline.fasteners import fastener_presets
+
+    for preset in fastener_presets().values():
+        ScanTurnConfig().check(scan.model_copy(update={"fastener": preset.fastener}))

@@ -92,6 +92,7 @@ def run(request: FastenRequest) -> str:
     robot_config = None if request.robot is None else RobotConfig.from_overrides(request.robot, robot_overrides)
     given = None if request.config is None else load_scenario(request.config)
     scenario = method_scenario(request.strategy, request.model, scenario=given, scenario_overrides=scenario_overrides)
+    strategy_config(request.strategy, request.strategy_overrides).check(scenario)  # e.g. touch-off points too close
     # With --robot, the arm (or a station, which simulates in Drake) is at the URL: an engine asked
     # for is refused. A model trained in MuJoCo carries its engine in its scenario; it may drive a robot.
     asked = [o for o in scenario_overrides if o.startswith("simulation.engine=")]

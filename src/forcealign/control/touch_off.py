@@ -15,13 +15,22 @@ from forcealign.errors import ForcealignError
 from forcealign.scenario import PlanarPose
 
 
-class HeadInTheWay(ForcealignError, RuntimeError):
+class TouchOffFailed(ForcealignError, RuntimeError):
+    """The touch-off found no surface it can trust, so the controller does not fasten on
+    one it does not know: a decision of the controller's, not a broken simulation."""
+
+
+class HeadInTheWay(TouchOffFailed):
     """The touch-off felt something too high to be the surface: the head, most likely, or
     a surface further off than believed. ``height``: where it was felt (m, W)."""
 
     def __init__(self, message: str, height: float):
         super().__init__(message)
         self.height = height
+
+    def __reduce__(self) -> tuple[type[HeadInTheWay], tuple[str, float]]:
+        # Rebuilt with its height wherever it is unpickled (a worker's error sent back).
+        return (type(self), (str(self), self.height))
 
 
 def touch_surface(probe: Probe, at: PlanarPose, reach: float, speed: float, force_limit: float) -> SurfaceBelief:
@@ -30,8 +39,8 @@ def touch_surface(probe: Probe, at: PlanarPose, reach: float, speed: float, forc
     space (so a bias left after taring does not count), looking down to ``reach`` below
     where the surface is believed to be; a force above ``force_limit`` aborts the descent.
     Returns the belief with the surface at the tip height of the contact; the next
-    start moves on from there. Raises if nothing was felt, or if what was felt is too
-    high to be the surface (:class:`HeadInTheWay`: the head itself, most likely)."""
+    start moves on from there. Raises :class:`TouchOffFailed` if nothing was felt, or :class:`HeadInTheWay` if
+    what was felt is too high to be the surface (the head itself, most likely)."""
     robot, belief, config = probe.robot, probe.belief, probe.scenario.probe
     X_start = tip_pose_over(at, belief.head_top + config.standoff)
     X_end = tip_pose_over(at, belief.surface_height - reach)
@@ -52,4 +61,7 @@ def touch_surface(probe: Probe, at: PlanarPose, reach: float, speed: float, forc
                     found,
                 )
             return dataclasses.replace(belief, surface_height=found)
-    raise RuntimeError(f"the surface was not found within {reach * 1e3:.1f} mm below {belief.surface_height:.4f} m")
+    raise TouchOffFailed(
+        f"the touch-off at ({at.x:.4f}, {at.y:.4f}) m found no surface within {reach * 1e3:.1f} mm below the believed "
+        f"{belief.surface_height:.4f} m (strategy.touch_off_reach)"
+    )

@@ -2,14 +2,16 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Sequence
 from typing import Annotated, Literal, Union
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from forcealign.geometry.hexagon import circumradius
 from forcealign.overrides import apply_dotted
-from forcealign.scenario import AxialForceConfig
+from forcealign.scenario import AxialForceConfig, ScenarioConfig
 
 StrategyName = Literal["paper", "scan-turn"]
 # Predictors that check the loop without learning: told the true pose, or always zero.
@@ -22,6 +24,9 @@ class PaperConfig(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
     name: Literal["paper"] = "paper"
+
+    def check(self, scenario: ScenarioConfig) -> None:
+        """Any scenario serves: the paper's model reads the settled wrench every probe records."""
 
 
 class ScanTurnConfig(BaseModel):
@@ -169,6 +174,28 @@ class ScanTurnConfig(BaseModel):
             "square, a miss leaves its corners"
         ),
     )
+
+    def check(self, scenario: ScenarioConfig) -> None:
+        """Refuse (ValueError) a scenario this config cannot run in: one without a scan, or
+        touch-off points close enough that two could both land on its head and agree."""
+        if scenario.probe.scan is None:
+            raise ValueError(
+                "the scan-turn strategy needs a scan: the scenario's probe.scan is null (use the scenario "
+                "the scan models were trained in, whose probe.scan is set)"
+            )
+        if not self.touch_off:
+            return
+        # Two touches that agree are taken for the surface. Both can land on the head only if
+        # they lie within twice the farthest the bit's rim reaches the head from.
+        fastener = scenario.fastener
+        outer = fastener.socket_across_flats + 2.0 * fastener.socket_wall_thickness
+        apart = 2.0 * (circumradius(outer) + circumradius(fastener.head_across_flats))
+        for a, b in itertools.combinations(self.touch_off_offsets, 2):
+            if math.dist(a, b) < apart:
+                raise ValueError(
+                    f"strategy.touch_off_offsets {a} and {b} m are {1e3 * math.dist(a, b):.1f} mm apart: both could land "
+                    f"on the head and agree; give offsets at least {1e3 * apart:.1f} mm apart for this fastener"
+                )
 
 
 StrategyConfig = Annotated[Union[PaperConfig, ScanTurnConfig], Field(discriminator="name")]

@@ -27,6 +27,7 @@ from forcealign.control.ik import IkFailure
 from forcealign.control.probe import Probe
 from forcealign.control.record import ProbeResult, describe_failure
 from forcealign.control.robot import Robot
+from forcealign.control.touch_off import TouchOffFailed
 from forcealign.control.trajectory import PoseTrajectory, move_time
 from forcealign.fasten import registry
 from forcealign.fasten.config import FasteningConfig
@@ -78,6 +79,8 @@ class FasteningLoop:
                     result.failure_cause = diagnose(trial, strategy.judged(estimate, trial.true_pose), self.scenario.fastener)
                 else:  # a robot's trial: nobody knows where the screw really was
                     result.failure_cause = "out_of_attempts"
+        except TouchOffFailed as exc:  # the controller's refusal, not a broken simulation
+            result.error, result.failure_cause = describe_failure(exc), "surface_not_found"
         except (RuntimeError, IkFailure) as exc:
             result.status, result.error, result.failure_cause = "failed", describe_failure(exc), "simulation_failure"
         result.peak_force = context.probe.peak_force()

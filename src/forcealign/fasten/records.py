@@ -18,7 +18,10 @@ NAN3 = (math.nan,) * 3
 TrialStatus = Literal["ok", "failed"]  # "failed": the simulation itself broke
 # "false_engagement": the controller took the bit for seated, and in the simulated cell it was not
 # (it judges by the surface it believes in, which a perturbed cell can put millimetres off).
-FailureCause = Literal["model_inaccuracy", "force_limit", "simulation_failure", "out_of_attempts", "false_engagement"]
+# "surface_not_found": the touch-off found no surface it could trust, and the controller refused to fasten.
+FailureCause = Literal[
+    "model_inaccuracy", "force_limit", "simulation_failure", "out_of_attempts", "false_engagement", "surface_not_found"
+]
 FAILURE_CAUSES: tuple[FailureCause, ...] = get_args(FailureCause)
 Landing = Literal["", "seated", "head", "surface"]  # "": not measured yet
 

@@ -127,6 +127,7 @@ def method(
     else:
         factory = predictor("zero")
     chosen = method_scenario(name, model, scenario=scenario, scenario_overrides=scenario_overrides)
+    strategy.check(chosen)  # here, before any worker starts, as the loop will again
     if fine_model is not None:
         check_fastener(fine_model, training_scenario(fine_model), chosen)
     loop = (fastening or FasteningConfig()).model_copy(update={"strategy": strategy.config})

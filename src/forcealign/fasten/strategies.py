@@ -73,9 +73,9 @@ class Strategy(ABC):
     def __init__(self, config: StrategyConfig):
         self.config = config
 
-    @abstractmethod
     def check(self, scenario: ScenarioConfig) -> None:
-        """Refuse (ValueError) a scenario the strategy cannot run in."""
+        """Refuse (ValueError) a scenario the strategy cannot run in (its config knows which)."""
+        self.config.check(scenario)
 
     @abstractmethod
     def start(self, context: TrialContext, first: PlanarPose) -> Trial:
@@ -104,9 +104,6 @@ class PaperStrategy(Strategy):
 
     def __init__(self, config: PaperConfig = PaperConfig()):
         self.config = config
-
-    def check(self, scenario: ScenarioConfig) -> None:
-        """Any scenario serves: the paper's model reads the settled wrench every probe records."""
 
     def start(self, context: TrialContext, first: PlanarPose) -> PaperTrial:
         return PaperTrial(context)
@@ -165,13 +162,6 @@ class ScanTurnStrategy(Strategy):
     def __init__(self, config: ScanTurnConfig = ScanTurnConfig()):
         self.config = config
 
-    def check(self, scenario: ScenarioConfig) -> None:
-        if scenario.probe.scan is None:
-            raise ValueError(
-                "the scan-turn strategy needs a scan: the scenario's probe.scan is null (use the scenario "
-                "the scan models were trained in, whose probe.scan is set)"
-            )
-
     def start(self, context: TrialContext, first: PlanarPose) -> ScanTurnTrial:
         config = self.config
         if config.touch_off:
@@ -196,9 +186,12 @@ class ScanTurnStrategy(Strategy):
                 high.append(felt.height)
         believed = context.probe.belief.surface_height
         felt_mm = ", ".join(f"{1e3 * (height - believed):.1f}" for height in high)
+        unconfirmed = (
+            "no two agreed" if len(high) > 1 else "no second touch-off could confirm it"
+        ) + f" within {1e3 * config.touch_off_agreement:.1f} mm"
         raise HeadInTheWay(
-            f"every touch-off felt something too high to be the believed surface ({felt_mm} mm above it) and no two agreed "
-            f"within {1e3 * config.touch_off_agreement:.1f} mm (strategy.touch_off_offsets, touch_off_agreement)",
+            f"every touch-off felt something too high to be the believed surface ({felt_mm} mm above it) and {unconfirmed} "
+            "(strategy.touch_off_offsets, touch_off_agreement)",
             high[-1],
         )
 
