@@ -8,13 +8,14 @@ import json
 import pytest
 
 from forcealign.data import DatasetSpec, MisalignmentSetSpec, ResumeMismatchError, load_dataset
-from forcealign.evaluate import evaluate, read_results
+from forcealign.evaluate import evaluate, read_results, read_summary
 from forcealign.fasten.config import FasteningConfig, PaperConfig, ScanTurnConfig
 from forcealign.provenance import (
     FORMATS,
     package_root,
     recorded_fastening,
     recorded_scenario,
+    recorded_summary,
     simulation_code_hash,
     trial_code_hash,
 )
@@ -67,6 +68,17 @@ def test_an_evaluation_recorded_before_named_strategies_resumes(tmp_path):
     (folder / "evaluation.json").write_text(json.dumps(manifest))
     summary = evaluate(ZeroFactory(), "fixed", folder, trials=2, workers=1, scenario=CHEAP, fastening=SHORT, progress=False)
     assert summary.trials == 2 and set(read_results(folder)) == {0, 1}
+
+
+def test_a_summary_recorded_before_a_failure_cause_existed_counts_it_as_none(tmp_path):
+    folder = tmp_path / "eval"
+    evaluate(ZeroFactory(), "fixed", folder, trials=1, workers=1, scenario=CHEAP, fastening=SHORT, progress=False)
+    today = json.loads((folder / "summary.json").read_text())
+    old = {**today, "failure_causes": {c: n for c, n in today["failure_causes"].items() if c != "surface_not_found"}}
+    (folder / "summary.json").write_text(json.dumps(old))  # as a summary from before the touch-off could refuse reads
+    assert read_summary(folder).failure_causes == today["failure_causes"]
+    assert list(read_summary(folder).failure_causes)[-1] == "surface_not_found"
+    assert recorded_summary(today, tuple(today["failure_causes"])) == today
 
 
 def test_formats_and_fingerprints_are_stable_names():

@@ -12,8 +12,9 @@
   evaluation fingerprinted so is refused once on resume (a complete one still opens).
 - **Backward compatibility**: every rule that reads an older record as it was meant, each
   with its test in ``tests/test_provenance.py``:
-  ``recorded_scenario`` (scenario fields added later) and ``recorded_fastening``
-  (the fastening config before strategies had names).
+  ``recorded_scenario`` (scenario fields added later), ``recorded_fastening``
+  (the fastening config before strategies had names) and ``recorded_summary`` (an
+  evaluation summary written before a failure cause existed).
 """
 
 from __future__ import annotations
@@ -261,3 +262,13 @@ def recorded_fastening(data: dict[str, Any]) -> dict[str, Any]:
     scan_turn = data["scan_turn"]
     upgraded["strategy"] = {"name": "paper"} if scan_turn is None else {"name": "scan-turn", **scan_turn}
     return upgraded
+
+
+def recorded_summary(data: dict[str, Any], causes: tuple[str, ...]) -> dict[str, Any]:
+    """An evaluation summary as ``summary.json`` recorded it, in today's shape: a failure
+    cause added since (``surface_not_found``, after ``false_engagement``) was not counted
+    then, because no trial could end that way, so it is 0. ``causes``: today's, in order."""
+    recorded = data.get("failure_causes")
+    if not isinstance(recorded, dict) or set(recorded) == set(causes):
+        return data
+    return {**data, "failure_causes": {**dict.fromkeys(causes, 0), **recorded}}

@@ -15,9 +15,11 @@ from forcealign.evaluate.workers import run_pool
 from forcealign.fasten import registry
 from forcealign.fasten.config import FasteningConfig
 from forcealign.fasten.predictors import PredictorFactory
+from forcealign.fasten.records import FAILURE_CAUSES
 from forcealign.fasten.tasks import TaskSpec, load_task, make_trials
 from forcealign.learn import LearnError
 from forcealign.progress import progress_bar
+from forcealign.provenance import recorded_summary
 from forcealign.scenario import ScenarioConfig
 
 SUMMARY_JSON, SUMMARY_MD = "summary.json", "summary.md"
@@ -106,6 +108,6 @@ def summarise_first(out_dir: str | Path, task: TaskSpec | str, trials: int) -> E
 def read_summary(out_dir: str | Path) -> EvaluationSummary:
     path = Path(out_dir) / SUMMARY_JSON
     try:
-        return EvaluationSummary.model_validate(json.loads(path.read_text()))
+        return EvaluationSummary.model_validate(recorded_summary(json.loads(path.read_text()), FAILURE_CAUSES))
     except (OSError, json.JSONDecodeError, ValidationError) as exc:
         raise EvaluationError(f"{path}: no readable evaluation summary ({exc})") from exc
