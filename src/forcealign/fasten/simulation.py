@@ -42,11 +42,11 @@ class FasteningSimulator:
         if isinstance(self.loop.predictor, OraclePredictor):  # a test device: each trial's truth and error stream
             self.loop.predictor.start_trial(trial.trial_id, trial.true_pose, trial.estimate)
         result = self.loop.run(trial)
-        if result.success and not self.seated():
+        if result.success and not self._seated():
             result.success, result.failure_cause = False, "false_engagement"
         return result
 
-    def seated(self) -> bool:
+    def _seated(self) -> bool:
         """The bit, where it is now, in the engaged window of the real head: the trial's cell's
         surface, which the controller knew only as well as its belief (a touch-off, or the
         configured height)."""

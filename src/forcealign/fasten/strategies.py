@@ -180,9 +180,9 @@ class ScanTurnStrategy(Strategy):
             try:
                 return touch_surface(context.probe, at, config.touch_off_reach, config.axial.max_speed, context.config.force_limit)
             except HeadInTheWay as felt:
-                agreeing = [height for height in high if abs(height - felt.height) <= config.touch_off_agreement]
-                if agreeing:
-                    return replace(context.probe.belief, surface_height=0.5 * (agreeing[0] + felt.height))
+                agreeing = next((height for height in high if abs(height - felt.height) <= config.touch_off_agreement), None)
+                if agreeing is not None:
+                    return replace(context.probe.belief, surface_height=0.5 * (agreeing + felt.height))
                 high.append(felt.height)
         believed = context.probe.belief.surface_height
         felt_mm = ", ".join(f"{1e3 * (height - believed):.1f}" for height in high)
