@@ -119,15 +119,15 @@ def _in(module: str, package: str) -> bool:
 
 
 def test_the_probe_role_holds_the_physics_and_its_data_files():
-    modules = role_modules("probe")
+    modules = role_modules("probe", "drake")
     assert PHYSICS <= set(modules)
-    files = role_files("probe")
+    files = role_files("probe", "drake")
     assert {"models/iiwa7/iiwa7.sdf", "models/package.xml", "scenario.py", "control/accommodation.py"} <= set(files)
     assert all(not name.endswith((".pyc", ".yaml")) and "__pycache__" not in name for name in files)
 
 
 def test_the_probe_role_holds_no_report_cli_robot_evaluation_pipeline_learning_or_fidelity_code():
-    modules = role_modules("probe")
+    modules = role_modules("probe", "drake")
     outside = [m for m in modules if any(_in(m, p) for p in NOT_PROBE_PACKAGES)]
     outside += [m for m in modules if "fidelity" in m or "inspect" in m]
     # A package's __init__ only when the package itself is imported: forcealign.data's
@@ -146,18 +146,27 @@ def _defines(path: Path, name: str) -> bool:
 def test_the_probe_role_holds_no_robot_only_touch_off():
     """The touch-off (fastening finds the surface by touching it) is no part of a probe."""
     root = package_root()
-    touching = [name for name in role_files("probe") if name.endswith(".py") and _defines(root / name, "touch_surface")]
-    touching += [m for m in role_modules("probe") if "touch" in m]
+    touching = [name for name in role_files("probe", "drake") if name.endswith(".py") and _defines(root / name, "touch_surface")]
+    touching += [m for m in role_modules("probe", "drake") if "touch" in m]
     assert touching == []
 
 
 def test_the_trial_role_holds_the_probe_role_and_the_fastening_trial():
-    probe, trial = set(role_modules("probe")), set(role_modules("trial"))
+    probe, trial = set(role_modules("probe", "drake")), set(role_modules("trial", "drake"))
     assert set(PROBE_ROOTS) <= probe and set(TRIAL_ROOTS) <= trial
     assert probe < trial
     assert {"forcealign.evaluate.workers", "forcealign.fasten.tasks", "forcealign.fasten.strategies"} <= trial
     assert not [m for m in trial if any(_in(m, p) for p in ("forcealign.reports", "forcealign.cli", "forcealign.pipeline"))]
-    assert set(role_files("probe")) < set(role_files("trial"))
+    assert set(role_files("probe", "drake")) < set(role_files("trial", "drake"))
+
+
+def test_an_engines_own_modules_count_for_its_results_only():
+    drake, mujoco = set(role_modules("probe", "drake")), set(role_modules("probe", "mujoco"))
+    own = {"forcealign.sim.mujoco_cell", "forcealign.sim.mujoco_robot"}
+    assert own <= mujoco and not own & drake
+    assert drake < mujoco  # MuJoCo's robot runs Drake's controller systems
+    assert set(role_modules("trial", "drake")) == set(role_modules("trial", "mujoco")) - own
+    assert set(role_modules("probe", None)) == mujoco  # every engine's, as fingerprints were
 
 
 # ---- hashes over a copy of the package -----------------------------------------------
@@ -201,23 +210,32 @@ def _edit_physics(copy: Path) -> None:
 
 def test_the_copy_hashes_like_the_package(tmp_path):
     copy = _copy_package(tmp_path)
-    assert simulation_code_hash(copy) == simulation_code_hash()
-    assert trial_code_hash(copy) == trial_code_hash()
-    assert role_modules("probe", copy) == role_modules("probe")
+    assert simulation_code_hash("drake", copy) == simulation_code_hash("drake")
+    assert trial_code_hash("drake", copy) == trial_code_hash("drake")
+    assert role_modules("probe", "drake", copy) == role_modules("probe", "drake")
 
 
 def test_edits_outside_a_role_leave_its_hash_and_edits_inside_change_it(tmp_path):
     copy = _copy_package(tmp_path)
-    probe, trial = simulation_code_hash(copy), trial_code_hash(copy)
+    probe, trial = simulation_code_hash("drake", copy), trial_code_hash("drake", copy)
     _edit_outside_the_probe_role(copy)
-    assert simulation_code_hash(copy) == probe
+    assert simulation_code_hash("drake", copy) == probe
     _append(copy / "fasten" / "tasks.py", "\nEDITED_BY_A_TEST = 1\n")  # a trial's, not a probe's
-    assert simulation_code_hash(copy) == probe and trial_code_hash(copy) != trial
+    assert simulation_code_hash("drake", copy) == probe and trial_code_hash("drake", copy) != trial
     (copy / "models" / "package.xml").write_bytes((copy / "models" / "package.xml").read_bytes() + b"\n")
-    assert simulation_code_hash(copy) != probe  # the physics' data files are hashed by bytes
-    models = simulation_code_hash(copy)
+    assert simulation_code_hash("drake", copy) != probe  # the physics' data files are hashed by bytes
+    models = simulation_code_hash("drake", copy)
     _edit_physics(copy)
-    assert simulation_code_hash(copy) != models
+    assert simulation_code_hash("drake", copy) != models
+
+
+def test_an_edit_to_one_engines_cell_changes_that_engines_fingerprints_only(tmp_path):
+    copy = _copy_package(tmp_path)
+    drake, mujoco = simulation_code_hash("drake", copy), simulation_code_hash("mujoco", copy)
+    trial = trial_code_hash("drake", copy)
+    _append(copy / "sim" / "mujoco_robot.py", "\nEDITED_BY_A_TEST = 1  # a change to MuJoCo's robot\n")
+    assert (simulation_code_hash("drake", copy), trial_code_hash("drake", copy)) == (drake, trial)
+    assert simulation_code_hash("mujoco", copy) != mujoco
 
 
 # ---- resuming a dataset collected by a copy of the package ---------------------------
@@ -299,7 +317,7 @@ def interrupted(tmp_path_factory):
     run = _collect(base, copy, folder, "interrupt")
     assert run.returncode == 3, run.stdout + run.stderr
     info = json.loads((folder / "info.json").read_text())
-    assert info["versions"]["simulation_code"] == simulation_code_hash(copy)
+    assert info["versions"]["simulation_code"] == simulation_code_hash("drake", copy)
     return copy, folder
 
 

@@ -12,7 +12,9 @@ from forcealign.evaluate import evaluate, read_results, read_summary
 from forcealign.fasten.config import FasteningConfig, PaperConfig, ScanTurnConfig
 from forcealign.provenance import (
     FORMATS,
+    every_engine_code_hash,
     package_root,
+    recorded_code,
     recorded_fastening,
     recorded_scenario,
     recorded_summary,
@@ -83,8 +85,48 @@ def test_a_summary_recorded_before_a_failure_cause_existed_counts_it_as_none(tmp
 
 def test_formats_and_fingerprints_are_stable_names():
     assert FORMATS["dataset"].name == "forcealign-dataset" and FORMATS["dataset"].version == 2
-    assert len(simulation_code_hash()) == 64 and simulation_code_hash() == simulation_code_hash(package_root())
-    assert trial_code_hash() != simulation_code_hash()
+    for engine in ("drake", "mujoco"):
+        assert len(simulation_code_hash(engine)) == 64 and simulation_code_hash(engine) == simulation_code_hash(engine, package_root())
+        assert trial_code_hash(engine) != simulation_code_hash(engine)
+    assert simulation_code_hash("drake") != simulation_code_hash("mujoco")
+
+
+def _as_fingerprinted_over_every_engine(info_path):
+    info = json.loads(info_path.read_text())
+    info["versions"]["simulation_code"] = every_engine_code_hash("probe")
+    info_path.write_text(json.dumps(info))
+
+
+def test_an_incomplete_dataset_fingerprinted_over_every_engine_resumes_and_is_stamped_with_its_engines(tmp_path):
+    """Before fingerprints were per engine, a Drake dataset's named MuJoCo's modules too;
+    where that still matches today's code, so does the code its rows depend on."""
+    write_fake_dataset(tmp_path / "ds", FAKE, ids=range(2))
+    _as_fingerprinted_over_every_engine(tmp_path / "ds" / "info.json")
+    write_fake_dataset(tmp_path / "ds", FAKE, ids=range(2, FAKE.sample_count))
+    assert len(load_dataset(tmp_path / "ds")) == FAKE.sample_count
+    assert json.loads((tmp_path / "ds" / "info.json").read_text())["versions"]["simulation_code"] == simulation_code_hash("drake")
+    # One that no longer matches (the code changed since) is refused, as any other.
+    write_fake_dataset(tmp_path / "other", FAKE, ids=range(2))
+    info = json.loads((tmp_path / "other" / "info.json").read_text())
+    info["versions"]["simulation_code"] = "0" * 64
+    (tmp_path / "other" / "info.json").write_text(json.dumps(info))
+    with pytest.raises(ResumeMismatchError, match=r"role_files\('probe', 'drake'\)"):
+        write_fake_dataset(tmp_path / "other", FAKE)
+    # A MuJoCo result's fingerprint is the one over every engine: it reads as it is.
+    assert recorded_code(every_engine_code_hash("trial"), "trial", "mujoco") == trial_code_hash("mujoco")
+    assert recorded_code(every_engine_code_hash("trial"), "trial", "drake") == trial_code_hash("drake")
+
+
+def test_an_evaluation_fingerprinted_over_every_engine_resumes_and_is_stamped_with_its_engines(tmp_path):
+    folder = tmp_path / "eval"
+    evaluate(ZeroFactory(), "fixed", folder, trials=1, workers=1, scenario=CHEAP, fastening=SHORT, progress=False)
+    manifest = json.loads((folder / "evaluation.json").read_text())
+    today = manifest["code"]
+    manifest["code"] = {**today, "simulation_code": every_engine_code_hash("probe"), "trial_code": every_engine_code_hash("trial")}
+    (folder / "evaluation.json").write_text(json.dumps(manifest))
+    summary = evaluate(ZeroFactory(), "fixed", folder, trials=2, workers=1, scenario=CHEAP, fastening=SHORT, progress=False)
+    assert summary.trials == 2 and set(read_results(folder)) == {0, 1}
+    assert json.loads((folder / "evaluation.json").read_text())["code"] == today
 
 
 def _folder_hash() -> str:
@@ -113,7 +155,7 @@ def test_an_incomplete_dataset_fingerprinted_by_folders_is_refused_on_resume(tmp
     code the new fingerprint cannot vouch for."""
     write_fake_dataset(tmp_path / "ds", FAKE, ids=range(2))
     _as_made_by_folder_hashes(tmp_path / "ds")
-    with pytest.raises(ResumeMismatchError, match=r"versions\.simulation_code: [0-9a-f]{64} in the folder.*\n.*role_files"):
+    with pytest.raises(ResumeMismatchError, match=r"versions\.simulation_code: [0-9a-f]{64} in the folder.*\n.*role_files\('probe', 'drake'\)"):
         write_fake_dataset(tmp_path / "ds", FAKE)
 
 

@@ -7,14 +7,18 @@
   hashed as its normalised syntax tree (comments, docstrings and pydantic ``description=``
   texts do not count), and the non-Python files the physics reads. ``simulation_code_hash``
   is the probe role (a dataset's rows), ``trial_code_hash`` the trial role (a fastening
-  trial's). A dataset or evaluation that is resumed must have been made by the same code.
+  trial's), each for the engine the results were simulated in: an engine's own modules
+  (``ENGINE_MODULES``) count only for it, so an edit to MuJoCo's cell never blocks a Drake
+  dataset's resume. A dataset or evaluation that is resumed must have been made by the same code.
   History: fingerprints first hashed whole folders byte for byte; an incomplete dataset or
-  evaluation fingerprinted so is refused once on resume (a complete one still opens).
+  evaluation fingerprinted so is refused once on resume (a complete one still opens). Then
+  they covered every engine's modules (``every_engine_code_hash``): ``recorded_code``.
 - **Backward compatibility**: every rule that reads an older record as it was meant, each
   with its test in ``tests/test_provenance.py``:
   ``recorded_scenario`` (scenario fields added later), ``recorded_fastening``
-  (the fastening config before strategies had names) and ``recorded_summary`` (an
-  evaluation summary written before a failure cause existed).
+  (the fastening config before strategies had names), ``recorded_summary`` (an
+  evaluation summary written before a failure cause existed) and ``recorded_code`` (a
+  fingerprint over every engine's modules).
 """
 
 from __future__ import annotations
@@ -28,7 +32,7 @@ from pathlib import Path
 from typing import Any, Literal, NamedTuple
 
 import forcealign
-from forcealign.scenario import ScenarioConfig
+from forcealign.scenario import EngineName, ScenarioConfig
 
 
 class Format(NamedTuple):
@@ -82,6 +86,14 @@ TRIAL_ROOTS = PROBE_ROOTS + (
     # Draws a task's trials (the screw poses and the initial estimates).
     "forcealign.fasten.tasks",
 )
+
+# Modules that only one engine's simulation runs (imported when that engine is asked for);
+# another engine's results do not depend on them. MuJoCo's robot runs Drake's controller
+# systems, so every module of a Drake result is also in a MuJoCo result's closure.
+ENGINE_MODULES: dict[EngineName, tuple[str, ...]] = {
+    "drake": (),
+    "mujoco": ("forcealign.sim.mujoco_cell", "forcealign.sim.mujoco_robot"),
+}
 
 Role = Literal["probe", "trial"]
 ROLES: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
@@ -171,10 +183,20 @@ def _imported(module: str, path: Path, root: Path) -> set[str]:
     return found
 
 
-def role_modules(role: Role, root: Path | None = None) -> list[str]:
-    """The modules of ``role``'s fingerprint: the import closure of its root modules, sorted.
-    ``root``: the package folder to read (default: the installed package)."""
+def _not_run_by(engine: EngineName | None) -> frozenset[str]:
+    """The modules a result of ``engine`` does not depend on: other engines' own (None: none)."""
+    if engine is None:
+        return frozenset()
+    return frozenset(m for other, modules in ENGINE_MODULES.items() if other != engine for m in modules)
+
+
+def role_modules(role: Role, engine: EngineName | None, root: Path | None = None) -> list[str]:
+    """The modules of ``role``'s fingerprint for results simulated in ``engine``: the import
+    closure of its root modules, not followed into another engine's own modules, sorted.
+    ``engine`` None: every engine's (the closure fingerprints covered before they were per
+    engine). ``root``: the package folder to read (default: the installed package)."""
     root = package_root() if root is None else Path(root)
+    skipped = _not_run_by(engine)
     todo, seen = list(ROLES[role][0]), dict[str, set[str]]()
     while todo:
         module = todo.pop()
@@ -184,16 +206,16 @@ def role_modules(role: Role, root: Path | None = None) -> list[str]:
         if path is None:
             importer = next((m for m, imports in seen.items() if module in imports), "a root of the role")
             raise FileNotFoundError(f"{module} (imported by {importer}) is not in {root}")
-        seen[module] = imports = _imported(module, path, root)
+        seen[module] = imports = _imported(module, path, root) - skipped
         todo += sorted(imports - seen.keys())
     return sorted(seen)
 
 
-def role_files(role: Role, root: Path | None = None) -> list[str]:
-    """Every file ``role``'s fingerprint covers, relative to the package folder, sorted:
-    the sources of its modules and the data files of its folders."""
+def role_files(role: Role, engine: EngineName | None, root: Path | None = None) -> list[str]:
+    """Every file ``role``'s fingerprint for ``engine`` covers, relative to the package folder,
+    sorted: the sources of its modules and the data files of its folders."""
     root = package_root() if root is None else Path(root)
-    files = {_module_path(m, root).relative_to(root).as_posix() for m in role_modules(role, root)}  # type: ignore[union-attr]
+    files = {_module_path(m, root).relative_to(root).as_posix() for m in role_modules(role, engine, root)}  # type: ignore[union-attr]
     for folder in ROLES[role][1]:
         files |= {
             path.relative_to(root).as_posix()
@@ -203,12 +225,12 @@ def role_files(role: Role, root: Path | None = None) -> list[str]:
     return sorted(files)
 
 
-def code_hash(role: Role, root: Path | None = None) -> str:
-    """sha256 over ``role_files(role, root)``: each file's path relative to the package
+def code_hash(role: Role, engine: EngineName | None, root: Path | None = None) -> str:
+    """sha256 over ``role_files(role, engine, root)``: each file's path relative to the package
     folder, then a module's normalised syntax tree or a data file's bytes."""
     root = package_root() if root is None else Path(root)
     digest = hashlib.sha256()
-    for name in role_files(role, root):
+    for name in role_files(role, engine, root):
         content = (root / name).read_bytes()
         if name.endswith(".py"):
             content = normalised_source(content).encode()
@@ -216,14 +238,30 @@ def code_hash(role: Role, root: Path | None = None) -> str:
     return digest.hexdigest()
 
 
-def simulation_code_hash(root: Path | None = None) -> str:
-    """The probe role's fingerprint: what a dataset's rows depend on (``versions.simulation_code``)."""
-    return code_hash("probe", root)
+def simulation_code_hash(engine: EngineName, root: Path | None = None) -> str:
+    """The probe role's fingerprint in ``engine``: what a dataset's rows depend on (``versions.simulation_code``)."""
+    return code_hash("probe", engine, root)
 
 
-def trial_code_hash(root: Path | None = None) -> str:
-    """The trial role's fingerprint: what a fastening trial depends on (``code.trial_code``)."""
-    return code_hash("trial", root)
+def trial_code_hash(engine: EngineName, root: Path | None = None) -> str:
+    """The trial role's fingerprint in ``engine``: what a fastening trial depends on (``code.trial_code``)."""
+    return code_hash("trial", engine, root)
+
+
+def every_engine_code_hash(role: Role, root: Path | None = None) -> str:
+    """The fingerprint as records made before fingerprints were per engine hold it: over
+    every engine's modules."""
+    return code_hash(role, None, root)
+
+
+def recorded_code(stored: str, role: Role, engine: EngineName, root: Path | None = None) -> str:
+    """A stored fingerprint of ``role`` for a result simulated in ``engine``, in today's terms.
+    One taken over every engine's modules that matches today's code of every engine names
+    code unchanged since, for ``engine`` too: it reads as today's fingerprint of ``engine``
+    (and the record is stamped so when next written). Any other stays as it is."""
+    if stored == every_engine_code_hash(role, root):
+        return code_hash(role, engine, root)
+    return stored
 
 
 # Scenario fields added after scenarios were first recorded, with the value that

@@ -16,7 +16,7 @@ from forcealign.data.errors import DatasetFormatError
 from forcealign.data.schema import FEATURES
 from forcealign.data.spec import DatasetSpec, StrictModel
 from forcealign.provenance import FORMATS, package_version, simulation_code_hash
-from forcealign.scenario import ScenarioConfig
+from forcealign.scenario import EngineName, ScenarioConfig
 
 # Bump the version (provenance.FORMATS) when a reader of the old layout would misread the new one.
 FORMAT, FORMAT_VERSION = FORMATS["dataset"].name, FORMATS["dataset"].version
@@ -39,7 +39,8 @@ class Versions(StrictModel):
     pyarrow: str
     mujoco: str = Field("", description="mujoco-core's version; empty in datasets made before the MuJoCo engine")
     simulation_code: str = Field(
-        description="sha256 of the code a row depends on: the probe role, forcealign.provenance.role_files('probe')"
+        description="sha256 of the code a row depends on: the probe role in the dataset's engine, "
+        "forcealign.provenance.role_files('probe', engine)"
     )
 
 
@@ -64,7 +65,8 @@ class DatasetInfo(StrictModel):
     counts: Counts
 
 
-def current_versions() -> Versions:
+def current_versions(engine: EngineName) -> Versions:
+    """The versions a dataset simulated in ``engine`` records."""
     return Versions(
         forcealign=forcealign.__version__,
         drake=package_version("drake"),
@@ -72,7 +74,7 @@ def current_versions() -> Versions:
         numpy=package_version("numpy"),
         pyarrow=package_version("pyarrow"),
         mujoco=package_version("mujoco-core"),
-        simulation_code=simulation_code_hash(),
+        simulation_code=simulation_code_hash(engine),
     )
 
 
@@ -99,7 +101,7 @@ def new_info(spec: DatasetSpec, scenario: ScenarioConfig) -> DatasetInfo:
         seed=spec.seed,
         scenario=scenario.model_dump(mode="json"),
         features={name: FeatureInfo(**asdict(f)) for name, f in FEATURES.items()},
-        versions=current_versions(),
+        versions=current_versions(scenario.simulation.engine),
         git_commit=git_commit(),
         counts=Counts(planned=spec.sample_count),
     )

@@ -29,7 +29,7 @@ from forcealign.data.storage import (
     write_shard,
     write_text_atomic,
 )
-from forcealign.provenance import recorded_scenario
+from forcealign.provenance import recorded_code, recorded_scenario
 from forcealign.scenario import ScenarioConfig
 
 
@@ -111,6 +111,10 @@ class DatasetWriter:
             write_text_atomic(folder / INFO_FILE, info_json(fresh))
             return fresh
         stored = read_info(folder)
+        # A fingerprint over every engine's modules that still matches today's reads as this
+        # engine's (recorded_code), and the info is stamped so from here on.
+        fingerprint = recorded_code(stored.versions.simulation_code, "probe", scenario.simulation.engine)
+        stored = stored.model_copy(update={"versions": stored.versions.model_copy(update={"simulation_code": fingerprint})})
         diffs = _differences(stored.spec.model_dump(mode="json"), spec.model_dump(mode="json"))
         diffs = [f"spec.{d}" for d in diffs if not d.startswith("description")]
         recorded = _as_recorded(stored.scenario)
@@ -133,7 +137,8 @@ class DatasetWriter:
             if any(d.startswith("versions.simulation_code") for d in diffs):
                 code = (
                     "\nversions.simulation_code fingerprints the code a row depends on (the probe's physics and control: "
-                    f"forcealign.provenance.role_files('probe')); it changed since git commit {stored.git_commit} began "
+                    f"forcealign.provenance.role_files('probe', {scenario.simulation.engine!r})); it changed since git commit "
+                    f"{stored.git_commit} began "
                     "this dataset: resume it with that code"
                 )
             raise ResumeMismatchError(

@@ -22,15 +22,27 @@ from forcealign.data.storage import LOCK_FILE, Journal, lock_folder, read_journa
 from forcealign.evaluate.codec import trial_from_dict
 from forcealign.evaluate.errors import EvaluationError, EvaluationMismatchError
 from forcealign.fasten.records import TrialResult
-from forcealign.provenance import FORMATS, package_version, recorded_fastening, simulation_code_hash, trial_code_hash
+from forcealign.provenance import (
+    FORMATS,
+    Role,
+    package_version,
+    recorded_code,
+    recorded_fastening,
+    recorded_scenario,
+    simulation_code_hash,
+    trial_code_hash,
+)
+from forcealign.scenario import EngineName
 
 FORMAT, FORMAT_VERSION = FORMATS["evaluation"].name, FORMATS["evaluation"].version
 MANIFEST_FILE, JOURNAL_FILE = "evaluation.json", "trials.jsonl"
 
 
-def code_fingerprint() -> dict[str, str]:
+def code_fingerprint(engine: EngineName) -> dict[str, str]:
+    """What the trials of an evaluation simulated in ``engine`` depend on."""
     # The trial role's closure holds the probe role's; both stay, as stored manifests name both.
-    return {"drake": package_version("drake"), "simulation_code": simulation_code_hash(), "trial_code": trial_code_hash()}
+    return {"drake": package_version("drake"), "simulation_code": simulation_code_hash(engine), "trial_code": trial_code_hash(engine)}
+
 
 
 def new_manifest(task: dict, seed: int, predictor: dict, scenario: dict, fastening: dict) -> dict[str, Any]:
@@ -42,7 +54,7 @@ def new_manifest(task: dict, seed: int, predictor: dict, scenario: dict, fasteni
         "predictor": predictor,
         "scenario": scenario,
         "fastening": fastening,
-        "code": code_fingerprint(),
+        "code": code_fingerprint(recorded_scenario(scenario).simulation.engine),
     }
     return json.loads(json.dumps(manifest))  # tuples as lists, exactly as a stored manifest reads back
 
@@ -103,17 +115,28 @@ def _check_manifest(folder: Path, manifest: dict[str, Any], trials: int = 0) -> 
         raise EvaluationError(f"{path}: unreadable ({exc}); evaluate into a new folder") from exc
     if not isinstance(stored, dict) or stored.get("format") != FORMAT:
         raise EvaluationError(f"{path}: not a forcealign evaluation folder")
+    as_stored = stored
     if isinstance(stored.get("fastening"), dict):
         stored = {**stored, "fastening": recorded_fastening(stored["fastening"])}
+    code = stored.get("code")
+    if isinstance(code, dict) and isinstance(stored.get("scenario"), dict):
+        # Fingerprints over every engine's modules that still match read as this engine's.
+        engine = recorded_scenario(stored["scenario"]).simulation.engine
+        roles: dict[str, Role] = {"simulation_code": "probe", "trial_code": "trial"}
+        code = {**code, **{key: recorded_code(code[key], role, engine) for key, role in roles.items() if key in code}}
+        stored = {**stored, "code": code}
     diffs = [d for key in manifest for d in _differences(stored.get(key), manifest[key], key)]
     if diffs and trials > 0 and all(d.startswith("code.") for d in diffs) and set(range(trials)) <= set(read_results(folder)):
         return  # nothing left to simulate, so no trials from two versions of the code can mix
+    if not diffs and code != as_stored.get("code"):
+        write_text_atomic(path, json.dumps({**as_stored, "code": code}, indent=2) + "\n")  # stamped in today's terms
     if diffs:
         code = ""
         if any(d.startswith(("code.simulation_code", "code.trial_code")) for d in diffs):
             code = (
                 "\ncode.simulation_code and code.trial_code fingerprint the code a trial depends on "
-                "(forcealign.provenance.role_files('probe') and role_files('trial')): resume it with the code that began it"
+                "(forcealign.provenance.role_files('probe', engine) and role_files('trial', engine)): resume it with the code "
+                "that began it"
             )
         raise EvaluationMismatchError(
             f"{path}: this folder holds an evaluation of a different task, seed, model, scenario or code, so it "
