@@ -102,6 +102,8 @@ def test_an_incomplete_dataset_fingerprinted_over_every_engine_resumes_and_is_st
     where that still matches today's code, so does the code its rows depend on."""
     write_fake_dataset(tmp_path / "ds", FAKE, ids=range(2))
     _as_fingerprinted_over_every_engine(tmp_path / "ds" / "info.json")
+    write_fake_dataset(tmp_path / "ds", FAKE, ids=[])  # opened, nothing added: stamped at once
+    assert json.loads((tmp_path / "ds" / "info.json").read_text())["versions"]["simulation_code"] == simulation_code_hash("drake")
     write_fake_dataset(tmp_path / "ds", FAKE, ids=range(2, FAKE.sample_count))
     assert len(load_dataset(tmp_path / "ds")) == FAKE.sample_count
     assert json.loads((tmp_path / "ds" / "info.json").read_text())["versions"]["simulation_code"] == simulation_code_hash("drake")

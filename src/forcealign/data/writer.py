@@ -112,8 +112,9 @@ class DatasetWriter:
             return fresh
         stored = read_info(folder)
         # A fingerprint over every engine's modules that still matches today's reads as this
-        # engine's (recorded_code), and the info is stamped so from here on.
+        # engine's (recorded_code); a resume stamps the info so at once.
         fingerprint = recorded_code(stored.versions.simulation_code, "probe", scenario.simulation.engine)
+        stamped = fingerprint != stored.versions.simulation_code
         stored = stored.model_copy(update={"versions": stored.versions.model_copy(update={"simulation_code": fingerprint})})
         diffs = _differences(stored.spec.model_dump(mode="json"), spec.model_dump(mode="json"))
         diffs = [f"spec.{d}" for d in diffs if not d.startswith("description")]
@@ -147,6 +148,8 @@ class DatasetWriter:
                 + code
                 + "\nuse another --out folder, or the spec that made this one"
             )
+        if stamped:
+            write_text_atomic(folder / INFO_FILE, info_json(stored))
         return stored
 
     def _recover_journal(self, planned: int) -> None:
