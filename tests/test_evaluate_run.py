@@ -133,3 +133,14 @@ def test_a_bad_model_folder_or_a_foreign_folder_is_one_clear_error(tmp_path):
     (tmp_path / "busy" / "notes.txt").write_text("mine")
     with pytest.raises(EvaluationError, match="not empty and has no evaluation.json"):
         evaluate(ZeroFactory(), "fixed", tmp_path / "busy", trials=1, scenario=CHEAP, progress=False)
+
+
+def test_a_strategy_that_cannot_run_in_the_scenario_is_refused_before_anything_is_written(tmp_path):
+    from forcealign.fasten.config import ScanTurnConfig
+    from forcealign.scenario import load_scenario
+
+    close = ScanTurnConfig(touch_off_offsets=((0.0, 0.04), (0.0, 0.02)))
+    with pytest.raises(ValueError, match=r"20\.0 mm apart"):
+        evaluate(ZeroFactory(), "xyt", tmp_path / "eval", trials=2, workers=2, scenario=load_scenario("scan"),
+                 fastening=FasteningConfig(strategy=close), progress=False)
+    assert not (tmp_path / "eval").exists() or not any((tmp_path / "eval").iterdir())

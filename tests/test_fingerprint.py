@@ -12,12 +12,14 @@ import shutil
 import subprocess
 import sys
 import textwrap
+import typing
 from pathlib import Path
 
 import pytest
 
 from forcealign.data import DatasetSpec, MisalignmentSetSpec, PoseSetSpec, load_dataset
 from forcealign.provenance import (
+    ENGINE_MODULES,
     PROBE_ROOTS,
     TRIAL_ROOTS,
     normalised_source,
@@ -27,6 +29,7 @@ from forcealign.provenance import (
     simulation_code_hash,
     trial_code_hash,
 )
+from forcealign.scenario import EngineName
 
 MODULE = '''\
 """A module's docstring."""
@@ -167,6 +170,13 @@ def test_an_engines_own_modules_count_for_its_results_only():
     assert drake < mujoco  # MuJoCo's robot runs Drake's controller systems
     assert set(role_modules("trial", "drake")) == set(role_modules("trial", "mujoco")) - own
     assert set(role_modules("probe", None)) == mujoco  # every engine's, as fingerprints were
+    assert set(ENGINE_MODULES) == set(typing.get_args(EngineName))
+
+
+def test_the_fingerprinting_module_is_in_no_role():
+    """Models and trials read old records through forcealign.provenance; what that gives a
+    trial is its scenario, which the manifest compares, so a new rule blocks no resume."""
+    assert "forcealign.provenance" not in role_modules("trial", "drake") + role_modules("trial", "mujoco")
 
 
 # ---- hashes over a copy of the package -----------------------------------------------
@@ -236,6 +246,8 @@ def test_an_edit_to_one_engines_cell_changes_that_engines_fingerprints_only(tmp_
     _append(copy / "sim" / "mujoco_robot.py", "\nEDITED_BY_A_TEST = 1  # a change to MuJoCo's robot\n")
     assert (simulation_code_hash("drake", copy), trial_code_hash("drake", copy)) == (drake, trial)
     assert simulation_code_hash("mujoco", copy) != mujoco
+    _append(copy / "provenance.py", "\nEDITED_BY_A_TEST = 1  # a new rule for old records\n")
+    assert trial_code_hash("drake", copy) == trial
 
 
 # ---- resuming a dataset collected by a copy of the package ---------------------------

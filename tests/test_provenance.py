@@ -119,18 +119,6 @@ def test_an_incomplete_dataset_fingerprinted_over_every_engine_resumes_and_is_st
     assert recorded_code(every_engine_code_hash("trial"), "trial", "drake") == trial_code_hash("drake")
 
 
-def test_an_evaluation_fingerprinted_over_every_engine_resumes_and_is_stamped_with_its_engines(tmp_path):
-    folder = tmp_path / "eval"
-    evaluate(ZeroFactory(), "fixed", folder, trials=1, workers=1, scenario=CHEAP, fastening=SHORT, progress=False)
-    manifest = json.loads((folder / "evaluation.json").read_text())
-    today = manifest["code"]
-    manifest["code"] = {**today, "simulation_code": every_engine_code_hash("probe"), "trial_code": every_engine_code_hash("trial")}
-    (folder / "evaluation.json").write_text(json.dumps(manifest))
-    summary = evaluate(ZeroFactory(), "fixed", folder, trials=2, workers=1, scenario=CHEAP, fastening=SHORT, progress=False)
-    assert summary.trials == 2 and set(read_results(folder)) == {0, 1}
-    assert json.loads((folder / "evaluation.json").read_text())["code"] == today
-
-
 def _folder_hash() -> str:
     """versions.simulation_code as forcealign computed it before fingerprints by role:
     whole folders, byte for byte."""

@@ -12,7 +12,10 @@
   dataset's resume. A dataset or evaluation that is resumed must have been made by the same code.
   History: fingerprints first hashed whole folders byte for byte; an incomplete dataset or
   evaluation fingerprinted so is refused once on resume (a complete one still opens). Then
-  they covered every engine's modules (``every_engine_code_hash``): ``recorded_code``.
+  they covered every engine's modules and this module (``every_engine_code_hash`` is that,
+  less this module, which no probe imports): a dataset so fingerprinted resumes by
+  ``recorded_code``; an incomplete evaluation is refused once (this module changed with
+  the split), a complete one still opens.
 - **Backward compatibility**: every rule that reads an older record as it was meant, each
   with its test in ``tests/test_provenance.py``:
   ``recorded_scenario`` (scenario fields added later), ``recorded_fastening``
@@ -183,11 +186,18 @@ def _imported(module: str, path: Path, root: Path) -> set[str]:
     return found
 
 
+# This module: models and trials read old records through it (a model card's format, its
+# training scenario), and what that reading gives a trial is its scenario, which a manifest
+# stores and a resume compares field by field. Left out, an edit to how fingerprints are
+# taken or a new rule for old records does not block every evaluation's resume.
+NOT_FINGERPRINTED = frozenset({f"{PACKAGE}.provenance"})
+
+
 def _not_run_by(engine: EngineName | None) -> frozenset[str]:
-    """The modules a result of ``engine`` does not depend on: other engines' own (None: none)."""
-    if engine is None:
-        return frozenset()
-    return frozenset(m for other, modules in ENGINE_MODULES.items() if other != engine for m in modules)
+    """The modules a result of ``engine`` does not depend on: other engines' own (None: every
+    engine's count), and this one."""
+    others = () if engine is None else [m for other, modules in ENGINE_MODULES.items() if other != engine for m in modules]
+    return NOT_FINGERPRINTED.union(others)
 
 
 def role_modules(role: Role, engine: EngineName | None, root: Path | None = None) -> list[str]:
@@ -249,8 +259,8 @@ def trial_code_hash(engine: EngineName, root: Path | None = None) -> str:
 
 
 def every_engine_code_hash(role: Role, root: Path | None = None) -> str:
-    """The fingerprint as records made before fingerprints were per engine hold it: over
-    every engine's modules."""
+    """The fingerprint over every engine's modules, as datasets made before fingerprints
+    were per engine hold it (the probe role never held this module)."""
     return code_hash(role, None, root)
 
 
@@ -258,7 +268,7 @@ def recorded_code(stored: str, role: Role, engine: EngineName, root: Path | None
     """A stored fingerprint of ``role`` for a result simulated in ``engine``, in today's terms.
     One taken over every engine's modules that matches today's code of every engine names
     code unchanged since, for ``engine`` too: it reads as today's fingerprint of ``engine``
-    (and the record is stamped so when next written). Any other stays as it is."""
+    (and the dataset is stamped so). Any other stays as it is."""
     if stored == every_engine_code_hash(role, root):
         return code_hash(role, engine, root)
     return stored

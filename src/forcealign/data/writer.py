@@ -129,7 +129,7 @@ class DatasetWriter:
         ]
         # A complete dataset of the same spec and scenario has nothing left to simulate, so
         # no rows from two simulators can mix: it is kept as it was made (its info.json
-        # still names the code that made it).
+        # still names the code that made it, unless recorded_code restated that above).
         complete = stored.counts.planned > 0 and stored.counts.written >= stored.counts.planned
         if not (complete and not diffs):
             diffs += versions

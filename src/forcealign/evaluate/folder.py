@@ -24,9 +24,7 @@ from forcealign.evaluate.errors import EvaluationError, EvaluationMismatchError
 from forcealign.fasten.records import TrialResult
 from forcealign.provenance import (
     FORMATS,
-    Role,
     package_version,
-    recorded_code,
     recorded_fastening,
     recorded_scenario,
     simulation_code_hash,
@@ -42,7 +40,6 @@ def code_fingerprint(engine: EngineName) -> dict[str, str]:
     """What the trials of an evaluation simulated in ``engine`` depend on."""
     # The trial role's closure holds the probe role's; both stay, as stored manifests name both.
     return {"drake": package_version("drake"), "simulation_code": simulation_code_hash(engine), "trial_code": trial_code_hash(engine)}
-
 
 
 def new_manifest(task: dict, seed: int, predictor: dict, scenario: dict, fastening: dict) -> dict[str, Any]:
@@ -115,21 +112,11 @@ def _check_manifest(folder: Path, manifest: dict[str, Any], trials: int = 0) -> 
         raise EvaluationError(f"{path}: unreadable ({exc}); evaluate into a new folder") from exc
     if not isinstance(stored, dict) or stored.get("format") != FORMAT:
         raise EvaluationError(f"{path}: not a forcealign evaluation folder")
-    as_stored = stored
     if isinstance(stored.get("fastening"), dict):
         stored = {**stored, "fastening": recorded_fastening(stored["fastening"])}
-    code = stored.get("code")
-    if isinstance(code, dict) and isinstance(stored.get("scenario"), dict):
-        # Fingerprints over every engine's modules that still match read as this engine's.
-        engine = recorded_scenario(stored["scenario"]).simulation.engine
-        roles: dict[str, Role] = {"simulation_code": "probe", "trial_code": "trial"}
-        code = {**code, **{key: recorded_code(code[key], role, engine) for key, role in roles.items() if key in code}}
-        stored = {**stored, "code": code}
     diffs = [d for key in manifest for d in _differences(stored.get(key), manifest[key], key)]
     if diffs and trials > 0 and all(d.startswith("code.") for d in diffs) and set(range(trials)) <= set(read_results(folder)):
         return  # nothing left to simulate, so no trials from two versions of the code can mix
-    if not diffs and code != as_stored.get("code"):
-        write_text_atomic(path, json.dumps({**as_stored, "code": code}, indent=2) + "\n")  # stamped in today's terms
     if diffs:
         code = ""
         if any(d.startswith(("code.simulation_code", "code.trial_code")) for d in diffs):

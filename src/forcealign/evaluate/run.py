@@ -64,6 +64,7 @@ def evaluate(
         factory, trained_in = model, ScenarioConfig()
     scenario = scenario or trained_in
     fastening = fastening or FasteningConfig()
+    fastening.strategy.check(scenario)  # here, not in each worker: one clear error, nothing written
     predictor = factory.fingerprint()
     manifest = new_manifest(
         spec.trial_fields(), seed, predictor, scenario.model_dump(mode="json"), fastening.model_dump(mode="json")
