@@ -113,9 +113,11 @@ class DatasetWriter:
         stored = read_info(folder)
         # A fingerprint over every engine's modules that still matches today's reads as this
         # engine's (recorded_code); a resume stamps the info so at once.
-        fingerprint = recorded_code(stored.versions.simulation_code, "probe", scenario.simulation.engine)
-        stamped = fingerprint != stored.versions.simulation_code
-        stored = stored.model_copy(update={"versions": stored.versions.model_copy(update={"simulation_code": fingerprint})})
+        stamped = False
+        if stored.versions.simulation_code != fresh.versions.simulation_code:
+            fingerprint = recorded_code(stored.versions.simulation_code, "probe", scenario.simulation.engine)
+            stamped = fingerprint != stored.versions.simulation_code
+            stored = stored.model_copy(update={"versions": stored.versions.model_copy(update={"simulation_code": fingerprint})})
         diffs = _differences(stored.spec.model_dump(mode="json"), spec.model_dump(mode="json"))
         diffs = [f"spec.{d}" for d in diffs if not d.startswith("description")]
         recorded = _as_recorded(stored.scenario)

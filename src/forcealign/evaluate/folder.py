@@ -26,7 +26,6 @@ from forcealign.provenance import (
     FORMATS,
     package_version,
     recorded_fastening,
-    recorded_scenario,
     simulation_code_hash,
     trial_code_hash,
 )
@@ -51,7 +50,7 @@ def new_manifest(task: dict, seed: int, predictor: dict, scenario: dict, fasteni
         "predictor": predictor,
         "scenario": scenario,
         "fastening": fastening,
-        "code": code_fingerprint(recorded_scenario(scenario).simulation.engine),
+        "code": code_fingerprint(scenario["simulation"]["engine"]),  # today's scenario, dumped whole
     }
     return json.loads(json.dumps(manifest))  # tuples as lists, exactly as a stored manifest reads back
 
