@@ -39,3 +39,18 @@ def core_seconds(scenario: ScenarioConfig, misalignments: list[PlanarPose]) -> t
         results.append(simulator.run(ProbeRequest(misalignment)))
         costs.append(time.process_time() - start)
     return float(np.mean(costs)), results
+
+
+def batch_core_seconds(scenario: ScenarioConfig, misalignments: list[PlanarPose], size: int) -> tuple[float, list]:
+    """Mean CPU seconds per probe of MuJoCo arms stepped ``size`` at a time in lockstep
+    (``MujocoBatch``; its threads share one core, and process time counts them all), after
+    one batch to build what is built lazily."""
+    from forcealign.sim.mujoco_robot import MujocoBatch
+    from forcealign.sim.world import draw_world
+
+    batch = MujocoBatch(scenario, size)
+    world = draw_world(scenario, 0, "sample")
+    batch.run([(world, ProbeRequest(m)) for m in misalignments[:size]])
+    start = time.process_time()
+    results = batch.run([(world, ProbeRequest(m)) for m in misalignments])
+    return (time.process_time() - start) / len(misalignments), results

@@ -82,7 +82,7 @@ def run_probes(name: str, _models: Path) -> list[str]:
     screw = scenario.scene.screw_pose + (mm_deg(30, -20, 10) if name == "default, screw moved" else PlanarPose())
     rows = []
     for i, m in enumerate(misalignments):
-        rows.append(canonical(runner(SampleRequest(sample_id=i, screw_pose=screw.as_tuple(), misalignment=mm_deg(*m).as_tuple()))))
+        rows.append(canonical(runner([SampleRequest(sample_id=i, screw_pose=screw.as_tuple(), misalignment=mm_deg(*m).as_tuple())])[0]))
     return rows
 
 

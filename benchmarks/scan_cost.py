@@ -6,8 +6,9 @@ protocol for a plain probe, measured in the same run, and the scan's fidelity to
 
 Rows: the paper's protocol (a plain probe: TAMSI, 1 ms, 4 s + 2 s; the baseline of the
 ratio), the reference scan (the same protocol with SAP and the scan, 1 ms) and the
-`scan` preset (10 ms). The headline is the scan's ratio to the paper's protocol against
-the goal of 33x (issue #13). Half the misalignments lie within the fine scan model's
+`scan` preset (10 ms) in each engine, and in MuJoCo also ``--batch`` arms stepped together
+(``--batch`` misalignments of the same draw, as a MuJoCo collection worker runs them). The
+headline is the scan's ratio to the paper's protocol against the goal of 33x. Half the misalignments lie within the fine scan model's
 3 mm, half over the whole +-15 mm.
 """
 
@@ -17,7 +18,7 @@ import argparse
 
 import numpy as np
 
-from _common import core_seconds, machine, print_report
+from _common import batch_core_seconds, core_seconds, machine, print_report
 from forcealign.analysis.fidelity import ScanFidelityTolerance, compare_scans, reference_scan_scenario
 from forcealign.scenario import PlanarPose, apply_overrides, load_scenario
 
@@ -37,8 +38,12 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--samples", type=int, default=4)
     parser.add_argument("--seed", type=int, default=5)
+    parser.add_argument("--batch", type=int, default=16, help="MuJoCo arms stepped together")
     args = parser.parse_args()
-    misalignments = scan_misalignments(args.samples, args.seed)
+    if args.samples < 1 or args.batch < 1:
+        parser.error(f"--samples {args.samples} --batch {args.batch}: each must be >= 1")
+    drawn = scan_misalignments(max(args.samples, args.batch), args.seed)
+    misalignments = drawn[: args.samples]
     print(f"machine: {machine()}; {args.samples} misalignments")
     paper_cost, _ = core_seconds(load_scenario("paper"), misalignments)
     print(f"{'paper protocol, plain probe (TAMSI, 1 ms)':<44} {paper_cost:6.3f} core-s/sample")
@@ -55,6 +60,11 @@ def main() -> None:
         print(f"headline, {engine}: a scan probe costs {100.0 / ratio:.1f} % of the paper protocol ({ratio:.1f}x; goal {GOAL:.0f}x, "
               f"{'met' if ratio >= GOAL else 'not met'})")
         print_report(f"scan fidelity, {engine}'s scan preset vs the reference scan (Drake, 1 ms):", compare_scans(scans, reference, tolerance), tolerance)
+    cost, _ = batch_core_seconds(apply_overrides(scenario, ["simulation.engine=mujoco"]), drawn, args.batch)
+    ratio = paper_cost / cost
+    print(f"{f'mujoco: scan preset, {args.batch} arms in lockstep':<44} {cost:6.3f} core-s/sample  {ratio:5.1f}x cheaper than the paper protocol")
+    print(f"headline, mujoco in a batch of {args.batch}: a scan probe costs {100.0 / ratio:.1f} % of the paper protocol ({ratio:.1f}x; "
+          f"goal {GOAL:.0f}x, {'met' if ratio >= GOAL else 'not met'})")
 
 
 if __name__ == "__main__":

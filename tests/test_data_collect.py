@@ -16,6 +16,7 @@ import pyarrow.parquet as pq
 import pytest
 
 from forcealign.data import CollectionError, collect, load_dataset, measure_sample_cost, preset
+from forcealign.data.errors import SpecError
 from forcealign.data.plan import random_order
 from forcealign.data.storage import JOURNAL_FILE, shard_paths
 from test_data_helpers import CRASHING_ID, FAILING_IDS, SMALL_SPEC, crashing_runner, deterministic, failing_runner, run_without_network
@@ -47,6 +48,19 @@ def test_two_workers_give_identical_rows(reference, tmp_path):
     assert deterministic(two.table).equals(deterministic(reference.table))
     again = collect(SMALL_SPEC, tmp_path / "ds", workers=2, progress=False)  # finished: nothing to do
     assert again.skipped == 27 and again.simulated == 0
+
+
+def test_mujoco_batches_give_the_rows_of_one_arm_at_a_time(tmp_path):
+    """MuJoCo workers step 4 arms together: the rows are those of each probe alone, with
+    the realistic cell's draws per sample."""
+    spec = SMALL_SPEC.with_overrides(["simulation.engine=mujoco", "perturbation.sensor.force_noise=0.1",
+                                      "perturbation.world.friction=[0.45, 0.8]", "perturbation.world.link_mass_error=0.1"])
+    four = collect(spec, tmp_path / "four", workers=2, progress=False, batch_size=4)
+    one = collect(spec, tmp_path / "one", workers=1, progress=False, batch_size=1)
+    assert four.complete and one.complete and four.failed == 0
+    assert deterministic(load_dataset(tmp_path / "four").table).equals(deterministic(load_dataset(tmp_path / "one").table))
+    with pytest.raises(SpecError, match="batch_size = 0"):
+        collect(spec, tmp_path / "none", progress=False, batch_size=0)
 
 
 def _rows_on_disk(folder: Path) -> int:
@@ -113,26 +127,34 @@ def test_an_injected_simulation_failure_becomes_a_failed_row(reference, tmp_path
     assert dataset.info.counts.failed == len(FAILING_IDS)
 
 
-# Ray starts a local cluster in a network namespace (about 20 s on 2 cores): make test-slow runs it.
-@pytest.mark.slow
-def _collect_on_ray(folder: Path, overrides: list[str] | None = None) -> None:
+def _collect_on_ray(folder: Path, overrides: list[str] | None = None, batch_size: int | None = None) -> None:
     """SMALL_SPEC (with ``overrides``) collected on a local Ray with two workers, in a network namespace."""
     script = (
         "from test_data_helpers import SMALL_SPEC\n"
         "from forcealign.data import collect\n"
         f"spec = SMALL_SPEC.with_overrides({list(overrides or [])!r})\n"
-        f"report = collect(spec, {str(folder)!r}, workers=2, backend='ray', progress=False)\n"
+        f"report = collect(spec, {str(folder)!r}, workers=2, backend='ray', progress=False, batch_size={batch_size!r})\n"
         "assert report.complete, report\n"
     )
     done = run_without_network(script)
     assert done.returncode == 0, done.stderr[-2000:]
 
 
+# Ray starts a local cluster in a network namespace (about 20 s on 2 cores).
 def test_ray_backend_gives_the_process_pool_rows(reference, tmp_path):
     pytest.importorskip("ray")
     folder = tmp_path / "ds"
     _collect_on_ray(folder)
     assert deterministic(load_dataset(folder).table).equals(deterministic(reference.table))
+
+
+@pytest.mark.slow
+def test_mujoco_batches_on_ray_give_the_process_pool_rows(tmp_path):
+    pytest.importorskip("ray")
+    overrides = ["simulation.engine=mujoco"]
+    _collect_on_ray(tmp_path / "ray", overrides, batch_size=4)
+    collect(SMALL_SPEC.with_overrides(overrides), tmp_path / "pool", workers=1, progress=False, batch_size=1)
+    assert deterministic(load_dataset(tmp_path / "ray").table).equals(deterministic(load_dataset(tmp_path / "pool").table))
 
 
 @pytest.mark.slow

@@ -14,7 +14,7 @@ import pyarrow as pa
 import pytest
 
 from forcealign.data import DETERMINISTIC_COLUMNS, DatasetSpec, MisalignmentSetSpec, PoseSetSpec, plan_samples
-from forcealign.data.runner import probe_runner, run_sample
+from forcealign.data.runner import one_by_one, probe_runner, run_samples
 from forcealign.data.writer import DatasetWriter
 
 # A short descent and settle at the default 20 ms step: about 0.09 core-s a probe.
@@ -61,17 +61,19 @@ def fake_runner(scenario):
             "scan": (0.006, *[dx, dy, 5.0] * 6),
         }
 
-    return run
+    return one_by_one(run)
 
 
 def failing_runner(scenario):
     """The real simulator, except that the requests in FAILING_IDS raise as a solver crash would."""
     simulate = probe_runner(scenario)
 
-    def run(request):
-        if request.sample_id in FAILING_IDS:
-            raise RuntimeError(f"injected solver failure in sample {request.sample_id}\nsecond line")
-        return simulate(request)
+    def run(requests):
+        return [
+            RuntimeError(f"injected solver failure in sample {request.sample_id}\nsecond line") if request.sample_id in FAILING_IDS
+            else simulate([request])[0]
+            for request in requests
+        ]
 
     return run
 
@@ -83,7 +85,7 @@ def write_fake_dataset(folder, spec: DatasetSpec, shard_size: int = 4, ids=None)
     runner = fake_runner(scenario)
     writer = DatasetWriter.open(folder, spec, scenario, plan, shard_size=shard_size)
     for sample_id in range(len(plan)) if ids is None else ids:
-        writer.add(run_sample(runner, plan.request(sample_id)))
+        writer.add(run_samples(runner, [plan.request(sample_id)])[0])
     writer.close()
 
 
@@ -123,10 +125,10 @@ def crashing_runner(scenario):
 
     fake = fake_runner(scenario)
 
-    def run(request):
-        if request.sample_id == CRASHING_ID:
+    def run(requests):
+        if any(request.sample_id == CRASHING_ID for request in requests):
             os._exit(139)
-        return fake(request)
+        return fake(requests)
 
     return run
 

@@ -22,7 +22,7 @@ from forcealign.data import (
     plan_samples,
 )
 from forcealign.data.info import FORMAT_VERSION
-from forcealign.data.runner import run_sample
+from forcealign.data.runner import run_samples
 from forcealign.data.storage import JOURNAL_FILE, shard_paths
 from forcealign.data.writer import DatasetWriter
 from test_data_helpers import CHEAP, fake_runner, write_fake_dataset
@@ -135,7 +135,7 @@ def test_journal_rows_survive_and_a_torn_last_line_is_ignored(tmp_path):
     # Simulate a SIGKILL: rows journalled but never sharded, the last one torn mid-write.
     runner = fake_runner(SPEC.scenario_config())
     plan = plan_samples(SPEC, SPEC.scenario_config())
-    lines = [json.dumps(run_sample(runner, plan.request(i))) for i in (1, 2, 3, 4)]  # 1 is already in a shard
+    lines = [json.dumps(run_samples(runner, [plan.request(i)])[0]) for i in (1, 2, 3, 4)]  # 1 is already in a shard
     (folder / JOURNAL_FILE).write_text("\n".join(lines) + "\n" + lines[0][: len(lines[0]) // 2])
     assert len(load_dataset(folder)) == 2  # the loader reads shards only
     write_fake_dataset(folder, SPEC, ids=[])  # reopening moves the journal into a shard

@@ -284,11 +284,11 @@ COLLECT = textwrap.dedent(
         check_copy()  # in the worker too
         simulate, calls = probe_runner(scenario), []
 
-        def run(request):
-            calls.append(request.sample_id)
+        def run(requests):
+            calls.extend(request.sample_id for request in requests)
             if len(calls) > {DONE_BEFORE_INTERRUPT}:
                 raise KeyboardInterrupt
-            return simulate(request)
+            return simulate(requests)
 
         return run
 

@@ -233,10 +233,14 @@ def collect(
     set_: SetOption = None,
     engine: EngineOption = None,
     shard_size: Annotated[int, _option("Rows per Parquet shard.")] = 256,
+    batch: Annotated[Optional[int], _option("Probes a worker runs at once: MuJoCo steps that many arms together "
+                                            "(default 16; Drake 1). Changes no row.")] = None,
     progress: ProgressOption = True,
 ) -> None:
     """Collect (or resume) a dataset of probe episodes."""
     _output_folder(out)
+    if batch is not None and batch < 1:
+        raise UsageError(f"--batch {batch}: must be a whole number >= 1")
     if (preset is None) == (spec is None):
         raise UsageError("give exactly one of --preset NAME or --spec FILE.yaml")
     source: str | Path = spec if spec is not None else str(preset)
@@ -246,7 +250,8 @@ def collect(
     from forcealign.data import preset as dataset_preset
 
     chosen = (load_spec(source) if spec is not None else dataset_preset(str(source))).scaled(scale).with_overrides(_with_engine(set_, engine))
-    report = collect_dataset(chosen, out, workers=workers, backend=backend, address=address, shard_size=shard_size, progress=progress)
+    report = collect_dataset(chosen, out, workers=workers, backend=backend, address=address, shard_size=shard_size,
+                             batch_size=batch, progress=progress)
     typer.echo(
         f"{out}: planned {report.planned}, already stored {report.skipped}, simulated {report.simulated} "
         f"({report.ok} ok, {report.failed} failed) in {report.wall_seconds:.1f} s; "

@@ -1,4 +1,5 @@
-"""Generalized accommodation control, paper Eq. 1.
+"""Generalized accommodation control, paper Eq. 1, as a Drake system (the law itself is
+:func:`forcealign.control.laws.accommodate`).
 
     X_c[k] = X_c[k-1] + exp(-K_a |f_ext|) * dX_r[k]
 
@@ -17,11 +18,12 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from pydrake.common.eigen_geometry import AngleAxis, Quaternion
+from pydrake.common.eigen_geometry import Quaternion
 from pydrake.common.value import AbstractValue
-from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.math import RigidTransform
 from pydrake.systems.framework import BasicVector, Context, DiscreteValues, LeafSystem
 
+from forcealign.control import laws
 from forcealign.control.trajectory import PoseTrajectory, Reference
 
 
@@ -42,8 +44,8 @@ class AccommodationController(LeafSystem):
         identity = PoseTrajectory(RigidTransform())
         self._trajectory_index = self.DeclareAbstractParameter(AbstractValue.Make(identity))
         self._force_limit_index = self.DeclareAbstractParameter(AbstractValue.Make(math.inf))
-        # state: p_WC (3), quaternion wxyz (4), V_WC (6), force scale (1), aborted (1)
-        self._state = self.DeclareDiscreteState(np.array([0, 0, 0, 1, 0, 0, 0] + [0] * 6 + [1.0, 0.0]))
+        # The law's state (forcealign.control.laws): p_WC, quaternion wxyz, V_WC, force scale, aborted.
+        self._state = self.DeclareDiscreteState(laws.initial_state(np.zeros(3), np.array([1.0, 0, 0, 0]), np.zeros(6)))
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
         self.DeclareAbstractOutputPort(
             "X_WC", lambda: AbstractValue.Make(RigidTransform()), self._calc_pose,
@@ -64,8 +66,7 @@ class AccommodationController(LeafSystem):
         context.get_mutable_abstract_parameter(self._trajectory_index).set_value(trajectory)
         t = context.get_time()
         X0 = trajectory.pose(t)
-        x0 = np.concatenate([X0.translation(), X0.rotation().ToQuaternion().wxyz(), trajectory.velocity(t), [1.0, 0.0]])
-        context.SetDiscreteState(self._state, x0)
+        context.SetDiscreteState(self._state, laws.initial_state(X0.translation(), X0.rotation().ToQuaternion().wxyz(), trajectory.velocity(t)))
 
     def set_trajectory(self, context: Context, trajectory: Reference) -> None:
         """Follow a new reference from the current command on (its displacements, not
@@ -85,23 +86,13 @@ class AccommodationController(LeafSystem):
     def _update(self, context: Context, discrete_state: DiscreteValues) -> None:
         trajectory: Reference = context.get_abstract_parameter(self._trajectory_index).get_value()
         t = context.get_time()
-        x = context.get_discrete_state(self._state).get_value()
         wrench = self._wrench.Eval(context)
-        fx, fy, fz = wrench[:3]
-        force = math.sqrt(fx * fx + fy * fy + fz * fz)
-        aborted = x[14] or force > context.get_abstract_parameter(self._force_limit_index).get_value()
-        scale = 0.0 if aborted else (math.exp(-self._gain * force) if trajectory.accommodated else 1.0)
         dw, dp = trajectory.displacement(t, t + self._period, wrench)
-        updated = x.copy()
-        updated[:3] += scale * dp
-        angle = math.sqrt(dw @ dw)
-        if angle > 0.0:
-            R = RotationMatrix(AngleAxis(scale * angle, dw / angle)).multiply(RotationMatrix(Quaternion(x[3:7])))
-            updated[3:7] = R.ToQuaternion().wxyz()
-        updated[7:10] = dw
-        updated[10:13] = dp
-        updated[7:13] *= scale / self._period
-        updated[13], updated[14] = scale, float(aborted)
+        updated = laws.accommodate(
+            context.get_discrete_state(self._state).get_value(), wrench, dw, dp, gain=self._gain,
+            force_limit=context.get_abstract_parameter(self._force_limit_index).get_value(),
+            accommodated=trajectory.accommodated, period=self._period,
+        )
         discrete_state.set_value(self._state, updated)
 
     def _calc_pose(self, context: Context, output) -> None:

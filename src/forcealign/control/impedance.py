@@ -1,4 +1,5 @@
-"""Cartesian impedance control of the socket tip, paper Eq. 2.
+"""Cartesian impedance control of the socket tip, paper Eq. 2, as a Drake system (the law
+itself is :func:`forcealign.control.laws.impedance_torque`).
 
     F_d = K e + B (V_d - V)                      (task frame gains, rotated to world)
     tau = J^T Lambda F_d + C(q, v) v - tau_g(q) + N^T tau_posture
@@ -18,9 +19,8 @@ from pydrake.math import RigidTransform
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import Frame, JacobianWrtVariable, JointActuatorIndex
 from pydrake.systems.framework import BasicVector, Context, LeafSystem
-from scipy.linalg import lapack
 
-from forcealign.control.trajectory import rotation_error
+from forcealign.control import laws
 from forcealign.scenario import ControllerConfig
 
 _ORIGIN = np.zeros(3)
@@ -53,22 +53,8 @@ class CartesianImpedanceController(LeafSystem):
         self._world = plant.world_frame()
         self._frame = task_frame
         self._n = plant.num_positions()
-        self._K = np.concatenate([config.rotational_stiffness, config.translational_stiffness])
-        self._damping_ratio = config.damping_ratio
-        self._B = 2.0 * config.damping_ratio * np.sqrt(self._K)
-        # Equal gains on all three axes of a block are frame-independent: skip the rotations.
-        self._isotropic = bool(np.all(self._K[:3] == self._K[0]) and np.all(self._K[3:] == self._K[3]))
-        self._k_posture = config.nullspace_stiffness
-        self._d_posture = config.nullspace_damping
-        # The model's viscous joint damping, cancelled by feedforward where configured.
-        self._joint_damping = np.zeros(self._n)
-        if config.compensate_joint_damping:
-            for actuator in _actuators(plant):
-                joint = actuator.joint()
-                self._joint_damping[joint.velocity_start()] = joint.default_damping()
-        self._q_posture = np.asarray(q_posture, dtype=float)
+        self._gains = gains_of_plant(plant, config, q_posture, torque_limit_fraction)
         self._compensate_gravity = compensate_gravity
-        self._torque_limit = torque_limit_fraction * np.array([a.effort_limit() for a in _actuators(plant)])
         self._state = self.DeclareVectorInputPort("arm_state", 2 * self._n)
         self._X_WC = self.DeclareAbstractInputPort("X_WC", AbstractValue.Make(RigidTransform()))
         self._V_WC = self.DeclareVectorInputPort("V_WC", 6)
@@ -91,54 +77,32 @@ class CartesianImpedanceController(LeafSystem):
         x = self._state.Eval(context)
         q, v = x[: self._n], x[self._n :]
         X_WC: RigidTransform = self._X_WC.Eval(context)
-        V_WC = self._V_WC.Eval(context)
         plant, ctx = self._plant, self._plant_context
         plant.SetPositionsAndVelocities(ctx, x)
-
         X_WT = self._frame.CalcPoseInWorld(ctx)
         J = plant.CalcJacobianSpatialVelocity(ctx, JacobianWrtVariable.kV, self._frame, _ORIGIN, self._world, self._world)
-        # M and Lambda^-1 are symmetric positive definite: LAPACK's Cholesky solve costs
-        # a quarter of np.linalg.solve's call overhead, and this runs every step.
-        M_inv_JT = _spd_solve(plant.CalcMassMatrix(ctx), J.T)
-        Lambda_inv = J @ M_inv_JT
-
-        error = np.concatenate(
-            [rotation_error(X_WC.rotation(), X_WT.rotation()), X_WC.translation() - X_WT.translation()]
-        )
-        velocity_error = V_WC - J @ v
-        K, B, isotropic = self._K, self._B, self._isotropic
-        scale = float(self._lateral_scale.Eval(context)[0])
-        if scale != 1.0:  # the reference stiffens (or softens) x-y in the task frame
-            K = K.copy()
-            K[3:5] *= scale
-            B = 2.0 * self._damping_ratio * np.sqrt(K)
-            isotropic = False
-        if isotropic:
-            F = K * error + B * velocity_error
-        else:
-            # Gains are diagonal in the task frame T: K_W = R_WT K_T R_WT^T per 3x3 block.
-            R_WT = X_WT.rotation().matrix()
-            F = np.concatenate(
-                [
-                    R_WT @ (K[:3] * (R_WT.T @ error[:3]) + B[:3] * (R_WT.T @ velocity_error[:3])),
-                    R_WT @ (K[3:] * (R_WT.T @ error[3:]) + B[3:] * (R_WT.T @ velocity_error[3:])),
-                ]
-            )
-        # J^T Lambda F + N^T tau_posture with the dynamically consistent null-space
-        # projector N^T = I - J^T Lambda J M^-1, folded into one 6x6 solve.
-        tau_posture = self._k_posture * (self._q_posture - q) - self._d_posture * v
-        task = _spd_solve(Lambda_inv, F - M_inv_JT.T @ tau_posture)
-        tau = J.T @ task + tau_posture + plant.CalcBiasTerm(ctx) + self._joint_damping * v
+        bias = plant.CalcBiasTerm(ctx)
         if self._compensate_gravity:
-            tau -= plant.CalcGravityGeneralizedForces(ctx)
-        output.SetFromVector(np.minimum(np.maximum(tau, -self._torque_limit), self._torque_limit))
+            bias = bias - plant.CalcGravityGeneralizedForces(ctx)
+        tau = laws.impedance_torque(
+            self._gains, q, v, X_WT.rotation().matrix(), X_WT.translation(), J, plant.CalcMassMatrix(ctx), bias,
+            X_WC.rotation().matrix(), X_WC.translation(), self._V_WC.Eval(context), float(self._lateral_scale.Eval(context)[0]),
+        )
+        output.SetFromVector(tau)
 
 
-def _spd_solve(A: np.ndarray, b: np.ndarray) -> np.ndarray:
-    _, x, info = lapack.dposv(A, b)
-    if info != 0:
-        raise RuntimeError(f"impedance controller: a matrix that must be positive definite is not (LAPACK info {info})")
-    return x
+def gains_of_plant(
+    plant: MultibodyPlant, config: ControllerConfig, q_posture: np.ndarray, torque_limit_fraction: float = 1.0
+) -> laws.ImpedanceGains:
+    """Eq. 2's gains from ``config``, with the joint damping and effort limits of the
+    controller's model ``plant``: what the Drake system and the MuJoCo arms both use."""
+    actuators = _actuators(plant)
+    damping = np.zeros(plant.num_velocities())
+    for actuator in actuators:
+        joint = actuator.joint()
+        damping[joint.velocity_start()] = joint.default_damping()
+    efforts = np.array([a.effort_limit() for a in actuators])
+    return laws.ImpedanceGains.of(config, q_posture, damping, efforts, torque_limit_fraction)
 
 
 def _actuators(plant: MultibodyPlant):

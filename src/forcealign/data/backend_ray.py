@@ -16,11 +16,11 @@ from __future__ import annotations
 
 import os
 import socket
-from collections.abc import Iterable, Iterator
+from collections.abc import Iterable, Iterator, Sequence
 
 from forcealign.data.errors import CollectionError
 from forcealign.data.plan import SampleRequest
-from forcealign.data.runner import RunnerFactory, run_sample
+from forcealign.data.runner import RunnerFactory, run_samples
 from forcealign.scenario import ScenarioConfig
 
 QUEUE_PER_ACTOR = 2
@@ -50,18 +50,18 @@ class _SimulatorActor:
     def __init__(self, scenario_json: str, factory: RunnerFactory):
         self._runner = factory(ScenarioConfig.model_validate_json(scenario_json))
 
-    def run(self, request: SampleRequest) -> dict:
-        return run_sample(self._runner, request)
+    def run(self, batch: Sequence[SampleRequest]) -> list[dict]:
+        return run_samples(self._runner, batch)
 
 
 def run_ray(
     scenario: ScenarioConfig,
-    requests: Iterable[SampleRequest],
+    batches: Iterable[Sequence[SampleRequest]],
     workers: int,
     factory: RunnerFactory,
     address: str | None = None,
 ) -> Iterator[dict]:
-    """Yield one row per request, in completion order."""
+    """Yield one row per request of every batch, a batch's rows when it finishes."""
     try:
         import ray
     except ImportError as exc:
@@ -82,27 +82,27 @@ def run_ray(
     try:
         actor_class = ray.remote(num_cpus=1)(_SimulatorActor)
         actors = {index: actor_class.remote(scenario.model_dump_json(), factory) for index in range(workers)}
-        pending = iter(requests)
-        returned: list[SampleRequest] = []  # samples of a dead actor, to run again first
-        in_flight: dict = {}  # object ref -> (index of the actor running it, its request)
+        pending = iter(batches)
+        returned: list[Sequence[SampleRequest]] = []  # batches of a dead actor, to run again first
+        in_flight: dict = {}  # object ref -> (index of the actor running it, its batch)
         sent: dict[int, list] = {index: [] for index in actors}  # each actor's refs in flight, in the order it runs them
-        deaths: dict[int, int] = {}  # sample id -> how often the actor running it died
+        deaths: dict[int, int] = {}  # a batch's first sample id -> how often the actor running it died
         while True:
             for index, actor in actors.items():
                 while len(sent[index]) < QUEUE_PER_ACTOR:
-                    request = returned.pop() if returned else next(pending, None)
-                    if request is None:
+                    batch = returned.pop() if returned else next(pending, None)
+                    if batch is None:
                         break
-                    ref = actor.run.remote(request)
-                    in_flight[ref] = (index, request)
+                    ref = actor.run.remote(batch)
+                    in_flight[ref] = (index, batch)
                     sent[index].append(ref)
             if not in_flight:
                 return
             done, _ = ray.wait(list(in_flight), num_returns=1)
             for ref in done:
-                index, request = in_flight.pop(ref)
+                index, batch = in_flight.pop(ref)
                 try:
-                    row = ray.get(ref)
+                    rows = ray.get(ref)
                 except ray.exceptions.RayActorError as exc:
                     # An actor runs its tasks in the order sent: of those it held, the ones that finished
                     # before it died are kept, the oldest unfinished one was running when it died and is
@@ -110,20 +110,21 @@ def run_ray(
                     held, finished = [], []
                     for other in sent.pop(index):
                         if other == ref:
-                            held.append(request)
+                            held.append(batch)
                             continue
-                        other_request = in_flight.pop(other)[1]
+                        other_batch = in_flight.pop(other)[1]
                         try:
-                            finished.append(ray.get(other, timeout=0))
+                            finished.extend(ray.get(other, timeout=0))
                         except (ray.exceptions.RayActorError, ray.exceptions.GetTimeoutError):
-                            held.append(other_request)
+                            held.append(other_batch)
                     yield from finished
-                    running = held[0]
-                    deaths[running.sample_id] = deaths.get(running.sample_id, 0) + 1
+                    ids = [request.sample_id for request in held[0]]
+                    running, label = ids[0], f"sample {ids[0]}" if len(ids) == 1 else f"the batch of samples {ids[0]}-{ids[-1]}"
+                    deaths[running] = deaths.get(running, 0) + 1
                     cause = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-                    if deaths[running.sample_id] >= MAX_ACTOR_DEATHS:
+                    if deaths[running] >= MAX_ACTOR_DEATHS:
                         raise CollectionError(
-                            f"sample {running.sample_id}'s Ray actor died {deaths[running.sample_id]} times (a crash inside "
+                            f"{label}'s Ray actor died {deaths[running]} times (a crash inside "
                             f"the simulator; the last: {cause}); the finished samples are saved: rerun the same command to resume"
                         ) from exc
                     actors.pop(index)
@@ -135,7 +136,7 @@ def run_ray(
                     returned.extend(reversed(held))  # returned.pop() takes the oldest first
                     continue
                 sent[index].remove(ref)
-                yield row
+                yield from rows
     finally:
         if started_here:
             ray.shutdown()

@@ -10,7 +10,7 @@ from pathlib import Path
 from forcealign.data.backend_process import run_process_pool
 from forcealign.data.errors import SpecError
 from forcealign.data.plan import SampleRequest, plan_samples, random_order
-from forcealign.data.runner import RunnerFactory, probe_runner
+from forcealign.data.runner import DEFAULT_BATCH, RunnerFactory, probe_runner
 from forcealign.data.spec import DatasetSpec
 from forcealign.data.writer import DatasetWriter
 from forcealign.parallel import Backend
@@ -43,6 +43,7 @@ def collect(
     shard_size: int = 256,
     flush_interval_s: float = 60.0,
     runner_factory: RunnerFactory = probe_runner,
+    batch_size: int | None = None,
 ) -> CollectReport:
     """Collect ``spec`` into ``out_dir``, or resume it: samples already stored are skipped.
 
@@ -50,6 +51,8 @@ def collect(
     ``backend`` or how often the run was interrupted. ``shard_size`` rows, or
     ``flush_interval_s`` seconds of work, make one shard; every finished row is
     journalled at once, so a SIGKILL loses only the samples being simulated.
+    ``batch_size`` requests go to a worker at a time (default: the engine's,
+    ``runner.DEFAULT_BATCH``); it changes no row.
     """
     if workers < 1:
         raise SpecError(f"workers = {workers} must be >= 1")
@@ -59,14 +62,17 @@ def collect(
         raise SpecError("address is a Ray cluster address; it needs backend='ray'")
     if shard_size < 1:
         raise SpecError(f"shard_size = {shard_size} must be >= 1")
+    if batch_size is not None and batch_size < 1:
+        raise SpecError(f"batch_size = {batch_size} must be >= 1")
     scenario = spec.scenario_config()
+    batch = batch_size or DEFAULT_BATCH[scenario.simulation.engine]
     plan = plan_samples(spec, scenario)
     folder = Path(out_dir)
     writer = DatasetWriter.open(folder, spec, scenario, plan, shard_size, flush_interval_s)
     skipped = len(writer.done_ids)
     # In random order, so that a collection stopped early is still a uniform sample of the plan.
     todo = [plan.request(int(i)) for i in random_order(len(plan)) if int(i) not in writer.done_ids]
-    rows = _rows(scenario, todo, workers, backend, address, runner_factory)
+    rows = _rows(scenario, todo, workers, batch, backend, address, runner_factory)
     bar = progress_bar(total=len(plan), initial=skipped, unit="sample", desc=spec.name, enabled=progress)
     start = time.perf_counter()
     try:
@@ -87,14 +93,17 @@ def collect(
     )
 
 
-def _rows(scenario: ScenarioConfig, todo: list[SampleRequest], workers: int, backend: Backend, address: str | None,
-          factory: RunnerFactory) -> Generator[dict, None, None]:
+def _rows(scenario: ScenarioConfig, todo: list[SampleRequest], workers: int, batch: int, backend: Backend,
+          address: str | None, factory: RunnerFactory) -> Generator[dict, None, None]:
     if not todo:
         return
-    workers = min(workers, len(todo))
+    # No more per batch than leaves every worker one.
+    batch = max(1, min(batch, len(todo) // workers))
+    batches = [todo[start : start + batch] for start in range(0, len(todo), batch)]
+    workers = min(workers, len(batches))
     if backend == "ray":
         from forcealign.data.backend_ray import run_ray  # Ray is optional: import it only when asked for
 
-        yield from run_ray(scenario, todo, workers, factory, address)
+        yield from run_ray(scenario, batches, workers, factory, address)
     else:
-        yield from run_process_pool(scenario, todo, workers, factory)
+        yield from run_process_pool(scenario, batches, workers, factory)

@@ -7,7 +7,7 @@ import time
 from dataclasses import dataclass
 
 from forcealign.data.plan import plan_samples
-from forcealign.data.runner import probe_runner, run_sample
+from forcealign.data.runner import probe_runner, run_samples
 from forcealign.data.spec import DatasetSpec
 
 
@@ -44,10 +44,10 @@ def measure_sample_cost(spec: DatasetSpec, samples: int = 3) -> SampleCost:
     scenario = spec.scenario_config()
     plan = plan_samples(spec, scenario)
     runner = probe_runner(scenario)
-    run_sample(runner, plan.request(0))
+    run_samples(runner, [plan.request(0)])
     ids = [1 + k % (len(plan) - 1) for k in range(samples)] if len(plan) > 1 else [0] * samples
     cpu, wall = time.process_time(), time.perf_counter()
-    for i in ids:
-        run_sample(runner, plan.request(i))
+    # One batch, as a worker is handed them (MuJoCo steps its arms together; Drake runs them in turn).
+    run_samples(runner, [plan.request(i) for i in ids])
     cpu, wall = time.process_time() - cpu, time.perf_counter() - wall
     return SampleCost(cpu / samples, wall / samples, samples, os.getloadavg()[0], os.cpu_count() or 1)

@@ -1,62 +1,114 @@
-"""What a worker does with one sample request: run it, and never let it raise.
+"""What a worker does with a batch of sample requests: run them, and never let one raise.
 
 A runner factory is a picklable callable ``factory(scenario) -> runner`` called once
-per worker; ``runner(request) -> dict`` returns a :class:`ProbeResult`'s fields.
-Making the factory a parameter lets tests inject failures and lets a second engine
-plug in without touching the collection loop.
+per worker; ``runner(requests) -> list`` gives, for each request in order, a
+:class:`ProbeResult`'s fields or the exception that stopped it. Making the factory a
+parameter lets tests inject failures and lets an engine run a batch its own way: Drake
+one probe after another, MuJoCo a batch of arms in lockstep
+(``forcealign.sim.mujoco_robot.MujocoBatch``), the Python cost of a step shared.
+A row does not depend on the batch it ran in.
 """
 
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
+from typing import get_args
 
 from forcealign.control.record import ProbeResult, describe_failure
 from forcealign.data.plan import SampleRequest
-from forcealign.scenario import PlanarPose, ScenarioConfig
+from forcealign.scenario import EngineName, PlanarPose, ScenarioConfig
 
-Runner = Callable[[SampleRequest], dict]
+Runner = Callable[[Sequence[SampleRequest]], list]
 RunnerFactory = Callable[[ScenarioConfig], Runner]
+# Requests a worker is handed at once: MuJoCo steps that many arms together; Drake gains nothing from more than one.
+DEFAULT_BATCH: dict[EngineName, int] = {"drake": 1, "mujoco": 16}
+assert set(DEFAULT_BATCH) == set(get_args(EngineName)), "every EngineName needs a batch size"
+
+
+def one_by_one(run: Callable[[SampleRequest], dict]) -> Runner:
+    """A runner of a function of one request: the requests in turn, each one's exception its own."""
+
+    def runner(requests: Sequence[SampleRequest]) -> list:
+        results: list = []
+        for request in requests:
+            try:
+                results.append(run(request))
+            except Exception as exc:  # noqa: BLE001 - one sample's failure is its row, not the batch's
+                results.append(exc)
+        return results
+
+    return runner
 
 
 def probe_runner(scenario: ScenarioConfig) -> Runner:
-    """The default: one simulator of the scenario's engine per worker, built here once and
-    reset per sample (in the sample's own cell when the scenario is perturbed:
-    ``forcealign.sim.world``)."""
+    """The default: the scenario's engine, built here once per worker; each request in its
+    own cell when the scenario is perturbed (``forcealign.sim.world``)."""
     # The engine loads in the worker that simulates, not in the process that plans a collection.
-    from forcealign.sim import engines
     from forcealign.sim.episode import ProbeRequest
     from forcealign.sim.world import draw_world
+
+    def job(request: SampleRequest):
+        x, y, theta = request.screw_pose
+        dx, dy, dtheta = request.misalignment
+        probe = ProbeRequest(misalignment=PlanarPose(x=dx, y=dy, theta=dtheta), screw_pose=PlanarPose(x=x, y=y, theta=theta))
+        return draw_world(scenario, request.sample_id, "sample"), probe
+
+    if scenario.simulation.engine == "mujoco":
+        return _mujoco_runner(scenario, job)
+    from forcealign.sim import engines
 
     simulator = engines.simulator(scenario)
 
     def run(request: SampleRequest) -> dict:
-        simulator.use_world(draw_world(scenario, request.sample_id, "sample"))
-        x, y, theta = request.screw_pose
-        dx, dy, dtheta = request.misalignment
-        probe = ProbeRequest(
-            misalignment=PlanarPose(x=dx, y=dy, theta=dtheta), screw_pose=PlanarPose(x=x, y=y, theta=theta)
-        )
+        world, probe = job(request)
+        simulator.use_world(world)
         return simulator.run(probe).to_dict()
 
-    return run
+    return one_by_one(run)
 
 
-def run_sample(runner: Runner, request: SampleRequest) -> dict:
-    """One dataset row. An exception (the paper saw Drake solver crashes) becomes a failed row."""
+def _mujoco_runner(scenario: ScenarioConfig, job) -> Runner:
+    from forcealign.sim.mujoco_robot import MujocoBatch
+
+    batches: dict[int, MujocoBatch] = {}  # by size: a plan's last batch may be shorter
+
+    def runner(requests: Sequence[SampleRequest]) -> list:
+        if not requests:
+            return []
+        if len(requests) not in batches:
+            batches[len(requests)] = MujocoBatch(scenario, len(requests))
+        batch = batches[len(requests)]
+        return [result.to_dict() if isinstance(result, ProbeResult) else result for result in batch.run([job(r) for r in requests])]
+
+    return runner
+
+
+def run_samples(runner: Runner, requests: Sequence[SampleRequest]) -> list[dict]:
+    """Dataset rows, one per request. An exception (the paper saw Drake solver crashes)
+    becomes that sample's failed row; one of the whole batch, every sample's."""
     start = time.perf_counter()
     try:
-        row = runner(request)
-    except Exception as exc:  # noqa: BLE001 - any failure of one sample must not stop the run
-        estimate = tuple(p + m for p, m in zip(request.screw_pose, request.misalignment))
-        failed = ProbeResult(
-            status="failed",
-            error=describe_failure(exc),
-            screw_pose=request.screw_pose,
-            estimated_pose=estimate,  # type: ignore[arg-type]
-            misalignment=request.misalignment,
-            compute_time=time.perf_counter() - start,
-        )
-        row = failed.to_dict()
-    row["sample_id"] = request.sample_id
-    return row
+        results = runner(requests)
+        if len(results) != len(requests):
+            raise RuntimeError(f"the runner gave {len(results)} results for {len(requests)} requests")
+    except Exception as exc:  # noqa: BLE001 - any failure of a batch must not stop the run
+        results = [exc] * len(requests)
+    rows = []
+    for request, result in zip(requests, results):
+        row = _failed(request, result, time.perf_counter() - start) if isinstance(result, BaseException) else result
+        row["sample_id"] = request.sample_id
+        rows.append(row)
+    return rows
+
+
+def _failed(request: SampleRequest, exc: BaseException, seconds: float) -> dict:
+    estimate = tuple(p + m for p, m in zip(request.screw_pose, request.misalignment))
+    return ProbeResult(
+        status="failed",
+        error=describe_failure(exc),
+        screw_pose=request.screw_pose,
+        estimated_pose=estimate,  # type: ignore[arg-type]
+        misalignment=request.misalignment,
+        compute_time=seconds,
+    ).to_dict()

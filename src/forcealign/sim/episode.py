@@ -23,23 +23,21 @@ import time
 from abc import abstractmethod
 from contextlib import contextmanager
 from dataclasses import dataclass
-from typing import Protocol
 
 import numpy as np
 from pydrake.geometry import Meshcat
 from pydrake.math import RigidTransform
 from pydrake.multibody.plant import MultibodyPlant
+from pydrake.multibody.tree import Frame
 from pydrake.systems.analysis import Simulator
-from pydrake.systems.framework import Context, LeafSystem
+from pydrake.systems.framework import Context
 
-from forcealign.control.accommodation import AccommodationController
 from forcealign.control.ik import IkFailure, joint_velocity_for_tip, solve_tip_pose
 from forcealign.control.probe import Probe
 from forcealign.control.record import ProbeResult, describe_failure, in_frame_of
 from forcealign.control.robot import Robot
 from forcealign.control.trajectory import PoseTrajectory, Reference
 from forcealign.geometry.hexagon import circumradius
-from forcealign.models.arm import ArmHandles
 from forcealign.scenario import PlanarPose, ScenarioConfig
 from forcealign.sim.scene import ProbeScene, build_probe_scene
 from forcealign.sim.world import ARM_LINKS, SensorModel, WorldDraw, draw_world, nominal_world
@@ -51,31 +49,13 @@ class ProbeRequest:
     screw_pose: PlanarPose | None = None  # None: the scenario's screw pose
 
 
-class ControlSystems(Protocol):
-    """The controller's side of a simulation's diagram: what :class:`SimulatedRobot` reads and sets."""
-
-    @property
-    def accommodation(self) -> AccommodationController: ...
-
-    @property
-    def reading(self) -> LeafSystem:
-        """What the controller reads: F_So_W, tared, in W (a ``SensorModel`` where it can be tared)."""
-        ...
-
-    @property
-    def control_plant(self) -> MultibodyPlant: ...
-
-    @property
-    def control_arm(self) -> ArmHandles: ...
-
-
 class SimulatedRobot(Robot):
     """A simulated arm, in any engine: the probe episode (:meth:`run`), the cell a trial
-    runs in, the reset that places the arm on its reference, and the primitives that
-    only read or set the controller. The controller is the same in every engine
-    (``forcealign.control.controller.add_controller``, in a Drake diagram with the
-    sensor's model and the wrench log); an engine supplies the world it acts on: how
-    the arm is placed, how time advances, and where the joints and the tip are."""
+    runs in and the reset that places the arm on its reference. The controller's laws are
+    the same in every engine (``forcealign.control.laws``: Drake's systems call them, the
+    MuJoCo arms call them in batches); an engine supplies the world they act on (how the
+    arm is placed, how time advances, where the joints and the tip are) and holds the
+    controller's and the sensor's state."""
 
     def __init__(self, scenario: ScenarioConfig, tareable: bool = False):
         self.scenario = scenario
@@ -94,12 +74,30 @@ class SimulatedRobot(Robot):
 
     @property
     @abstractmethod
-    def control(self) -> ControlSystems:
-        """The controller's systems, in the diagram whose root context is :meth:`_root`."""
+    def control_plant(self) -> MultibodyPlant:
+        """The controller's Drake model of the arm and tool, for the inverse kinematics of a reset."""
+
+    @property
+    @abstractmethod
+    def tip_frame(self) -> Frame:
+        """The task frame T in :attr:`control_plant`."""
+
+    @property
+    @abstractmethod
+    def reads_sensor_model(self) -> bool:
+        """The controller reads the sensor through its model (``SensorModel``, ``SensorLaw``)."""
 
     @abstractmethod
-    def _root(self) -> Context:
-        """The (mutable) root context of the diagram that holds :attr:`control`."""
+    def _sensor_state(self) -> tuple[np.ndarray, np.ndarray]:
+        """The sensor model's (drift_S, tare_S) now."""
+
+    @abstractmethod
+    def _start_sensor(self, bias_S: tuple[float, ...], seed: int, episode: int, carried: tuple[np.ndarray, np.ndarray] | None) -> None:
+        """The sensor model's draw for this episode, and the drift and tare carried from the last."""
+
+    @abstractmethod
+    def _reset_command(self, trajectory: PoseTrajectory, force_limit: float) -> None:
+        """The accommodation controller on ``trajectory`` from now, moving with it."""
 
     @abstractmethod
     def _place(self, t0: float, q0: np.ndarray, v0: np.ndarray, true_pose: PlanarPose) -> None:
@@ -164,31 +162,9 @@ class SimulatedRobot(Robot):
         self.reset(self._screw_pose, trajectory, force_limit, believed_head_top=obstacle_top if math.isfinite(obstacle_top) else None)
         return trajectory
 
-    def follow(self, reference: Reference) -> None:
-        self.control.accommodation.set_trajectory(self.accommodation_context, reference)
-
-    def commanded_pose(self) -> RigidTransform:
-        return self.control.accommodation.commanded_pose(self.accommodation_context)
-
-    def aborted(self) -> bool:
-        return self.control.accommodation.aborted(self.accommodation_context)
-
-    def wrench(self) -> np.ndarray:
-        reading = self.control.reading
-        return reading.get_output_port().Eval(reading.GetMyContextFromRoot(self._root())).copy()
-
-    def tare(self, since: float, until: float) -> None:
-        reading = self.control.reading
-        if not isinstance(reading, SensorModel):
+    def _require_sensor_model(self) -> None:
+        if not self.reads_sensor_model:
             raise RuntimeError("this simulation reads an ideal sensor that cannot be tared: build it with tareable=True")
-        wrenches = self.readings_between(since, until)
-        if not len(wrenches):
-            raise RuntimeError(f"no readings from {since:.3f} s to {until:.3f} s to tare the sensor on")
-        reading.tare(reading.GetMyMutableContextFromRoot(self._root()), wrenches.mean(axis=0))
-
-    @property
-    def accommodation_context(self) -> Context:
-        return self.control.accommodation.GetMyMutableContextFromRoot(self._root())
 
     def pickup_time(self, trajectory: PoseTrajectory, screw_pose: PlanarPose, believed_head_top: float) -> float:
         """Where an episode picks the reference up: its start, or with
@@ -234,24 +210,17 @@ class SimulatedRobot(Robot):
         own (:meth:`run`: a sweep point, a collected row) starts from the cell's draw."""
         # First, so that an episode that fails to start reports no force from the last one.
         self._clear_log()
-        control = self.control
-        reading = control.reading
-        carried = None
-        if isinstance(reading, SensorModel) and self._episodes and carry_sensor:
-            carried = reading.state(reading.GetMyContextFromRoot(self._root()))
+        carried = self._sensor_state() if self.reads_sensor_model and self._episodes and carry_sensor else None
         t0 = self.pickup_time(trajectory, true_pose, self.probe.belief.head_top if believed_head_top is None else believed_head_top)
-        tip_frame = control.control_arm.tip_frame
-        q0 = solve_tip_pose(control.control_plant, tip_frame, trajectory.pose(t0), np.array(self.scenario.scene.arm_home))
-        v0 = joint_velocity_for_tip(control.control_plant, tip_frame, q0, trajectory.velocity(t0))
+        plant, tip_frame = self.control_plant, self.tip_frame
+        q0 = solve_tip_pose(plant, tip_frame, trajectory.pose(t0), np.array(self.scenario.scene.arm_home))
+        v0 = joint_velocity_for_tip(plant, tip_frame, q0, trajectory.velocity(t0))
         self._place(t0, q0, v0, true_pose)
-        world = self._world
-        if isinstance(reading, SensorModel):
+        if self.reads_sensor_model:
             self._episodes += 1
-            reading_context = reading.GetMyMutableContextFromRoot(self._root())
-            reading.set_episode(reading_context, world.sensor_bias, world.noise_seed, self._episodes)
-            if carried is not None:
-                reading.restore(reading_context, carried)
-        control.accommodation.reset(self.accommodation_context, trajectory, force_limit)
+            world = self._world
+            self._start_sensor(world.sensor_bias, world.noise_seed, self._episodes, carried)
+        self._reset_command(trajectory, force_limit)
         self._initialize()
 
 
@@ -270,12 +239,67 @@ class ProbeSimulator(SimulatedRobot):
         self.scene = build_probe_scene(self.scenario, self._meshcat, world, self._tareable)
         self._simulator = Simulator(self.scene.diagram)
 
-    @property
-    def control(self) -> ControlSystems:
-        return self.scene
-
     def _root(self) -> Context:
         return self._simulator.get_mutable_context()
+
+    # The controller and the sensor's model: Drake systems in the scene's diagram.
+
+    @property
+    def control_plant(self) -> MultibodyPlant:
+        return self.scene.control_plant
+
+    @property
+    def tip_frame(self) -> Frame:
+        return self.scene.control_arm.tip_frame
+
+    @property
+    def reads_sensor_model(self) -> bool:
+        return isinstance(self.scene.reading, SensorModel)
+
+    @property
+    def accommodation_context(self) -> Context:
+        return self.scene.accommodation.GetMyMutableContextFromRoot(self._root())
+
+    def _sensor_context(self) -> Context:
+        return self.scene.reading.GetMyMutableContextFromRoot(self._root())
+
+    def _sensor_state(self) -> tuple[np.ndarray, np.ndarray]:
+        return self._sensor_model.state(self._sensor_context())
+
+    def _start_sensor(self, bias_S: tuple[float, ...], seed: int, episode: int, carried: tuple[np.ndarray, np.ndarray] | None) -> None:
+        context = self._sensor_context()
+        self._sensor_model.set_episode(context, bias_S, seed, episode)
+        if carried is not None:
+            self._sensor_model.restore(context, carried)
+
+    @property
+    def _sensor_model(self) -> SensorModel:
+        reading = self.scene.reading
+        assert isinstance(reading, SensorModel)
+        return reading
+
+    def _reset_command(self, trajectory: PoseTrajectory, force_limit: float) -> None:
+        self.scene.accommodation.reset(self.accommodation_context, trajectory, force_limit)
+
+    def follow(self, reference: Reference) -> None:
+        self.scene.accommodation.set_trajectory(self.accommodation_context, reference)
+
+    def commanded_pose(self) -> RigidTransform:
+        return self.scene.accommodation.commanded_pose(self.accommodation_context)
+
+    def aborted(self) -> bool:
+        return self.scene.accommodation.aborted(self.accommodation_context)
+
+    def wrench(self) -> np.ndarray:
+        reading = self.scene.reading
+        return reading.get_output_port().Eval(reading.GetMyContextFromRoot(self._root())).copy()
+
+    def tare(self, since: float, until: float) -> None:
+        self._require_sensor_model()
+        wrenches = self.readings_between(since, until)
+        if not len(wrenches):
+            raise RuntimeError(f"no readings from {since:.3f} s to {until:.3f} s to tare the sensor on")
+        self._sensor_model.tare(self._sensor_context(), wrenches.mean(axis=0))
 
     @property
     def time(self) -> float:

@@ -234,3 +234,25 @@ def build_cell(scenario: ScenarioConfig, screw_tilt: tuple[float, float] = (0.0,
         screw_body=mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, SCREW_BODY),
         screw_foot_quat=foot_quat,
     )
+
+
+@dataclass(frozen=True)
+class ControlModel:
+    """The controller's model of the arm and tool in MuJoCo (no world, no geometry), as
+    Drake's control plant is: what the impedance law's mass matrix, Jacobian and bias
+    come from for MuJoCo arms, so a drawn cell's link masses do not reach the controller."""
+
+    model: mujoco.MjModel
+    tool_body: int
+
+
+@lru_cache(maxsize=4)
+def build_control_model(fastener: FastenerConfig) -> ControlModel:
+    """The arm and ``fastener``'s tool as :func:`build_cell` builds them, nothing else."""
+    spec = mujoco.MjSpec()
+    spec.modelname = "forcealign_control_model"
+    spec.compiler.degree = False
+    spec.option.gravity = _drake_arm()[1]
+    _add_arm(spec, fastener)
+    model = spec.compile()
+    return ControlModel(model, mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, TOOL_BODY))

@@ -1,17 +1,29 @@
-"""The probe cell in MuJoCo as a :class:`forcealign.control.robot.Robot`.
+"""The probe cell in MuJoCo as a :class:`forcealign.control.robot.Robot`, one arm or many
+stepped together.
 
-The controller is Drake's, the same systems the Drake simulation and the robot over LCM
-run (``forcealign.control.controller.add_controller``), with the sensor's model and the
-wrench log, in a small Drake diagram of their own whose inputs are the arm's state and
-the wrist wrench. MuJoCo is the world: at every control time (the multiples of
-``simulation.time_step``, as Drake's periodic events) the diagram's torque is applied
-and MuJoCo steps ``mujoco.time_step`` at a time to the next, holding it. The period
-reads as a step of Drake's discrete plant does: the torque comes from the state at the
-period's start and the controller's state before its update; the wrench the
-controller reads at that time (and the log records) is the mean over the period's
-MuJoCo steps, as Drake's reaction force at a time is that of the step from it; then
-the controller updates. Between control times nothing moves, so ``advance_to`` stops
-on any time, as Drake's simulator does.
+The controller is the same law as Drake's (``forcealign.control.laws``: accommodation,
+Eq. 1, into Cartesian impedance, Eq. 2) with the same sensor model
+(``forcealign.sim.world.SensorLaw``), evaluated as array code without a Drake diagram.
+The impedance law's mass matrix, Jacobian and bias come from the controller's own
+MuJoCo model of the arm and tool (``mujoco_cell.build_control_model``: nominal, as
+Drake's control plant is), the gains and limits from Drake's control plant as Drake's
+system takes them.
+
+A control period (``simulation.time_step``) reads as a step of Drake's discrete plant:
+the torque comes from the state at the period's start and the controller's state before
+its update; the wrench the controller reads at that time (and the log records) is the
+mean over the period's MuJoCo steps (``mujoco.time_step``, torque held), as Drake's
+reaction force at a time is that of the step from it; then the controller and the
+sensor's model update. Between control times nothing moves, so ``advance_to`` stops on
+any time, as Drake's simulator does.
+
+:class:`Lockstep` steps a set of arms one period at a time with the laws evaluated once
+for all of them (the arms may stand in different cells: each has its own ``MjModel``).
+:class:`MujocoBatch` runs many probes that way: each probe's unchanged motions
+(``forcealign.control.probe``) in a thread of its own, which waits in ``advance_to``
+while the arms that are due step together; the threads take turns under the GIL, so a
+batch uses one core and shares the controller's Python cost among its arms. A probe's
+record does not depend on the batch it ran in.
 
 The wrist sensor is MuJoCo's force and torque sensors at the sensor face S: what the
 flange exerts on the tool, in S. As in ``forcealign.sim.wrist_sensor``, the reading is
@@ -22,82 +34,128 @@ tool's weight.
 from __future__ import annotations
 
 import math
+import threading
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import mujoco
 import numpy as np
-from pydrake.common.value import AbstractValue
+from pydrake.common.eigen_geometry import Quaternion
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.plant import MultibodyPlant
-from pydrake.systems.framework import Context, Diagram, DiagramBuilder, InputPort, LeafSystem, OutputPort
-from pydrake.systems.primitives import PassThrough
+from pydrake.multibody.tree import Frame
 
-from forcealign.control.accommodation import AccommodationController
-from forcealign.models.arm import JOINTS, ArmHandles, weight_wrench
+from forcealign.control import laws
+from forcealign.control.impedance import gains_of_plant
+from forcealign.control.record import ProbeResult
+from forcealign.control.trajectory import PoseTrajectory, Reference
+from forcealign.models.arm import build_control_plant, rotate_wrench
 from forcealign.scenario import PlanarPose, ScenarioConfig
-from forcealign.sim.episode import ControlSystems, SimulatedRobot
-from forcealign.sim.mujoco_cell import MujocoCell, build_cell
-from forcealign.sim.scene import add_control_side
-from forcealign.sim.world import ARM_LINKS, WorldDraw
+from forcealign.sim.episode import ProbeRequest, SimulatedRobot
+from forcealign.sim.mujoco_cell import MujocoCell, build_cell, build_control_model
+from forcealign.sim.world import ARM_LINKS, SensorLaw, WorldDraw
 
 
 @dataclass(frozen=True)
-class MujocoControl:
-    """The controller's diagram (no plant): inputs arm state (q, v), the raw wrist wrench
-    (F_So_W) and the tool's pose (for the sensor's model); output the joint torques."""
+class _Controller:
+    """What every arm of one scenario shares: the laws' constants and the nominal models."""
 
-    diagram: Diagram
-    accommodation: AccommodationController
-    reading: LeafSystem
+    gains: laws.ImpedanceGains
+    gain: float  # the accommodation gain
+    period: float
     control_plant: MultibodyPlant
-    control_arm: ArmHandles
-    arm_state: InputPort
-    raw_wrench: InputPort
-    tool_pose: InputPort | None
-    torque: OutputPort
+    tip_frame: Frame
+    X_ST: RigidTransform  # the tip in the tool frame S
+    sensor: SensorLaw
 
 
-def build_control(scenario: ScenarioConfig, tareable: bool) -> MujocoControl:
-    """The controller's half of ``forcealign.sim.scene.build_probe_scene``, with the plant's
-    outputs as the diagram's inputs."""
-    builder = DiagramBuilder()
-    state = builder.AddSystem(PassThrough(2 * JOINTS))
-    raw = builder.AddSystem(PassThrough(6))
-    # The sensor's model reads the tool's pose from a list of one pose: the diagram's input.
-    side = add_control_side(builder, scenario, raw, state.get_output_port(), 0, tareable)
-    tool_pose = None if side.sensor_model is None else builder.ExportInput(side.sensor_model.body_poses_input(), "tool_pose")
-    controller = side.controller
-    arm_state = builder.ExportInput(state.get_input_port(), "arm_state")
-    raw_wrench = builder.ExportInput(raw.get_input_port(), "raw_wrench")
-    torque = builder.ExportOutput(controller.torque, "torque")
-    diagram = builder.Build()
-    return MujocoControl(
-        diagram=diagram,
-        accommodation=controller.accommodation,
-        reading=side.reading,
-        control_plant=side.control_plant,
-        control_arm=side.control_arm,
-        arm_state=diagram.get_input_port(arm_state),
-        raw_wrench=diagram.get_input_port(raw_wrench),
-        tool_pose=diagram.get_input_port(tool_pose) if tool_pose is not None else None,
-        torque=diagram.get_output_port(torque),
-    )
+def _controller(scenario: ScenarioConfig) -> _Controller:
+    plant, arm = build_control_plant(scenario.fastener)
+    X_ST = arm.tip_frame.GetFixedPoseInBodyFrame()
+    gains = gains_of_plant(plant, scenario.controller, np.array(scenario.scene.arm_home))
+    period = scenario.simulation.time_step
+    return _Controller(gains, scenario.controller.accommodation_gain, period, plant, arm.tip_frame, X_ST,
+                       SensorLaw.of(scenario.perturbation.sensor, period))
+
+
+class Lockstep:
+    """Steps arms of one scenario one control period at a time, the laws evaluated once for
+    all the arms due (:meth:`tick`). Arms that advance on their own (no :class:`MujocoBatch`)
+    tick alone."""
+
+    def tick(self, arms: Sequence[MujocoSimulator]) -> None:
+        """The next control time of each arm: the torque from its state there, its MuJoCo
+        steps to the next under it, the mean wrench read and logged, the laws' updates."""
+        control = arms[0]._controller
+        states = np.stack([arm._state for arm in arms])
+        quantities = [arm._begin_period() for arm in arms]
+        q, v, R_WT, p_WT, J, M, bias = (np.stack(column) for column in zip(*quantities))
+        lateral = np.array([arm._reference.lateral_stiffness_scale for arm in arms])
+        tau = laws.impedance_torque(
+            control.gains, q, v, R_WT, p_WT, J, M, bias, laws.quaternion_to_matrix(states[:, 3:7]), states[:, :3],
+            states[:, 7:13], lateral,
+        )
+        for k, arm in enumerate(arms):
+            arm._step_world(tau[k])
+        raw = contact_wrenches(
+            np.stack([arm._R_steps for arm in arms]), np.stack([arm._flange_steps for arm in arms]),
+            np.stack([arm._tool_weight_W for arm in arms]), np.stack([arm._p_SoScm_S for arm in arms]),
+        )
+        readings = np.stack([arm._log(raw[k]) for k, arm in enumerate(arms)])
+        displacements = [arm._reference.displacement(arm._t_period, arm._t_period + control.period, readings[k]) for k, arm in enumerate(arms)]
+        dw = np.stack([d[0] for d in displacements])
+        dp = np.stack([d[1] for d in displacements])
+        updated = laws.accommodate(
+            states, readings, dw, dp, gain=control.gain, force_limit=np.array([arm._force_limit for arm in arms]),
+            accommodated=np.array([arm._reference.accommodated for arm in arms]), period=control.period,
+        )
+        for k, arm in enumerate(arms):
+            arm._end_period(updated[k])
+
+
+_ALONE = Lockstep()
+
+
+def contact_wrenches(R_WS: np.ndarray, flange_S: np.ndarray, weight_W: np.ndarray, p_SoScm_S: np.ndarray) -> np.ndarray:
+    """F_So_W on each arm's tool from its contacts over a period's MuJoCo steps (arms x
+    steps): each step's sensor reading (what the flange exerts, in S, of the state it
+    stepped from) turned into W with that state's R_WS, averaged, negated, less the
+    tool's weight (``weight_W``, at ``p_SoScm_S`` from So)."""
+    arms, steps = flange_S.shape[:2]
+    flange_W = np.einsum("nkij,nkmj->nmi", R_WS, flange_S.reshape(arms, steps, 2, 3)).reshape(arms, 6) / steps
+    p_SoScm_W = np.einsum("nij,nj->ni", R_WS.sum(axis=1) / steps, p_SoScm_S)
+    return -flange_W - np.concatenate([weight_W, np.cross(p_SoScm_W, weight_W)], axis=-1)
 
 
 class MujocoSimulator(SimulatedRobot):
-    """The probe and the fastening trial in MuJoCo, behind the same primitives as the
-    Drake simulation (:class:`forcealign.sim.episode.ProbeSimulator`)."""
+    """One arm in MuJoCo, behind the same primitives as the Drake simulation
+    (:class:`forcealign.sim.episode.ProbeSimulator`). ``batch``: the :class:`MujocoBatch`
+    whose lockstep advances it (default: it advances alone)."""
 
-    def __init__(self, scenario: ScenarioConfig, tareable: bool = False):
+    def __init__(self, scenario: ScenarioConfig, tareable: bool = False, *, batch: MujocoBatch | None = None,
+                 controller: _Controller | None = None):
         super().__init__(scenario, tareable)
-        self._control = build_control(scenario, tareable)
-        self._context = self._control.diagram.CreateDefaultContext()
+        self._controller = controller or _controller(scenario)
+        self._batch = batch
+        self._control_model = build_control_model(scenario.fastener)
+        self._control_data = mujoco.MjData(self._control_model.model)
+        self._sensor_model = tareable or not scenario.perturbation.sensor.nominal
         self._substeps = int(round(scenario.simulation.time_step / scenario.mujoco.time_step))
-        self._next = 0  # the next control time, as a multiple of the period
         self._R_steps = np.zeros((self._substeps, 3, 3))  # R_WS and the sensor's reading at each MuJoCo step of a period
         self._flange_steps = np.zeros((self._substeps, 6))
+        self._jacp = np.zeros((3, self._control_model.model.nv))
+        self._jacr = np.zeros((3, self._control_model.model.nv))
+        self._M = np.zeros((self._control_model.model.nv,) * 2)
         self._times: list[float] = []
         self._wrenches: list[np.ndarray] = []
+        self._t = 0.0
+        self._next = 0  # the next control time, as a multiple of the period
+        self._t_period = 0.0  # the control time being ticked
+        self._target: float | None = None  # where a batched advance_to waits to get to
+        self._reference: Reference = PoseTrajectory(RigidTransform())
+        self._force_limit = math.inf
+        self._state = laws.initial_state(np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0]), np.zeros(6))
+        self._clear_sensor()
         self._rebuild(self._world)
 
     def _rebuild(self, world: WorldDraw) -> None:
@@ -111,57 +169,110 @@ class MujocoSimulator(SimulatedRobot):
         self._tool_weight_W = float(model.body_mass[tool]) * model.opt.gravity.copy()
         self._p_SoScm_S = model.body_ipos[tool].copy()
 
-    @property
-    def control(self) -> ControlSystems:
-        return self._control
+    # The controller's models and state.
 
-    def _root(self) -> Context:
-        return self._context
+    @property
+    def control_plant(self) -> MultibodyPlant:
+        return self._controller.control_plant
+
+    @property
+    def tip_frame(self) -> Frame:
+        return self._controller.tip_frame
+
+    @property
+    def reads_sensor_model(self) -> bool:
+        return self._sensor_model
 
     @property
     def time(self) -> float:
-        return self._context.get_time()
+        return self._t
 
-    # The world's state, read by the controller.
+    def _clear_sensor(self) -> None:
+        # As a Drake context at its defaults: no draw, nothing delayed, drifted or zeroed.
+        self._bias_S = np.zeros(6)
+        self._seed = self._episode = 0
+        self._tare_S = np.zeros(6)
+        self._drift_S = np.zeros(6)
+        self._delayed = [np.zeros(6) for _ in range(self._controller.sensor.delay_steps)]
+        self._R_WS_read = np.eye(3)  # R_WS where the sensor's model last read the tool's pose
+
+    def _sensor_state(self) -> tuple[np.ndarray, np.ndarray]:
+        return self._drift_S.copy(), self._tare_S.copy()
+
+    def _start_sensor(self, bias_S: tuple[float, ...], seed: int, episode: int, carried: tuple[np.ndarray, np.ndarray] | None) -> None:
+        self._bias_S, self._seed, self._episode = np.asarray(bias_S, dtype=float), int(seed), int(episode)
+        if carried is not None:
+            self._drift_S, self._tare_S = (value.copy() for value in carried)
+
+    def _reset_command(self, trajectory: PoseTrajectory, force_limit: float) -> None:
+        self._reference, self._force_limit = trajectory, force_limit
+        X0 = trajectory.pose(self._t)
+        self._state = laws.initial_state(X0.translation(), X0.rotation().ToQuaternion().wxyz(), trajectory.velocity(self._t))
+
+    def follow(self, reference: Reference) -> None:
+        self._reference = reference
+        self._state = self._state.copy()
+        self._state[14] = 0.0
+
+    def commanded_pose(self) -> RigidTransform:
+        return RigidTransform(Quaternion(self._state[3:7]), self._state[:3])
+
+    def aborted(self) -> bool:
+        return bool(self._state[14])
+
+    def _read(self, raw: np.ndarray) -> np.ndarray:
+        """What the controller reads at the current control time of a contact wrench ``raw``."""
+        if not self._sensor_model:
+            return raw
+        sensor = self._controller.sensor
+        seen = self._delayed[0] if sensor.delay_steps else raw
+        return seen + sensor.offset(self._R_WS_read, self._bias_S - self._tare_S + self._drift_S, self._seed, self._episode, self._t_period)
+
+    def wrench(self) -> np.ndarray:
+        # The last reading logged: the wrench of the period that ended now (Drake's reads the
+        # step that begins now, which MuJoCo has not taken yet); before the first, no contact.
+        if self._wrenches:
+            return self._wrenches[-1].copy()
+        self._t_period = self._t
+        return self._read(np.zeros(6))
+
+    def tare(self, since: float, until: float) -> None:
+        self._require_sensor_model()
+        wrenches = self.readings_between(since, until)
+        if not len(wrenches):
+            raise RuntimeError(f"no readings from {since:.3f} s to {until:.3f} s to tare the sensor on")
+        self._tare_S = self._tare_S + rotate_wrench(self._R_WS_read.T, wrenches.mean(axis=0))
+
+    # One control period, in the order Lockstep.tick calls them.
 
     def _R_WS(self) -> np.ndarray:
         return self.data.xmat[self.cell.tool_body].reshape(3, 3)
 
-    def _contact_wrench(self, R_WS: np.ndarray, flange_S: np.ndarray) -> np.ndarray:
-        """F_So_W on the tool from its contacts, over a period's MuJoCo steps: each step's
-        sensor reading (what the flange exerts, in S, of the state it stepped from) turned
-        into W with that state's R_WS, averaged, negated, less the tool's weight."""
-        n = len(R_WS)
-        flange_W = np.concatenate([np.einsum("kij,kj->i", R_WS, flange_S[:, :3]), np.einsum("kij,kj->i", R_WS, flange_S[:, 3:])]) / n
-        return -flange_W - weight_wrench(self._tool_weight_W, R_WS.mean(axis=0) @ self._p_SoScm_S)
+    def _begin_period(self) -> tuple[np.ndarray, ...]:
+        """The control time ``_next``; the impedance law's inputs of the state there, from
+        the controller's model: q, v, R_WT, p_WT, J (angular rows first), M, bias."""
+        self._t_period = self._next * self.sample_period
+        cell, data = self.cell, self.data
+        self._R_WS_read = self._R_WS().copy()
+        model, control = self._control_model.model, self._control_data
+        q, v = data.qpos[cell.qpos].copy(), data.qvel[cell.dof].copy()
+        control.qpos[:], control.qvel[:] = q, v
+        mujoco.mj_forward(model, control)
+        tool = self._control_model.tool_body
+        R_WS, p_WSo = control.xmat[tool].reshape(3, 3), control.xpos[tool]
+        X_ST = self._controller.X_ST
+        R_WT = R_WS @ X_ST.rotation().matrix()
+        p_WT = p_WSo + R_WS @ X_ST.translation()
+        mujoco.mj_jac(model, control, self._jacp, self._jacr, p_WT, tool)
+        mujoco.mj_fullM(model, control, self._M)
+        # MuJoCo's bias is C(q, v) v less the gravity torques: what Drake's law adds when it compensates gravity.
+        return q, v, R_WT, p_WT, np.vstack([self._jacr, self._jacp]), self._M.copy(), control.qfrc_bias.copy()
 
-    def _fix_state(self) -> None:
-        data, cell = self.data, self.cell
-        self._control.arm_state.FixValue(self._context, np.concatenate([data.qpos[cell.qpos], data.qvel[cell.dof]]))
-
-    def _tool_pose(self) -> RigidTransform | None:
-        """X_WS now (the poses MuJoCo last computed: of the state now, after mj_kinematics),
-        where the sensor's model reads it."""
-        if self._control.tool_pose is None:
-            return None
-        return RigidTransform(RotationMatrix(self._R_WS().copy()), self.data.xpos[self.cell.tool_body].copy())
-
-    def _fix_reading(self, raw: np.ndarray, tool_pose: RigidTransform | None) -> None:
-        control = self._control
-        control.raw_wrench.FixValue(self._context, raw)
-        if control.tool_pose is not None:
-            control.tool_pose.FixValue(self._context, AbstractValue.Make([tool_pose]))
-
-    def _tick(self) -> None:
-        """The control time ``_next``: the torque from the state there, MuJoCo's steps to
-        the next control time under it, their mean wrench read and logged at this one, and
-        the controller's update."""
-        control, context, data, model = self._control, self._context, self.data, self.cell.model
-        t = self._next * self.sample_period
-        context.SetTime(t)
-        self._fix_state()
-        tool_pose = self._tool_pose()
-        data.ctrl[:] = control.torque.Eval(context)
+    def _step_world(self, tau: np.ndarray) -> None:
+        """MuJoCo's steps to the next control time under ``tau``, each step's R_WS and flange
+        wrench (in S, of the state it stepped from) kept for :func:`contact_wrenches`."""
+        model, data = self.cell.model, self.data
+        data.ctrl[:] = tau
         R_WS, flange_S = self._R_steps, self._flange_steps
         tool, sensor = self.cell.tool_body, self.cell.wrist_sensor
         for k in range(self._substeps):
@@ -169,35 +280,51 @@ class MujocoSimulator(SimulatedRobot):
             R_WS[k] = data.xmat[tool].reshape(3, 3)
             flange_S[k] = data.sensordata[sensor]
         mujoco.mj_kinematics(model, data)  # the poses of the state stepped to, for tip_pose and the next period
-        self._fix_reading(self._contact_wrench(R_WS, flange_S), tool_pose)
-        self._times.append(t)
-        self._wrenches.append(control.reading.get_output_port().Eval(control.reading.GetMyContextFromRoot(context)).copy())
-        context.SetDiscreteState(control.diagram.EvalUniquePeriodicDiscreteUpdate(context))
+
+    def _log(self, raw: np.ndarray) -> np.ndarray:
+        """The period's contact wrench ``raw`` read and logged at its control time."""
+        self._raw = raw
+        reading = self._read(raw)
+        self._times.append(self._t_period)
+        self._wrenches.append(reading)
+        return reading
+
+    def _end_period(self, state: np.ndarray) -> None:
+        self._state = state
+        sensor = self._controller.sensor
+        if self._sensor_model:
+            if sensor.delay_steps:
+                self._delayed = [*self._delayed[1:], self._raw]
+            if sensor.drifts:
+                self._drift_S = self._drift_S + sensor.drift_increment(self._seed, self._episode, self._t_period)
         self._next += 1
+        self._t = max(self._t, self._t_period)
+
+    def _due(self, t: float) -> bool:
+        """A control time lies before ``t`` (Drake's simulator runs the events before the time it stops at)."""
+        return self._next * self.sample_period < t - 1e-9
 
     def advance_to(self, t: float, poll_period: float | None = None) -> bool:
         if poll_period is not None:
             # As the Drake simulation polls: run to the next poll (or t), then look.
-            while self.time < t - 1e-9:
-                self.advance_to(min(self.time + poll_period, t))
+            while self._t < t - 1e-9:
+                self.advance_to(min(self._t + poll_period, t))
                 if self.aborted():
                     return False
             return True
-        # The control times before t, as Drake's simulator runs the events before the time it stops at.
-        while self._next * self.sample_period < t - 1e-9:
-            self._tick()
-        self._context.SetTime(max(t, self.time))
+        if self._batch is not None and self._due(t):
+            self._batch.wait_for(self, t)
+        while self._due(t):
+            _ALONE.tick([self])
+        self._t = max(t, self._t)
         return True
 
-    def wrench(self) -> np.ndarray:
-        # The last reading logged: the wrench of the period that ended now (Drake's reads the
-        # step that begins now, which MuJoCo has not taken yet).
-        return self._wrenches[-1].copy() if self._wrenches else super().wrench()
+    # The world's state.
 
     def tip_pose(self) -> RigidTransform:
         R_WS, p_WSo = self._R_WS(), self.data.xpos[self.cell.tool_body]
         X_WS = RigidTransform(RotationMatrix(R_WS.copy()), p_WSo.copy())
-        return X_WS.multiply(self._control.control_arm.tip_frame.GetFixedPoseInBodyFrame())
+        return X_WS.multiply(self._controller.X_ST)
 
     def joint_positions(self) -> np.ndarray:
         return self.data.qpos[self.cell.qpos].copy()
@@ -214,8 +341,8 @@ class MujocoSimulator(SimulatedRobot):
 
     def _place(self, t0: float, q0: np.ndarray, v0: np.ndarray, true_pose: PlanarPose) -> None:
         cell, model, data = self.cell, self.cell.model, self.data
-        self._control.diagram.SetDefaultContext(self._context)
-        self._context.SetTime(t0)
+        self._clear_sensor()
+        self._t = t0
         scale = np.array(self._world.link_mass_scale)
         masses = self._link_masses * scale
         if not np.array_equal(masses, model.body_mass[self._arm_bodies]):
@@ -241,6 +368,92 @@ class MujocoSimulator(SimulatedRobot):
         self._next = math.ceil(t0 / self.sample_period - 1e-9)
 
     def _initialize(self) -> None:
-        # Before the first control time the sensor reads no contact (the log starts there).
-        self._fix_state()
-        self._fix_reading(np.zeros(6), self._tool_pose())
+        # Before the first control time the sensor's model reads the tool's pose now.
+        self._R_WS_read = self._R_WS().copy()
+
+
+class MujocoBatch:
+    """``size`` MuJoCo arms of one scenario that run probes in lockstep (:meth:`run`).
+
+    Each probe runs in a thread of its own on its own arm; an arm's ``advance_to`` hands
+    its target to :meth:`wait_for` and sleeps, and once every arm's thread is asleep or
+    done, the arms still short of their targets tick together (:meth:`Lockstep.tick`)
+    until one reaches its target and is woken."""
+
+    def __init__(self, scenario: ScenarioConfig, size: int, tareable: bool = False):
+        if size < 1:
+            raise ValueError(f"batch size = {size} must be >= 1")
+        controller = _controller(scenario)
+        self.arms = [MujocoSimulator(scenario, tareable, batch=self, controller=controller) for _ in range(size)]
+        self._lockstep = Lockstep()
+        self._changed = threading.Condition()
+        self._running = 0  # threads that are computing (not waiting in wait_for, not done)
+        self._waiting: set[MujocoSimulator] = set()
+        self._wake: dict[MujocoSimulator, threading.Event] = {arm: threading.Event() for arm in self.arms}
+
+    def wait_for(self, arm: MujocoSimulator, t: float) -> None:
+        """Called from ``arm``'s thread: sleep until the batch has ticked it to ``t``."""
+        wake = self._wake[arm]
+        wake.clear()
+        with self._changed:
+            arm._target = t
+            self._waiting.add(arm)
+            self._running -= 1
+            self._changed.notify()
+        wake.wait()
+
+    def run(self, jobs: Sequence[tuple[WorldDraw, ProbeRequest]]) -> list[ProbeResult | BaseException]:
+        """Each (cell, request) as one probe on an arm of its own, at most ``size`` at a time;
+        the records (or what a probe raised) in the order of ``jobs``."""
+        results: list[ProbeResult | BaseException] = []
+        for start in range(0, len(jobs), len(self.arms)):
+            results += self._run_round(jobs[start : start + len(self.arms)])
+        return results
+
+    def _run_round(self, jobs: Sequence[tuple[WorldDraw, ProbeRequest]]) -> list[ProbeResult | BaseException]:
+        results: list[ProbeResult | BaseException | None] = [None] * len(jobs)
+
+        def probe(k: int, arm: MujocoSimulator, world: WorldDraw, request: ProbeRequest) -> None:
+            try:
+                arm.use_world(world)
+                results[k] = arm.run(request)
+            except BaseException as exc:  # noqa: BLE001 - handed to the caller with its probe
+                results[k] = exc
+            finally:
+                with self._changed:
+                    self._running -= 1
+                    self._changed.notify()
+
+        threads = [
+            threading.Thread(target=probe, args=(k, arm, world, request), daemon=True)
+            for k, (arm, (world, request)) in enumerate(zip(self.arms, jobs))
+        ]
+        with self._changed:
+            self._running = len(threads)
+            self._waiting.clear()
+        for thread in threads:
+            thread.start()
+        with self._changed:
+            while True:
+                while self._running:
+                    self._changed.wait()
+                if not self._waiting:
+                    break
+                self._step_waiting()
+        for thread in threads:
+            thread.join()
+        return [result if result is not None else RuntimeError("the probe's thread ended without a record") for result in results]
+
+    def _step_waiting(self) -> None:
+        """Tick the waiting arms together until at least one has reached its target; wake those."""
+        while True:
+            due = [arm for arm in self._waiting if arm._target is not None and arm._due(arm._target)]
+            reached = [arm for arm in self._waiting if arm not in due]
+            if reached:
+                break
+            self._lockstep.tick(due)
+        for arm in reached:
+            self._waiting.discard(arm)
+            arm._target = None
+            self._running += 1
+            self._wake[arm].set()

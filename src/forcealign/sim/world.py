@@ -87,6 +87,48 @@ def draw_world(scenario: ScenarioConfig, index: int, purpose: Purpose = "trial")
     return WorldDraw(physical, tilt, masses, bias, int(rng.integers(2**31)))
 
 
+@dataclass(frozen=True)
+class SensorLaw:
+    """What the wrist sensor adds to the contact wrench, as numbers: the bias in the sensor
+    frame S (the cell's draw, plus the drift, less the tare) turned into W, and one white
+    noise draw per reading from a stream of the trial's seed, the episode's number and
+    the reading's step; the drift a random walk on its own stream. :class:`SensorModel`
+    (Drake) and the MuJoCo arms (``forcealign.sim.mujoco_robot``) both read through it."""
+
+    std: np.ndarray  # (6,) N, N m: the readings' noise
+    walk: np.ndarray  # (6,) N, N m per reading: the drift's step
+    delay_steps: int
+    period: float  # s between readings
+
+    @classmethod
+    def of(cls, sensor: SensorPerturbation, period: float) -> SensorLaw:
+        return cls(
+            std=np.array([sensor.force_noise] * 3 + [sensor.torque_noise] * 3),
+            walk=np.array([sensor.force_drift] * 3 + [sensor.torque_drift] * 3) * math.sqrt(period),
+            delay_steps=sensor.delay_steps,
+            period=period,
+        )
+
+    @property
+    def drifts(self) -> bool:
+        return bool(self.walk.any())
+
+    def step(self, t: float) -> int:
+        return int(round(t / self.period))
+
+    def offset(self, R_WS: np.ndarray, offset_S: np.ndarray, seed: int, episode: int, t: float) -> np.ndarray:
+        """The reading at ``t`` less the contact wrench, in W: ``offset_S`` (bias + drift -
+        tare, in S) turned with the wrist, plus this reading's noise."""
+        offset = rotate_wrench(R_WS, offset_S)
+        if self.std.any():
+            offset = offset + self.std * np.random.default_rng([seed, episode, self.step(t)]).standard_normal(6)
+        return offset
+
+    def drift_increment(self, seed: int, episode: int, t: float) -> np.ndarray:
+        # Its own stream (the trailing 1), apart from the readings' noise.
+        return self.walk * np.random.default_rng([seed, episode, self.step(t), 1]).standard_normal(6)
+
+
 class SensorModel(LeafSystem):
     """The wrist sensor's reading of the contact wrench, as a real strain-gauge sensor
     gives it: delayed by ``delay_steps`` readings, plus its bias and white noise.
@@ -102,9 +144,7 @@ class SensorModel(LeafSystem):
 
     def __init__(self, period: float, sensor: SensorPerturbation, tool_pose: int):
         super().__init__()
-        self._period = period
-        self._std = np.array([sensor.force_noise] * 3 + [sensor.torque_noise] * 3)
-        self._walk = np.array([sensor.force_drift] * 3 + [sensor.torque_drift] * 3) * math.sqrt(period)
+        self._law = SensorLaw.of(sensor, period)
         self._delay = sensor.delay_steps
         self._tool_pose = tool_pose
         self._input = self.DeclareVectorInputPort("wrench", 6)
@@ -113,7 +153,7 @@ class SensorModel(LeafSystem):
         self._tare = self.DeclareNumericParameter(BasicVector(np.zeros(6)))  # S: what the controller zeroed
         if self._delay:
             self._buffer = self.DeclareDiscreteState(6 * self._delay)
-        self._drift = self.DeclareDiscreteState(6) if self._walk.any() else None
+        self._drift = self.DeclareDiscreteState(6) if self._law.drifts else None
         if self._delay or self._drift is not None:
             self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
         inputs = {self._poses.ticket(), self.all_parameters_ticket(), self.time_ticket()}
@@ -154,11 +194,7 @@ class SensorModel(LeafSystem):
         offset_S = bias_S - context.get_numeric_parameter(self._tare).get_value()
         if self._drift is not None:
             offset_S = offset_S + context.get_discrete_state(self._drift).get_value()
-        offset = rotate_wrench(self._R_WS(context), offset_S)
-        if self._std.any():
-            step = int(round(context.get_time() / self._period))
-            offset = offset + self._std * np.random.default_rng([seed, episode, step]).standard_normal(6)
-        return offset
+        return self._law.offset(self._R_WS(context), offset_S, seed, episode, context.get_time())
 
     def _direct(self, context: Context, output: BasicVector) -> None:
         output.SetFromVector(self._input.Eval(context) + self._offset(context))
@@ -173,7 +209,5 @@ class SensorModel(LeafSystem):
             state.set_value(self._buffer, np.concatenate([buffer[6:], self._input.Eval(context)]))
         if self._drift is not None:
             _, seed, episode = context.get_abstract_parameter(self._draw).get_value()
-            step = int(round(context.get_time() / self._period))
-            # Its own stream (the trailing 1), apart from the readings' noise.
-            increment = self._walk * np.random.default_rng([seed, episode, step, 1]).standard_normal(6)
+            increment = self._law.drift_increment(seed, episode, context.get_time())
             state.set_value(self._drift, context.get_discrete_state(self._drift).get_value() + increment)

@@ -1,0 +1,250 @@
+"""The controller's laws as array code: accommodation (paper Eq. 1) and Cartesian
+impedance (Eq. 2), for one arm or a batch of them.
+
+Every function takes arrays whose leading axes are a batch (none for one arm) and
+returns the same. The Drake systems (:class:`forcealign.control.accommodation.AccommodationController`,
+:class:`forcealign.control.impedance.CartesianImpedanceController`) call them with one arm's
+values from Drake's plant; the MuJoCo engine (``forcealign.sim.mujoco_robot``) calls them
+once per control period for all the arms it steps together, with the same quantities of
+the controller's nominal model. So the two engines and the robot over LCM run one law.
+
+The accommodation state of an arm is :data:`STATE_SIZE` numbers: p_WC (3), the
+commanded orientation as a unit quaternion wxyz (4), V_WC (6, angular first), the
+last force scale (1) and the abort latch (1).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.linalg import lapack
+
+from forcealign.scenario import ControllerConfig
+
+STATE_SIZE = 15
+
+
+def initial_state(p_WC: np.ndarray, quat_WC: np.ndarray, V_WC: np.ndarray) -> np.ndarray:
+    """An arm's state at the start of a reference: on it, moving with it, not aborted."""
+    return np.concatenate([p_WC, quat_WC, V_WC, [1.0, 0.0]])
+
+
+def accommodate(
+    state: np.ndarray,
+    wrench: np.ndarray,
+    dw: np.ndarray,
+    dp: np.ndarray,
+    *,
+    gain: float,
+    force_limit: np.ndarray | float,
+    accommodated: np.ndarray | bool,
+    period: float,
+) -> np.ndarray:
+    """Eq. 1 over one period: the command advances by the reference's displacement (dw,
+    a rotation vector in W, and dp, m in W) scaled by exp(-gain |f|) where the reference
+    is accommodated (1 where it is not), and stops (scale 0) from the first period whose
+    |f| exceeds ``force_limit`` until the latch is cleared. Returns the updated state."""
+    force = np.sqrt(np.sum(wrench[..., :3] ** 2, axis=-1))
+    aborted = (state[..., 14] != 0.0) | (force > force_limit)
+    scale = np.where(aborted, 0.0, np.where(accommodated, np.exp(-gain * force), 1.0))
+    updated = state.copy()
+    updated[..., :3] += scale[..., None] * dp
+    angle = np.sqrt(np.sum(dw**2, axis=-1))
+    turned = quaternion_multiply(axis_angle_quaternion(dw, scale * angle, angle), state[..., 3:7])
+    updated[..., 3:7] = np.where((angle > 0.0)[..., None], _canonical(turned), state[..., 3:7])
+    updated[..., 7:10] = dw * (scale / period)[..., None]
+    updated[..., 10:13] = dp * (scale / period)[..., None]
+    updated[..., 13] = scale
+    updated[..., 14] = aborted.astype(float)
+    return updated
+
+
+@dataclass(frozen=True)
+class ImpedanceGains:
+    """Eq. 2's gains and the arm's limits: task-frame stiffness (rotational, then
+    translational), the damping ratio, the null-space posture law, the feedforward of
+    the model's joint damping, and the torque limits."""
+
+    K: np.ndarray  # (6,) N m/rad and N/m, in the task frame
+    damping_ratio: float
+    k_posture: float
+    d_posture: float
+    q_posture: np.ndarray  # (n,) rad
+    joint_damping: np.ndarray  # (n,) N m s/rad, cancelled by feedforward (zeros where not configured)
+    torque_limit: np.ndarray  # (n,) N m
+
+    @classmethod
+    def of(
+        cls, config: ControllerConfig, q_posture: np.ndarray, joint_damping: np.ndarray, effort_limits: np.ndarray,
+        torque_limit_fraction: float = 1.0,
+    ) -> ImpedanceGains:
+        return cls(
+            K=np.concatenate([config.rotational_stiffness, config.translational_stiffness]),
+            damping_ratio=config.damping_ratio,
+            k_posture=config.nullspace_stiffness,
+            d_posture=config.nullspace_damping,
+            q_posture=np.asarray(q_posture, dtype=float),
+            joint_damping=np.asarray(joint_damping, dtype=float) if config.compensate_joint_damping else np.zeros(len(q_posture)),
+            torque_limit=torque_limit_fraction * np.asarray(effort_limits, dtype=float),
+        )
+
+    @property
+    def isotropic(self) -> bool:
+        """Equal gains on the three axes of each block: frame-independent, no rotations needed."""
+        K = self.K
+        return bool(np.all(K[:3] == K[0]) and np.all(K[3:] == K[3]))
+
+
+def impedance_torque(
+    gains: ImpedanceGains,
+    q: np.ndarray,
+    v: np.ndarray,
+    R_WT: np.ndarray,
+    p_WT: np.ndarray,
+    J: np.ndarray,
+    M: np.ndarray,
+    bias: np.ndarray,
+    R_WC: np.ndarray,
+    p_WC: np.ndarray,
+    V_WC: np.ndarray,
+    lateral_scale: np.ndarray | float,
+) -> np.ndarray:
+    """Eq. 2: the joint torques that pull the tip frame T (pose R_WT, p_WT; spatial-velocity
+    Jacobian J, angular rows first, in W) toward the command C (R_WC, p_WC, V_WC), with the
+    task frame's x-y stiffness times ``lateral_scale`` (damping kept at the ratio).
+
+        F = K e + B (V_C - J v)        (task-frame gains, rotated to W)
+        tau = J^T Lambda F + N^T tau_posture + bias + joint damping feedforward
+
+    e is the angle-axis vector of R_WC R_WT^T and p_WC - p_WT; Lambda = (J M^-1 J^T)^-1;
+    the dynamically consistent null-space projector N^T = I - J^T Lambda J M^-1 is folded
+    into one 6x6 solve. ``bias`` is what the model needs to hold the arm's motion: C(q, v) v,
+    less the gravity torques where the controller compensates gravity. Clipped to the limits."""
+    M_inv_JT = spd_solve(M, np.swapaxes(J, -1, -2))
+    Lambda_inv = J @ M_inv_JT
+    error = np.concatenate([rotation_vector(R_WC @ np.swapaxes(R_WT, -1, -2)), p_WC - p_WT], axis=-1)
+    velocity_error = V_WC - _apply(J, v)
+    scale = np.asarray(lateral_scale, dtype=float)
+    K = np.broadcast_to(gains.K, error.shape).copy()
+    if np.any(scale != 1.0):  # the reference stiffens (or softens) x-y in the task frame
+        K[..., 3:5] *= scale[..., None] if scale.ndim else scale
+    B = 2.0 * gains.damping_ratio * np.sqrt(K)
+    if gains.isotropic and np.all(scale == 1.0):
+        F = K * error + B * velocity_error
+    else:
+        # Gains are diagonal in the task frame T: K_W = R_WT K_T R_WT^T per 3x3 block.
+        R_TW = np.swapaxes(R_WT, -1, -2)
+        F = np.concatenate(
+            [
+                _apply(R_WT, K[..., :3] * _apply(R_TW, error[..., :3]) + B[..., :3] * _apply(R_TW, velocity_error[..., :3])),
+                _apply(R_WT, K[..., 3:] * _apply(R_TW, error[..., 3:]) + B[..., 3:] * _apply(R_TW, velocity_error[..., 3:])),
+            ],
+            axis=-1,
+        )
+    tau_posture = gains.k_posture * (gains.q_posture - q) - gains.d_posture * v
+    task = _solve_vector(Lambda_inv, F - _apply(np.swapaxes(M_inv_JT, -1, -2), tau_posture))
+    tau = _apply(np.swapaxes(J, -1, -2), task) + tau_posture + bias + gains.joint_damping * v
+    return np.minimum(np.maximum(tau, -gains.torque_limit), gains.torque_limit)
+
+
+def spd_solve(A: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """A^-1 b for symmetric positive definite A (one, or a batch). For one arm LAPACK's
+    Cholesky solve costs a quarter of ``np.linalg.solve``'s call overhead; a batch is one
+    ``np.linalg.solve``. An A that is not positive definite is an error, not a result."""
+    if A.ndim == 2:
+        _, x, info = lapack.dposv(A, b)
+        if info != 0:
+            raise RuntimeError(f"impedance controller: a matrix that must be positive definite is not (LAPACK info {info})")
+        return x
+    try:
+        np.linalg.cholesky(A)
+    except np.linalg.LinAlgError as exc:
+        raise RuntimeError("impedance controller: a matrix that must be positive definite is not") from exc
+    return np.linalg.solve(A, b)
+
+
+def _solve_vector(A: np.ndarray, b: np.ndarray) -> np.ndarray:
+    return spd_solve(A, b[..., None])[..., 0] if A.ndim > 2 else spd_solve(A, b)
+
+
+def _apply(A: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """A x, batched over the leading axes."""
+    return A @ x if A.ndim == 2 else np.einsum("...ij,...j->...i", A, x)
+
+
+# Rotations as arrays (wxyz quaternions, 3x3 matrices, rotation vectors), batched.
+
+
+def quaternion_multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """The Hamilton product a b (wxyz): the rotation b, then a."""
+    aw, ax, ay, az = np.moveaxis(a, -1, 0)
+    bw, bx, by, bz = np.moveaxis(b, -1, 0)
+    return np.stack(
+        [
+            aw * bw - ax * bx - ay * by - az * bz,
+            aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw,
+        ],
+        axis=-1,
+    )
+
+
+def axis_angle_quaternion(direction: np.ndarray, angle: np.ndarray, norm: np.ndarray) -> np.ndarray:
+    """The rotation by ``angle`` about ``direction`` / ``norm`` (the identity where norm is 0)."""
+    half = 0.5 * np.asarray(angle)
+    safe = np.where(norm > 0.0, norm, 1.0)
+    return np.concatenate([np.cos(half)[..., None], (np.sin(half) / safe)[..., None] * direction], axis=-1)
+
+
+def _canonical(quat: np.ndarray) -> np.ndarray:
+    """Unit length, w >= 0 (q and -q are one rotation), as Drake's ToQuaternion gives it."""
+    quat = quat / np.linalg.norm(quat, axis=-1, keepdims=True)
+    return np.where(quat[..., :1] < 0.0, -quat, quat)
+
+
+def quaternion_to_matrix(quat: np.ndarray) -> np.ndarray:
+    """R of a wxyz quaternion (normalised first)."""
+    w, x, y, z = np.moveaxis(quat / np.linalg.norm(quat, axis=-1, keepdims=True), -1, 0)
+    return np.stack(
+        [
+            np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], axis=-1),
+            np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], axis=-1),
+            np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], axis=-1),
+        ],
+        axis=-2,
+    )
+
+
+def matrix_to_quaternion(R: np.ndarray) -> np.ndarray:
+    """The wxyz quaternion (w >= 0) of a rotation matrix, accurate at every angle: the
+    largest of 1 + trace and the three diagonal forms picks the branch (Shepperd)."""
+    m00, m11, m22 = R[..., 0, 0], R[..., 1, 1], R[..., 2, 2]
+    candidates = np.stack([1.0 + m00 + m11 + m22, 1.0 + m00 - m11 - m22, 1.0 - m00 + m11 - m22, 1.0 - m00 - m11 + m22], axis=-1)
+    branch = np.argmax(candidates, axis=-1)
+    s = 2.0 * np.sqrt(np.maximum(np.take_along_axis(candidates, branch[..., None], axis=-1)[..., 0], 1e-300))
+    d21, d02, d10 = R[..., 2, 1] - R[..., 1, 2], R[..., 0, 2] - R[..., 2, 0], R[..., 1, 0] - R[..., 0, 1]
+    s21, s02, s10 = R[..., 2, 1] + R[..., 1, 2], R[..., 0, 2] + R[..., 2, 0], R[..., 1, 0] + R[..., 0, 1]
+    options = np.stack(
+        [
+            np.stack([s / 4.0, d21 / s, d02 / s, d10 / s], axis=-1),
+            np.stack([d21 / s, s / 4.0, s10 / s, s02 / s], axis=-1),
+            np.stack([d02 / s, s10 / s, s / 4.0, s21 / s], axis=-1),
+            np.stack([d10 / s, s02 / s, s21 / s, s / 4.0], axis=-1),
+        ],
+        axis=-2,
+    )
+    quat = np.take_along_axis(options, branch[..., None, None], axis=-2)[..., 0, :]
+    return _canonical(quat)
+
+
+def rotation_vector(R: np.ndarray) -> np.ndarray:
+    """The angle-axis vector (angle in [0, pi] times the unit axis) of a rotation matrix:
+    correct for any angle, where the small-angle vee(skew) form vanishes at 180 degrees."""
+    quat = matrix_to_quaternion(R)
+    vector = quat[..., 1:]
+    sin_half = np.linalg.norm(vector, axis=-1)
+    angle = 2.0 * np.arctan2(sin_half, quat[..., 0])
+    factor = np.where(sin_half > 1e-12, angle / np.where(sin_half > 1e-12, sin_half, 1.0), 2.0)
+    return factor[..., None] * vector

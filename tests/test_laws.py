@@ -1,0 +1,139 @@
+"""The controller's laws as array code (``forcealign.control.laws``): a batch is each arm's
+law, the rotations are right at every angle, and MuJoCo arms stepped together in lockstep
+give each probe the record it gets alone."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from pydrake.common.eigen_geometry import AngleAxis
+from pydrake.math import RotationMatrix
+
+from forcealign.control import laws
+from forcealign.control.impedance import gains_of_plant
+from forcealign.models.arm import build_control_plant
+from forcealign.scenario import PlanarPose, ScenarioConfig, apply_overrides
+from forcealign.sim.episode import ProbeRequest
+from forcealign.sim.mujoco_robot import MujocoBatch, MujocoSimulator
+from forcealign.sim.world import draw_world
+from test_data_helpers import CHEAP
+
+
+def _random_rotations(rng, n, near_pi=False):
+    rotations = []
+    for _ in range(n):
+        axis = rng.normal(size=3)
+        axis /= np.linalg.norm(axis)
+        angle = math.pi - rng.uniform(0.0, 1e-6) if near_pi else rng.uniform(0.0, math.pi)
+        rotations.append(RotationMatrix(AngleAxis(angle, axis)))
+    return rotations
+
+
+@pytest.mark.parametrize("near_pi", [False, True])
+def test_rotations_agree_with_drakes_at_every_angle(near_pi):
+    rng = np.random.default_rng(1)
+    rotations = _random_rotations(rng, 20, near_pi)
+    R = np.stack([r.matrix() for r in rotations])
+    quat = laws.matrix_to_quaternion(R)
+    for k, r in enumerate(rotations):
+        q_drake = r.ToQuaternion().wxyz()
+        # One rotation, q or -q: the product with Drake's is +-1.
+        assert abs(abs(quat[k] @ q_drake) - 1.0) < 1e-12
+        assert np.allclose(laws.quaternion_to_matrix(quat[k]), r.matrix(), atol=1e-12)
+        vector = laws.rotation_vector(R[k])
+        angle_axis = r.ToAngleAxis()
+        if near_pi:  # at 180 degrees +axis and -axis are one rotation
+            assert abs(np.linalg.norm(vector) - angle_axis.angle()) < 1e-9
+            assert abs(abs(vector @ angle_axis.axis()) - angle_axis.angle()) < 1e-6
+        else:
+            assert np.allclose(vector, angle_axis.angle() * angle_axis.axis(), atol=1e-10)
+    assert np.allclose(laws.rotation_vector(np.eye(3)), 0.0)
+
+
+def test_a_batch_of_arms_is_each_arms_law():
+    rng = np.random.default_rng(2)
+    scenario = ScenarioConfig()
+    plant, arm = build_control_plant(scenario.fastener)
+    gains = gains_of_plant(plant, scenario.controller, np.array(scenario.scene.arm_home))
+    n = 5
+    spd = rng.normal(size=(n, 7, 7))
+    M = spd @ np.swapaxes(spd, 1, 2) + 7 * np.eye(7)
+    inputs = dict(
+        q=rng.normal(size=(n, 7)), v=rng.normal(size=(n, 7)),
+        R_WT=np.stack([r.matrix() for r in _random_rotations(rng, n)]), p_WT=rng.normal(size=(n, 3)),
+        J=rng.normal(size=(n, 6, 7)), M=M, bias=rng.normal(size=(n, 7)),
+        R_WC=np.stack([r.matrix() for r in _random_rotations(rng, n)]), p_WC=rng.normal(size=(n, 3)), V_WC=rng.normal(size=(n, 6)),
+    )
+    scales = np.array([1.0, 2.0, 1.0, 0.5, 1.0])
+    batched = laws.impedance_torque(gains, **inputs, lateral_scale=scales)
+    for k in range(n):
+        one = laws.impedance_torque(gains, **{key: value[k] for key, value in inputs.items()}, lateral_scale=float(scales[k]))
+        assert np.allclose(batched[k], one, rtol=1e-9, atol=1e-9)
+    # The torque limit holds, and a stiffer lateral scale changes the torque.
+    assert np.all(np.abs(batched) <= gains.torque_limit + 1e-12)
+    other = laws.impedance_torque(gains, **inputs, lateral_scale=np.ones(n))
+    assert not np.allclose(other[1], batched[1])
+
+    state = np.stack([laws.initial_state(rng.normal(size=3), r.ToQuaternion().wxyz(), np.zeros(6)) for r in _random_rotations(rng, n)])
+    state[2, 14] = 1.0  # arm 2 has aborted
+    wrench = rng.normal(size=(n, 6)) * 3.0
+    dw, dp = rng.normal(size=(n, 3)) * 1e-3, rng.normal(size=(n, 3)) * 1e-3
+    dw[4] = 0.0  # no turn
+    limits = np.array([np.inf, np.inf, np.inf, 0.1, np.inf])
+    accommodated = np.array([True, False, True, True, True])
+    updated = laws.accommodate(state, wrench, dw, dp, gain=0.5, force_limit=limits, accommodated=accommodated, period=0.02)
+    for k in range(n):
+        one = laws.accommodate(state[k], wrench[k], dw[k], dp[k], gain=0.5, force_limit=limits[k], accommodated=accommodated[k], period=0.02)
+        assert np.allclose(updated[k], one, atol=1e-15)
+    force = np.linalg.norm(wrench[:, :3], axis=1)
+    assert updated[0, 13] == pytest.approx(math.exp(-0.5 * force[0]))
+    assert updated[1, 13] == 1.0  # not accommodated: the reference's own step
+    assert updated[2, 13] == 0.0 and np.array_equal(updated[2, :7], state[2, :7])  # the latch holds the command
+    assert updated[3, 14] == 1.0 and updated[3, 13] == 0.0  # over the limit: latched
+    assert np.array_equal(updated[4, 3:7], state[4, 3:7])
+    assert np.allclose(np.linalg.norm(updated[:, 3:7], axis=1), 1.0)
+    assert np.allclose(updated[0, :3], state[0, :3] + updated[0, 13] * dp[0])
+
+
+MISALIGNMENTS = [PlanarPose(), PlanarPose(x=0.004), PlanarPose(y=-0.003, theta=0.2), PlanarPose(x=0.0006, y=0.0004, theta=-0.04), PlanarPose(x=0.02)]
+
+
+def test_arms_in_lockstep_give_each_probe_its_record_alone():
+    """Five probes of a realistic cell (each in its own drawn cell: noise, bias, drift, delay,
+    masses, friction, stiffness, tilt) in a batch of three arms: each record equals the
+    probe's on an arm of its own, bit for bit."""
+    scenario = apply_overrides(ScenarioConfig(), [
+        "simulation.engine=mujoco", *CHEAP, "perturbation.sensor.force_noise=0.1", "perturbation.sensor.force_bias=0.3",
+        "perturbation.sensor.force_drift=0.017", "perturbation.sensor.delay_steps=1", "perturbation.world.friction=[0.45, 0.8]",
+        "perturbation.world.modulus_scale=[0.5, 2.0]", "perturbation.world.screw_tilt=0.035", "perturbation.world.link_mass_error=0.1",
+    ])
+    jobs = [(draw_world(scenario, k, "sample"), ProbeRequest(m)) for k, m in enumerate(MISALIGNMENTS)]
+    batched = MujocoBatch(scenario, 3).run(jobs)
+    alone = MujocoSimulator(scenario)
+    for (world, request), record in zip(jobs, batched):
+        alone.use_world(world)
+        expected = alone.run(request)
+        assert not isinstance(record, BaseException)
+        assert record.status == "ok"
+        for field in ("wrench", "q", "tip_position", "engaged", "peak_force", "series_wrench"):
+            assert getattr(record, field) == getattr(expected, field), field
+    records = [r for r in batched if not isinstance(r, BaseException)]
+    assert records[0].engaged and not records[1].engaged  # aligned seats, 4 mm off rests on the head
+    assert records[1].wrench[0] > 0.0 and records[1].wrench[2] > 5.0 * abs(records[1].wrench[0])  # Figure 3's signs
+    assert records[4].tip_position[2] < records[1].tip_position[2]  # 20 mm off: beside the head, lower
+
+
+def test_a_probe_that_fails_in_a_batch_fails_alone():
+    """A request the arm cannot reach fails its own record; the others finish."""
+    scenario = apply_overrides(ScenarioConfig(), ["simulation.engine=mujoco", *CHEAP])
+    jobs = [(draw_world(scenario, 0, "sample"), ProbeRequest(m)) for m in (PlanarPose(x=0.002), PlanarPose(x=3.0), PlanarPose())]
+    records = MujocoBatch(scenario, 3).run(jobs)
+    assert [getattr(r, "status", None) for r in records] == ["ok", "failed", "ok"]
+    assert records[2].engaged
+
+
+def test_a_batch_needs_an_arm():
+    with pytest.raises(ValueError, match="batch size = 0"):
+        MujocoBatch(apply_overrides(ScenarioConfig(), ["simulation.engine=mujoco"]), 0)
