@@ -14,7 +14,7 @@ from pydrake.math import RotationMatrix
 from forcealign.control import laws
 from forcealign.control.impedance import gains_of_plant
 from forcealign.models.arm import build_control_plant
-from forcealign.scenario import PlanarPose, ScenarioConfig, apply_overrides
+from forcealign.scenario import PlanarPose, ScenarioConfig, apply_overrides, load_scenario
 from forcealign.sim.episode import ProbeRequest
 from forcealign.sim.mujoco_robot import MujocoBatch, MujocoSimulator
 from forcealign.sim.world import draw_world
@@ -64,8 +64,13 @@ def test_a_batch_of_arms_is_each_arms_law():
         q=rng.normal(size=(n, 7)), v=rng.normal(size=(n, 7)),
         R_WT=np.stack([r.matrix() for r in _random_rotations(rng, n)]), p_WT=rng.normal(size=(n, 3)),
         J=rng.normal(size=(n, 6, 7)), M=M, bias=rng.normal(size=(n, 7)),
-        R_WC=np.stack([r.matrix() for r in _random_rotations(rng, n)]), p_WC=rng.normal(size=(n, 3)), V_WC=rng.normal(size=(n, 6)),
+        p_WC=rng.normal(size=(n, 3)), V_WC=rng.normal(size=(n, 6)),
     )
+    R_WC = np.stack([r.matrix() for r in _random_rotations(rng, n)])
+    inputs["rotation_error"] = laws.rotation_vector(R_WC @ np.swapaxes(inputs["R_WT"], 1, 2))
+    # The quaternions' error is the matrices' (the MuJoCo arms use one, Drake's system the other).
+    from_quaternions = laws.quaternion_error(laws.matrix_to_quaternion(R_WC), laws.matrix_to_quaternion(inputs["R_WT"]))
+    assert np.allclose(from_quaternions, inputs["rotation_error"], atol=1e-12)
     scales = np.array([1.0, 2.0, 1.0, 0.5, 1.0])
     batched = laws.impedance_torque(gains, **inputs, lateral_scale=scales)
     for k in range(n):
@@ -137,3 +142,15 @@ def test_a_probe_that_fails_in_a_batch_fails_alone():
 def test_a_batch_needs_an_arm():
     with pytest.raises(ValueError, match="batch size = 0"):
         MujocoBatch(apply_overrides(ScenarioConfig(), ["simulation.engine=mujoco"]), 0)
+
+
+def test_arms_of_different_periods_in_one_process_keep_their_own_records():
+    """A scan-preset probe (10 ms periods) is the same before and after a default probe
+    (20 ms) has run in the process: each tick's arrays are the shape of its own arms."""
+    scan = apply_overrides(load_scenario("scan"), ["simulation.engine=mujoco", "probe.settle_duration=0.5"])
+    default = apply_overrides(ScenarioConfig(), ["simulation.engine=mujoco", *CHEAP])
+    request = ProbeRequest(PlanarPose(x=0.0005, y=-0.0004, theta=0.05))
+    first = MujocoSimulator(scan).run(request)
+    MujocoSimulator(default).run(request)
+    again = MujocoSimulator(scan).run(request)
+    assert first.ok and first.scan == again.scan and first.wrench == again.wrench

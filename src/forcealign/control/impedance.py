@@ -86,7 +86,8 @@ class CartesianImpedanceController(LeafSystem):
             bias = bias - plant.CalcGravityGeneralizedForces(ctx)
         tau = laws.impedance_torque(
             self._gains, q, v, X_WT.rotation().matrix(), X_WT.translation(), J, plant.CalcMassMatrix(ctx), bias,
-            X_WC.rotation().matrix(), X_WC.translation(), self._V_WC.Eval(context), float(self._lateral_scale.Eval(context)[0]),
+            laws.rotation_vector(X_WC.rotation().matrix() @ X_WT.rotation().matrix().T), X_WC.translation(),
+            self._V_WC.Eval(context), float(self._lateral_scale.Eval(context)[0]),
         )
         output.SetFromVector(tau)
 

@@ -105,14 +105,16 @@ def impedance_torque(
     J: np.ndarray,
     M: np.ndarray,
     bias: np.ndarray,
-    R_WC: np.ndarray,
+    rotation_error: np.ndarray,
     p_WC: np.ndarray,
     V_WC: np.ndarray,
     lateral_scale: np.ndarray | float,
 ) -> np.ndarray:
     """Eq. 2: the joint torques that pull the tip frame T (pose R_WT, p_WT; spatial-velocity
-    Jacobian J, angular rows first, in W) toward the command C (R_WC, p_WC, V_WC), with the
-    task frame's x-y stiffness times ``lateral_scale`` (damping kept at the ratio).
+    Jacobian J, angular rows first, in W) toward the command C (``rotation_error``, the
+    angle-axis vector of R_WC R_WT^T from :func:`rotation_vector` or :func:`quaternion_error`;
+    p_WC; V_WC), with the task frame's x-y stiffness times ``lateral_scale`` (damping kept
+    at the ratio).
 
         F = K e + B (V_C - J v)        (task-frame gains, rotated to W)
         tau = J^T Lambda F + N^T tau_posture + bias + joint damping feedforward
@@ -123,7 +125,7 @@ def impedance_torque(
     less the gravity torques where the controller compensates gravity. Clipped to the limits."""
     M_inv_JT = spd_solve(M, np.swapaxes(J, -1, -2))
     Lambda_inv = J @ M_inv_JT
-    error = np.concatenate([rotation_vector(R_WC @ np.swapaxes(R_WT, -1, -2)), p_WC - p_WT], axis=-1)
+    error = np.concatenate([rotation_error, p_WC - p_WT], axis=-1)
     velocity_error = V_WC - _apply(J, v)
     scale = np.asarray(lateral_scale, dtype=float)
     K = np.broadcast_to(gains.K, error.shape).copy()
@@ -178,8 +180,8 @@ def _apply(A: np.ndarray, x: np.ndarray) -> np.ndarray:
 
 def quaternion_multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """The Hamilton product a b (wxyz): the rotation b, then a."""
-    aw, ax, ay, az = np.moveaxis(a, -1, 0)
-    bw, bx, by, bz = np.moveaxis(b, -1, 0)
+    aw, ax, ay, az = a[..., 0], a[..., 1], a[..., 2], a[..., 3]
+    bw, bx, by, bz = b[..., 0], b[..., 1], b[..., 2], b[..., 3]
     return np.stack(
         [
             aw * bw - ax * bx - ay * by - az * bz,
@@ -206,7 +208,8 @@ def _canonical(quat: np.ndarray) -> np.ndarray:
 
 def quaternion_to_matrix(quat: np.ndarray) -> np.ndarray:
     """R of a wxyz quaternion (normalised first)."""
-    w, x, y, z = np.moveaxis(quat / np.linalg.norm(quat, axis=-1, keepdims=True), -1, 0)
+    unit = quat / np.linalg.norm(quat, axis=-1, keepdims=True)
+    w, x, y, z = unit[..., 0], unit[..., 1], unit[..., 2], unit[..., 3]
     return np.stack(
         [
             np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], axis=-1),
@@ -242,7 +245,18 @@ def matrix_to_quaternion(R: np.ndarray) -> np.ndarray:
 def rotation_vector(R: np.ndarray) -> np.ndarray:
     """The angle-axis vector (angle in [0, pi] times the unit axis) of a rotation matrix:
     correct for any angle, where the small-angle vee(skew) form vanishes at 180 degrees."""
-    quat = matrix_to_quaternion(R)
+    return _quaternion_vector(matrix_to_quaternion(R))
+
+
+def quaternion_error(quat_desired: np.ndarray, quat: np.ndarray) -> np.ndarray:
+    """The angle-axis vector of R_desired R^-1 from wxyz quaternions: :func:`rotation_vector`
+    of the same rotation, without the matrices."""
+    conjugate = quat * np.array([1.0, -1.0, -1.0, -1.0])
+    return _quaternion_vector(_canonical(quaternion_multiply(quat_desired, conjugate)))
+
+
+def _quaternion_vector(quat: np.ndarray) -> np.ndarray:
+    """The angle-axis vector of a unit quaternion with w >= 0."""
     vector = quat[..., 1:]
     sin_half = np.linalg.norm(vector, axis=-1)
     angle = 2.0 * np.arctan2(sin_half, quat[..., 0])

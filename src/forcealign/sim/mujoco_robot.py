@@ -66,6 +66,7 @@ class _Controller:
     control_plant: MultibodyPlant
     tip_frame: Frame
     X_ST: RigidTransform  # the tip in the tool frame S
+    quat_ST: np.ndarray  # its rotation, wxyz
     sensor: SensorLaw
 
 
@@ -75,7 +76,21 @@ def _controller(scenario: ScenarioConfig) -> _Controller:
     gains = gains_of_plant(plant, scenario.controller, np.array(scenario.scene.arm_home))
     period = scenario.simulation.time_step
     return _Controller(gains, scenario.controller.accommodation_gain, period, plant, arm.tip_frame, X_ST,
-                       SensorLaw.of(scenario.perturbation.sensor, period))
+                       X_ST.rotation().ToQuaternion().wxyz(), SensorLaw.of(scenario.perturbation.sensor, period))
+
+
+class _Buffers:
+    """One tick's arrays for ``n`` arms, which each arm fills in its own row."""
+
+    def __init__(self, n: int, nv: int, substeps: int):
+        self.q, self.v, self.bias = np.zeros((n, nv)), np.zeros((n, nv)), np.zeros((n, nv))
+        self.J, self.M = np.zeros((n, 6, nv)), np.zeros((n, nv, nv))  # J's angular rows first
+        self.R_WS, self.p_WSo, self.quat_WS = np.zeros((n, 3, 3)), np.zeros((n, 3)), np.zeros((n, 4))
+        self.state, self.lateral = np.zeros((n, laws.STATE_SIZE)), np.zeros(n)
+        self.R_steps, self.flange_steps = np.zeros((n, substeps, 3, 3)), np.zeros((n, substeps, 6))
+        self.weight_W, self.p_SoScm_S = np.zeros((n, 3)), np.zeros((n, 3))
+        self.readings, self.dw, self.dp = np.zeros((n, 6)), np.zeros((n, 3)), np.zeros((n, 3))
+        self.force_limit, self.accommodated = np.zeros(n), np.zeros(n, dtype=bool)
 
 
 class Lockstep:
@@ -83,31 +98,38 @@ class Lockstep:
     all the arms due (:meth:`tick`). Arms that advance on their own (no :class:`MujocoBatch`)
     tick alone."""
 
+    def __init__(self) -> None:
+        self._buffers: dict[tuple[int, int, int], _Buffers] = {}  # by arms ticked, their dofs and MuJoCo steps per period
+
     def tick(self, arms: Sequence[MujocoSimulator]) -> None:
         """The next control time of each arm: the torque from its state there, its MuJoCo
         steps to the next under it, the mean wrench read and logged, the laws' updates."""
-        control = arms[0]._controller
-        states = np.stack([arm._state for arm in arms])
-        quantities = [arm._begin_period() for arm in arms]
-        q, v, R_WT, p_WT, J, M, bias = (np.stack(column) for column in zip(*quantities))
-        lateral = np.array([arm._reference.lateral_stiffness_scale for arm in arms])
+        first = arms[0]
+        control = first._controller
+        shape = (len(arms), first._control_model.model.nv, first._substeps)
+        if shape not in self._buffers:
+            self._buffers[shape] = _Buffers(*shape)
+        b = self._buffers[shape]
+        for k, arm in enumerate(arms):
+            arm._begin_period(b, k)
+        # The tip frame T from the tool frame S, for every arm at once.
+        R_ST, p_STo = control.X_ST.rotation().matrix(), control.X_ST.translation()
+        R_WT = b.R_WS @ R_ST
+        p_WT = b.p_WSo + b.R_WS @ p_STo
+        quat_WT = laws.quaternion_multiply(b.quat_WS, control.quat_ST)
         tau = laws.impedance_torque(
-            control.gains, q, v, R_WT, p_WT, J, M, bias, laws.quaternion_to_matrix(states[:, 3:7]), states[:, :3],
-            states[:, 7:13], lateral,
+            control.gains, b.q, b.v, R_WT, p_WT, b.J, b.M, b.bias, laws.quaternion_error(b.state[:, 3:7], quat_WT),
+            b.state[:, :3], b.state[:, 7:13], b.lateral,
         )
         for k, arm in enumerate(arms):
-            arm._step_world(tau[k])
-        raw = contact_wrenches(
-            np.stack([arm._R_steps for arm in arms]), np.stack([arm._flange_steps for arm in arms]),
-            np.stack([arm._tool_weight_W for arm in arms]), np.stack([arm._p_SoScm_S for arm in arms]),
-        )
-        readings = np.stack([arm._log(raw[k]) for k, arm in enumerate(arms)])
-        displacements = [arm._reference.displacement(arm._t_period, arm._t_period + control.period, readings[k]) for k, arm in enumerate(arms)]
-        dw = np.stack([d[0] for d in displacements])
-        dp = np.stack([d[1] for d in displacements])
+            arm._step_world(tau[k], b.R_steps[k], b.flange_steps[k])
+        raw = contact_wrenches(b.R_steps, b.flange_steps, b.weight_W, b.p_SoScm_S)
+        for k, arm in enumerate(arms):
+            b.readings[k] = arm._log(raw[k])
+            b.dw[k], b.dp[k] = arm._reference.displacement(arm._t_period, arm._t_period + control.period, b.readings[k])
         updated = laws.accommodate(
-            states, readings, dw, dp, gain=control.gain, force_limit=np.array([arm._force_limit for arm in arms]),
-            accommodated=np.array([arm._reference.accommodated for arm in arms]), period=control.period,
+            b.state, b.readings, b.dw, b.dp, gain=control.gain, force_limit=b.force_limit, accommodated=b.accommodated,
+            period=control.period,
         )
         for k, arm in enumerate(arms):
             arm._end_period(updated[k])
@@ -141,11 +163,6 @@ class MujocoSimulator(SimulatedRobot):
         self._control_data = mujoco.MjData(self._control_model.model)
         self._sensor_model = tareable or not scenario.perturbation.sensor.nominal
         self._substeps = int(round(scenario.simulation.time_step / scenario.mujoco.time_step))
-        self._R_steps = np.zeros((self._substeps, 3, 3))  # R_WS and the sensor's reading at each MuJoCo step of a period
-        self._flange_steps = np.zeros((self._substeps, 6))
-        self._jacp = np.zeros((3, self._control_model.model.nv))
-        self._jacr = np.zeros((3, self._control_model.model.nv))
-        self._M = np.zeros((self._control_model.model.nv,) * 2)
         self._times: list[float] = []
         self._wrenches: list[np.ndarray] = []
         self._t = 0.0
@@ -248,36 +265,42 @@ class MujocoSimulator(SimulatedRobot):
     def _R_WS(self) -> np.ndarray:
         return self.data.xmat[self.cell.tool_body].reshape(3, 3)
 
-    def _begin_period(self) -> tuple[np.ndarray, ...]:
-        """The control time ``_next``; the impedance law's inputs of the state there, from
-        the controller's model: q, v, R_WT, p_WT, J (angular rows first), M, bias."""
+    def _begin_period(self, b: _Buffers, k: int) -> None:
+        """The control time ``_next``: row ``k`` of the tick's arrays, the impedance law's
+        inputs of the state there from the controller's model (q, v; the tool frame's pose;
+        J, angular rows first, at the tip; M; the bias), and the accommodation's."""
         self._t_period = self._next * self.sample_period
         cell, data = self.cell, self.data
         self._R_WS_read = self._R_WS().copy()
         model, control = self._control_model.model, self._control_data
-        q, v = data.qpos[cell.qpos].copy(), data.qvel[cell.dof].copy()
-        control.qpos[:], control.qvel[:] = q, v
-        mujoco.mj_forward(model, control)
+        control.qpos[:] = b.q[k] = data.qpos[cell.qpos]
+        control.qvel[:] = b.v[k] = data.qvel[cell.dof]
+        # Positions (kinematics, the mass matrix) and velocities (the bias): no contact, no solve.
+        mujoco.mj_fwdPosition(model, control)
+        mujoco.mj_fwdVelocity(model, control)
         tool = self._control_model.tool_body
-        R_WS, p_WSo = control.xmat[tool].reshape(3, 3), control.xpos[tool]
-        X_ST = self._controller.X_ST
-        R_WT = R_WS @ X_ST.rotation().matrix()
-        p_WT = p_WSo + R_WS @ X_ST.translation()
-        mujoco.mj_jac(model, control, self._jacp, self._jacr, p_WT, tool)
-        mujoco.mj_fullM(model, control, self._M)
+        R_WS = control.xmat[tool].reshape(3, 3)
+        b.R_WS[k], b.p_WSo[k], b.quat_WS[k] = R_WS, control.xpos[tool], control.xquat[tool]
+        mujoco.mj_jac(model, control, b.J[k, 3:], b.J[k, :3], control.xpos[tool] + R_WS @ self._controller.X_ST.translation(), tool)
+        mujoco.mj_fullM(model, control, b.M[k])
         # MuJoCo's bias is C(q, v) v less the gravity torques: what Drake's law adds when it compensates gravity.
-        return q, v, R_WT, p_WT, np.vstack([self._jacr, self._jacp]), self._M.copy(), control.qfrc_bias.copy()
+        b.bias[k] = control.qfrc_bias
+        b.state[k] = self._state
+        b.lateral[k] = self._reference.lateral_stiffness_scale
+        b.force_limit[k], b.accommodated[k] = self._force_limit, self._reference.accommodated
+        b.weight_W[k], b.p_SoScm_S[k] = self._tool_weight_W, self._p_SoScm_S
 
-    def _step_world(self, tau: np.ndarray) -> None:
+    def _step_world(self, tau: np.ndarray, R_WS: np.ndarray, flange_S: np.ndarray) -> None:
         """MuJoCo's steps to the next control time under ``tau``, each step's R_WS and flange
-        wrench (in S, of the state it stepped from) kept for :func:`contact_wrenches`."""
+        wrench (in S, of the state it stepped from) into ``R_WS`` and ``flange_S`` for
+        :func:`contact_wrenches`."""
         model, data = self.cell.model, self.data
         data.ctrl[:] = tau
-        R_WS, flange_S = self._R_steps, self._flange_steps
         tool, sensor = self.cell.tool_body, self.cell.wrist_sensor
+        xmat = data.xmat[tool]
         for k in range(self._substeps):
             mujoco.mj_step(model, data)
-            R_WS[k] = data.xmat[tool].reshape(3, 3)
+            R_WS[k].flat = xmat
             flange_S[k] = data.sensordata[sensor]
         mujoco.mj_kinematics(model, data)  # the poses of the state stepped to, for tip_pose and the next period
 
