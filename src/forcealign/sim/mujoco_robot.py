@@ -93,6 +93,28 @@ class _Buffers:
         self.force_limit, self.accommodated = np.zeros(n), np.zeros(n, dtype=bool)
 
 
+@dataclass(frozen=True)
+class _ControlViews:
+    """Views into the control model's data that its computations refresh in place."""
+
+    qpos: np.ndarray
+    qvel: np.ndarray
+    R_WS: np.ndarray  # the tool frame's
+    p_WSo: np.ndarray
+    quat_WS: np.ndarray
+    bias: np.ndarray
+
+    @classmethod
+    def of(cls, data: mujoco.MjData, tool: int) -> _ControlViews:
+        return cls(data.qpos, data.qvel, data.xmat[tool].reshape(3, 3), data.xpos[tool], data.xquat[tool], data.qfrc_bias)
+
+
+def _slice(indices: np.ndarray) -> slice | np.ndarray:
+    """``indices`` as a slice where they are consecutive (a view, not a copy, to read)."""
+    first = int(indices[0])
+    return slice(first, first + len(indices)) if np.array_equal(indices, np.arange(first, first + len(indices))) else indices
+
+
 class Lockstep:
     """Steps arms of one scenario one control period at a time, the laws evaluated once for
     all the arms due (:meth:`tick`). Arms that advance on their own (no :class:`MujocoBatch`)
@@ -161,6 +183,8 @@ class MujocoSimulator(SimulatedRobot):
         self._batch = batch
         self._control_model = build_control_model(scenario.fastener)
         self._control_data = mujoco.MjData(self._control_model.model)
+        self._control_views = _ControlViews.of(self._control_data, self._control_model.tool_body)
+        self._p_STo = self._controller.X_ST.translation()
         self._sensor_model = tareable or not scenario.perturbation.sensor.nominal
         self._substeps = int(round(scenario.simulation.time_step / scenario.mujoco.time_step))
         self._times: list[float] = []
@@ -179,6 +203,11 @@ class MujocoSimulator(SimulatedRobot):
         self.cell: MujocoCell = build_cell(world.scenario, world.screw_tilt)
         self.data = mujoco.MjData(self.cell.model)
         model = self.cell.model
+        # The arm's coordinates (a slice where they lie together, as the arm is built first).
+        self._arm_qpos, self._arm_dof = _slice(self.cell.qpos), _slice(self.cell.dof)
+        # Views into the data, which step with it: the tool's R_WS and the wrist sensor's reading.
+        self._xmat_tool = self.data.xmat[self.cell.tool_body]
+        self._flange = self.data.sensordata[self.cell.wrist_sensor]
         self._arm_bodies = np.array([mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, name) for name in ARM_LINKS])
         self._link_masses = model.body_mass[self._arm_bodies].copy()
         self._link_inertias = model.body_inertia[self._arm_bodies].copy()
@@ -270,24 +299,23 @@ class MujocoSimulator(SimulatedRobot):
         inputs of the state there from the controller's model (q, v; the tool frame's pose;
         J, angular rows first, at the tip; M; the bias), and the accommodation's."""
         self._t_period = self._next * self.sample_period
-        cell, data = self.cell, self.data
-        self._R_WS_read = self._R_WS().copy()
-        model, control = self._control_model.model, self._control_data
-        control.qpos[:] = b.q[k] = data.qpos[cell.qpos]
-        control.qvel[:] = b.v[k] = data.qvel[cell.dof]
+        if self._sensor_model:
+            self._R_WS_read = self._R_WS().copy()
+        data, model, control, views = self.data, self._control_model.model, self._control_data, self._control_views
+        views.qpos[:] = b.q[k] = data.qpos[self._arm_qpos]
+        views.qvel[:] = b.v[k] = data.qvel[self._arm_dof]
         # Positions (kinematics, the mass matrix) and velocities (the bias): no contact, no solve.
         mujoco.mj_fwdPosition(model, control)
         mujoco.mj_fwdVelocity(model, control)
-        tool = self._control_model.tool_body
-        R_WS = control.xmat[tool].reshape(3, 3)
-        b.R_WS[k], b.p_WSo[k], b.quat_WS[k] = R_WS, control.xpos[tool], control.xquat[tool]
-        mujoco.mj_jac(model, control, b.J[k, 3:], b.J[k, :3], control.xpos[tool] + R_WS @ self._controller.X_ST.translation(), tool)
+        R_WS = views.R_WS
+        b.R_WS[k], b.p_WSo[k], b.quat_WS[k] = R_WS, views.p_WSo, views.quat_WS
+        mujoco.mj_jac(model, control, b.J[k, 3:], b.J[k, :3], views.p_WSo + R_WS @ self._p_STo, self._control_model.tool_body)
         mujoco.mj_fullM(model, control, b.M[k])
         # MuJoCo's bias is C(q, v) v less the gravity torques: what Drake's law adds when it compensates gravity.
-        b.bias[k] = control.qfrc_bias
+        b.bias[k] = views.bias
         b.state[k] = self._state
-        b.lateral[k] = self._reference.lateral_stiffness_scale
-        b.force_limit[k], b.accommodated[k] = self._force_limit, self._reference.accommodated
+        reference = self._reference
+        b.lateral[k], b.force_limit[k], b.accommodated[k] = reference.lateral_stiffness_scale, self._force_limit, reference.accommodated
         b.weight_W[k], b.p_SoScm_S[k] = self._tool_weight_W, self._p_SoScm_S
 
     def _step_world(self, tau: np.ndarray, R_WS: np.ndarray, flange_S: np.ndarray) -> None:
@@ -296,12 +324,13 @@ class MujocoSimulator(SimulatedRobot):
         :func:`contact_wrenches`."""
         model, data = self.cell.model, self.data
         data.ctrl[:] = tau
-        tool, sensor = self.cell.tool_body, self.cell.wrist_sensor
-        xmat = data.xmat[tool]
+        xmat, flange = self._xmat_tool, self._flange
+        R_rows = R_WS.view()
+        R_rows.shape = (self._substeps, 9)  # each step's R_WS as MuJoCo lays it out (a view: never a copy)
         for k in range(self._substeps):
             mujoco.mj_step(model, data)
-            R_WS[k].flat = xmat
-            flange_S[k] = data.sensordata[sensor]
+            R_rows[k] = xmat
+            flange_S[k] = flange
         mujoco.mj_kinematics(model, data)  # the poses of the state stepped to, for tip_pose and the next period
 
     def _log(self, raw: np.ndarray) -> np.ndarray:
