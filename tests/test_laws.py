@@ -154,3 +154,27 @@ def test_arms_of_different_periods_in_one_process_keep_their_own_records():
     MujocoSimulator(default).run(request)
     again = MujocoSimulator(scan).run(request)
     assert first.ok and first.scan == again.scan and first.wrench == again.wrench
+
+
+def test_an_arm_whose_law_fails_mid_batch_fails_alone(monkeypatch):
+    """One arm's mass matrix stops being positive definite half-way: its probe fails with
+    the law's error, the other arms' records are those they get alone."""
+    scenario = apply_overrides(ScenarioConfig(), ["simulation.engine=mujoco", *CHEAP])
+    jobs = [(draw_world(scenario, 0, "sample"), ProbeRequest(m)) for m in (PlanarPose(x=0.002), PlanarPose(y=0.001), PlanarPose())]
+    batch = MujocoBatch(scenario, 3)
+    sick = batch.arms[1]
+    healthy_begin = sick._begin_period
+
+    def begin(b, k):
+        healthy_begin(b, k)
+        if sick._t_period > 0.5:
+            b.M[k] = 0.0
+
+    monkeypatch.setattr(sick, "_begin_period", begin)
+    records = batch.run(jobs)
+    assert records[1].status == "failed" and "positive definite" in records[1].error
+    alone = MujocoSimulator(scenario)
+    for k in (0, 2):
+        alone.use_world(jobs[k][0])
+        expected = alone.run(jobs[k][1])
+        assert records[k].ok and records[k].wrench == expected.wrench and records[k].series_wrench == expected.series_wrench

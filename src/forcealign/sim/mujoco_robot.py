@@ -123,9 +123,11 @@ class Lockstep:
     def __init__(self) -> None:
         self._buffers: dict[tuple[int, int, int], _Buffers] = {}  # by arms ticked, their dofs and MuJoCo steps per period
 
-    def tick(self, arms: Sequence[MujocoSimulator]) -> None:
+    def tick(self, arms: Sequence[MujocoSimulator]) -> dict[MujocoSimulator, Exception]:
         """The next control time of each arm: the torque from its state there, its MuJoCo
-        steps to the next under it, the mean wrench read and logged, the laws' updates."""
+        steps to the next under it, the mean wrench read and logged, the laws' updates.
+        Returns the arms whose law or reference failed, with what it raised: they did not
+        advance, and the others are as if those arms had not been in the tick."""
         first = arms[0]
         control = first._controller
         shape = (len(arms), first._control_model.model.nv, first._substeps)
@@ -139,22 +141,40 @@ class Lockstep:
         R_WT = b.R_WS @ R_ST
         p_WT = b.p_WSo + b.R_WS @ p_STo
         quat_WT = laws.quaternion_multiply(b.quat_WS, control.quat_ST)
-        tau = laws.impedance_torque(
-            control.gains, b.q, b.v, R_WT, p_WT, b.J, b.M, b.bias, laws.quaternion_error(b.state[:, 3:7], quat_WT),
-            b.state[:, :3], b.state[:, 7:13], b.lateral,
-        )
+        inputs = (b.q, b.v, R_WT, p_WT, b.J, b.M, b.bias, laws.quaternion_error(b.state[:, 3:7], quat_WT),
+                  b.state[:, :3], b.state[:, 7:13], b.lateral)
+        failed: dict[MujocoSimulator, Exception] = {}
+        try:
+            tau = laws.impedance_torque(control.gains, *inputs)
+        except RuntimeError:
+            # Some arm's law has no answer (a matrix that is not positive definite): find which,
+            # each on its own rows (the same numbers as in the batch), and leave them out.
+            tau = np.zeros_like(b.q)
+            for k, arm in enumerate(arms):
+                try:
+                    tau[k] = laws.impedance_torque(control.gains, *(value[k : k + 1] for value in inputs))[0]
+                except RuntimeError as exc:
+                    failed[arm] = exc
         for k, arm in enumerate(arms):
-            arm._step_world(tau[k], b.R_steps[k], b.flange_steps[k])
+            if arm not in failed:
+                arm._step_world(tau[k], b.R_steps[k], b.flange_steps[k])
         raw = contact_wrenches(b.R_steps, b.flange_steps, b.weight_W, b.p_SoScm_S)
         for k, arm in enumerate(arms):
+            if arm in failed:
+                continue
             b.readings[k] = arm._log(raw[k])
-            b.dw[k], b.dp[k] = arm._reference.displacement(arm._t_period, arm._t_period + control.period, b.readings[k])
+            try:
+                b.dw[k], b.dp[k] = arm._reference.displacement(arm._t_period, arm._t_period + control.period, b.readings[k])
+            except Exception as exc:  # noqa: BLE001 - the arm's own reference failed: its probe's failure
+                failed[arm] = exc
         updated = laws.accommodate(
             b.state, b.readings, b.dw, b.dp, gain=control.gain, force_limit=b.force_limit, accommodated=b.accommodated,
             period=control.period,
         )
         for k, arm in enumerate(arms):
-            arm._end_period(updated[k])
+            if arm not in failed:
+                arm._end_period(updated[k])
+        return failed
 
 
 _ALONE = Lockstep()
@@ -367,7 +387,8 @@ class MujocoSimulator(SimulatedRobot):
         if self._batch is not None and self._due(t):
             self._batch.wait_for(self, t)
         while self._due(t):
-            _ALONE.tick([self])
+            for exc in _ALONE.tick([self]).values():
+                raise exc
         self._t = max(t, self._t)
         return True
 
@@ -442,6 +463,7 @@ class MujocoBatch:
         self._running = 0  # threads that are computing (not waiting in wait_for, not done)
         self._waiting: set[MujocoSimulator] = set()
         self._wake: dict[MujocoSimulator, threading.Event] = {arm: threading.Event() for arm in self.arms}
+        self._failures: dict[MujocoSimulator, Exception] = {}  # what an arm's tick raised, for its thread to raise
 
     def wait_for(self, arm: MujocoSimulator, t: float) -> None:
         """Called from ``arm``'s thread: sleep until the batch has ticked it to ``t``."""
@@ -453,6 +475,9 @@ class MujocoBatch:
             self._running -= 1
             self._changed.notify()
         wake.wait()
+        failure = self._failures.pop(arm, None)
+        if failure is not None:
+            raise failure
 
     def run(self, jobs: Sequence[tuple[WorldDraw, ProbeRequest]]) -> list[ProbeResult | BaseException]:
         """Each (cell, request) as one probe on an arm of its own, at most ``size`` at a time;
@@ -491,19 +516,34 @@ class MujocoBatch:
                     self._changed.wait()
                 if not self._waiting:
                     break
-                self._step_waiting()
+                try:
+                    self._step_waiting()
+                except BaseException as exc:
+                    # Not one arm's failure (those come back from the tick): every waiting probe ends with it.
+                    for arm in self._waiting:
+                        self._failures[arm] = exc if isinstance(exc, Exception) else RuntimeError(f"the batch stopped: {exc!r}")
+                        arm._target = None
+                        self._running += 1
+                        self._wake[arm].set()
+                    self._waiting.clear()
+                    raise
         for thread in threads:
             thread.join()
         return [result if result is not None else RuntimeError("the probe's thread ended without a record") for result in results]
 
     def _step_waiting(self) -> None:
-        """Tick the waiting arms together until at least one has reached its target; wake those."""
+        """Tick the waiting arms together until at least one has reached its target or
+        failed; wake those (a failed arm's thread raises what its tick raised)."""
         while True:
             due = [arm for arm in self._waiting if arm._target is not None and arm._due(arm._target)]
             reached = [arm for arm in self._waiting if arm not in due]
             if reached:
                 break
-            self._lockstep.tick(due)
+            failed = self._lockstep.tick(due)
+            if failed:
+                self._failures.update(failed)
+                reached = list(failed)
+                break
         for arm in reached:
             self._waiting.discard(arm)
             arm._target = None
