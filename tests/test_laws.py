@@ -8,7 +8,7 @@ import math
 
 import numpy as np
 import pytest
-from pydrake.common.eigen_geometry import AngleAxis
+from pydrake.common.eigen_geometry import AngleAxis, Quaternion
 from pydrake.math import RotationMatrix
 
 from forcealign.control import laws
@@ -41,7 +41,7 @@ def test_rotations_agree_with_drakes_at_every_angle(near_pi):
         q_drake = r.ToQuaternion().wxyz()
         # One rotation, q or -q: the product with Drake's is +-1.
         assert abs(abs(quat[k] @ q_drake) - 1.0) < 1e-12
-        assert np.allclose(laws.quaternion_to_matrix(quat[k]), r.matrix(), atol=1e-12)
+        assert np.allclose(RotationMatrix(Quaternion(quat[k])).matrix(), r.matrix(), atol=1e-12)
         vector = laws.rotation_vector(R[k])
         angle_axis = r.ToAngleAxis()
         if near_pi:  # at 180 degrees +axis and -axis are one rotation
@@ -80,6 +80,8 @@ def test_a_batch_of_arms_is_each_arms_law():
     assert np.all(np.abs(batched) <= gains.torque_limit + 1e-12)
     other = laws.impedance_torque(gains, **inputs, lateral_scale=np.ones(n))
     assert not np.allclose(other[1], batched[1])
+    # An arm's torque does not depend on the others' scales (bit for bit).
+    assert np.array_equal(other[0], batched[0]) and np.array_equal(other[2], batched[2])
 
     state = np.stack([laws.initial_state(rng.normal(size=3), r.ToQuaternion().wxyz(), np.zeros(6)) for r in _random_rotations(rng, n)])
     state[2, 14] = 1.0  # arm 2 has aborted
@@ -178,3 +180,33 @@ def test_an_arm_whose_law_fails_mid_batch_fails_alone(monkeypatch):
         alone.use_world(jobs[k][0])
         expected = alone.run(jobs[k][1])
         assert records[k].ok and records[k].wrench == expected.wrench and records[k].series_wrench == expected.series_wrench
+
+
+def test_an_arm_that_raises_mid_batch_ends_its_probe_and_the_batch_runs_again(monkeypatch):
+    """Anything one arm's step raises (here a ValueError from its MuJoCo steps) is that
+    probe's: the others finish with their records, and the same batch runs again at once."""
+    import threading
+
+    scenario = apply_overrides(ScenarioConfig(), ["simulation.engine=mujoco", *CHEAP])
+    jobs = [(draw_world(scenario, 0, "sample"), ProbeRequest(m)) for m in (PlanarPose(x=0.002), PlanarPose(y=0.001), PlanarPose())]
+    batch = MujocoBatch(scenario, 3)
+    sick = batch.arms[0]
+    healthy_step = sick._step_world
+
+    def step(tau, R_WS, flange_S):
+        if sick._t_period > 0.4:
+            raise ValueError("injected")
+        healthy_step(tau, R_WS, flange_S)
+
+    monkeypatch.setattr(sick, "_step_world", step)
+    outcomes = []
+    runner = threading.Thread(target=lambda: outcomes.extend([batch.run(jobs), batch.run(jobs)]), daemon=True)
+    runner.start()
+    runner.join(120.0)
+    assert not runner.is_alive(), "the batch hung after an arm raised"
+    for records in outcomes:
+        assert isinstance(records[0], ValueError) and str(records[0]) == "injected"
+        assert records[1].ok and records[2].ok and records[2].engaged
+    assert outcomes[0][1].wrench == outcomes[1][1].wrench
+    outside = batch.arms[1].run(ProbeRequest(PlanarPose()))  # an arm of a batch, used on its own: refused, not hung
+    assert outside.status == "failed" and "only inside MujocoBatch.run" in outside.error

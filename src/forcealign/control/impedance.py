@@ -21,6 +21,7 @@ from pydrake.multibody.tree import Frame, JacobianWrtVariable, JointActuatorInde
 from pydrake.systems.framework import BasicVector, Context, LeafSystem
 
 from forcealign.control import laws
+from forcealign.control.trajectory import rotation_error
 from forcealign.scenario import ControllerConfig
 
 _ORIGIN = np.zeros(3)
@@ -86,7 +87,7 @@ class CartesianImpedanceController(LeafSystem):
             bias = bias - plant.CalcGravityGeneralizedForces(ctx)
         tau = laws.impedance_torque(
             self._gains, q, v, X_WT.rotation().matrix(), X_WT.translation(), J, plant.CalcMassMatrix(ctx), bias,
-            laws.rotation_vector(X_WC.rotation().matrix() @ X_WT.rotation().matrix().T), X_WC.translation(),
+            rotation_error(X_WC.rotation(), X_WT.rotation()), X_WC.translation(),
             self._V_WC.Eval(context), float(self._lateral_scale.Eval(context)[0]),
         )
         output.SetFromVector(tau)

@@ -15,7 +15,9 @@ last force scale (1) and the abort latch (1).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 from scipy.linalg import lapack
@@ -44,7 +46,11 @@ def accommodate(
     """Eq. 1 over one period: the command advances by the reference's displacement (dw,
     a rotation vector in W, and dp, m in W) scaled by exp(-gain |f|) where the reference
     is accommodated (1 where it is not), and stops (scale 0) from the first period whose
-    |f| exceeds ``force_limit`` until the latch is cleared. Returns the updated state."""
+    |f| exceeds ``force_limit`` until the latch is cleared. Returns the updated state.
+    One arm (a state of one dimension) takes scalar arithmetic, the same numbers a batch
+    row gets to rounding, at a fifth of the cost of array calls on one row."""
+    if state.ndim == 1:
+        return _accommodate_one(state, wrench, dw, dp, gain, float(force_limit), bool(accommodated), period)
     force = np.sqrt(np.sum(wrench[..., :3] ** 2, axis=-1))
     aborted = (state[..., 14] != 0.0) | (force > force_limit)
     scale = np.where(aborted, 0.0, np.where(accommodated, np.exp(-gain * force), 1.0))
@@ -57,6 +63,33 @@ def accommodate(
     updated[..., 10:13] = dp * (scale / period)[..., None]
     updated[..., 13] = scale
     updated[..., 14] = aborted.astype(float)
+    return updated
+
+
+def _accommodate_one(state, wrench, dw, dp, gain: float, force_limit: float, accommodated: bool, period: float) -> np.ndarray:
+    fx, fy, fz = float(wrench[0]), float(wrench[1]), float(wrench[2])
+    force = math.sqrt(fx * fx + fy * fy + fz * fz)
+    aborted = bool(state[14]) or force > force_limit
+    scale = 0.0 if aborted else (math.exp(-gain * force) if accommodated else 1.0)
+    updated = state.copy()
+    updated[:3] += scale * dp
+    wx, wy, wz = float(dw[0]), float(dw[1]), float(dw[2])
+    angle = math.sqrt(wx * wx + wy * wy + wz * wz)
+    if angle > 0.0:
+        # The turn's quaternion a times the command's b (Hamilton product), normalised, w >= 0.
+        half = 0.5 * scale * angle
+        s = math.sin(half) / angle
+        aw, ax, ay, az = math.cos(half), s * wx, s * wy, s * wz
+        bw, bx, by, bz = (float(c) for c in state[3:7])
+        w = aw * bw - ax * bx - ay * by - az * bz
+        x = aw * bx + ax * bw + ay * bz - az * by
+        y = aw * by - ax * bz + ay * bw + az * bx
+        z = aw * bz + ax * by - ay * bx + az * bw
+        norm = math.copysign(math.sqrt(w * w + x * x + y * y + z * z), w)
+        updated[3:7] = (w / norm, x / norm, y / norm, z / norm)
+    updated[7:10] = dw * (scale / period)
+    updated[10:13] = dp * (scale / period)
+    updated[13], updated[14] = scale, float(aborted)
     return updated
 
 
@@ -89,11 +122,16 @@ class ImpedanceGains:
             torque_limit=torque_limit_fraction * np.asarray(effort_limits, dtype=float),
         )
 
-    @property
+    @cached_property
     def isotropic(self) -> bool:
         """Equal gains on the three axes of each block: frame-independent, no rotations needed."""
         K = self.K
         return bool(np.all(K[:3] == K[0]) and np.all(K[3:] == K[3]))
+
+    @cached_property
+    def B(self) -> np.ndarray:
+        """The damping at the ratio, of the configured stiffness."""
+        return 2.0 * self.damping_ratio * np.sqrt(self.K)
 
 
 def impedance_torque(
@@ -122,31 +160,67 @@ def impedance_torque(
     e is the angle-axis vector of R_WC R_WT^T and p_WC - p_WT; Lambda = (J M^-1 J^T)^-1;
     the dynamically consistent null-space projector N^T = I - J^T Lambda J M^-1 is folded
     into one 6x6 solve. ``bias`` is what the model needs to hold the arm's motion: C(q, v) v,
-    less the gravity torques where the controller compensates gravity. Clipped to the limits."""
+    less the gravity torques where the controller compensates gravity. Clipped to the limits.
+    One arm (q of one dimension) takes plain matrix products, the same numbers as a batch
+    row to rounding, at half the cost of the batched calls on one row."""
+    if q.ndim == 1:
+        return _impedance_one(gains, q, v, R_WT, p_WT, J, M, bias, rotation_error, p_WC, V_WC, float(lateral_scale))
     M_inv_JT = spd_solve(M, np.swapaxes(J, -1, -2))
     Lambda_inv = J @ M_inv_JT
     error = np.concatenate([rotation_error, p_WC - p_WT], axis=-1)
     velocity_error = V_WC - _apply(J, v)
     scale = np.asarray(lateral_scale, dtype=float)
-    K = np.broadcast_to(gains.K, error.shape).copy()
-    if np.any(scale != 1.0):  # the reference stiffens (or softens) x-y in the task frame
+    scaled = scale != 1.0  # per arm: the reference stiffens (or softens) x-y in the task frame
+    if np.any(scaled):
+        K = np.broadcast_to(gains.K, error.shape).copy()
         K[..., 3:5] *= scale[..., None] if scale.ndim else scale
-    B = 2.0 * gains.damping_ratio * np.sqrt(K)
-    if gains.isotropic and np.all(scale == 1.0):
-        F = K * error + B * velocity_error
+        B = 2.0 * gains.damping_ratio * np.sqrt(K)
     else:
-        # Gains are diagonal in the task frame T: K_W = R_WT K_T R_WT^T per 3x3 block.
+        K, B = gains.K, gains.B
+    # Isotropic gains at their configured values need no frame; the others are diagonal in
+    # the task frame T: K_W = R_WT K_T R_WT^T per 3x3 block. Chosen per arm, so that an arm's
+    # torque is the same whatever the others in its batch do.
+    rotated = np.logical_or(scaled, not gains.isotropic)
+    F = K * error + B * velocity_error
+    if np.any(rotated):
         R_TW = np.swapaxes(R_WT, -1, -2)
-        F = np.concatenate(
+        F_T = np.concatenate(
             [
                 _apply(R_WT, K[..., :3] * _apply(R_TW, error[..., :3]) + B[..., :3] * _apply(R_TW, velocity_error[..., :3])),
                 _apply(R_WT, K[..., 3:] * _apply(R_TW, error[..., 3:]) + B[..., 3:] * _apply(R_TW, velocity_error[..., 3:])),
             ],
             axis=-1,
         )
+        F = np.where(rotated[..., None], F_T, F) if rotated.ndim else F_T
     tau_posture = gains.k_posture * (gains.q_posture - q) - gains.d_posture * v
     task = _solve_vector(Lambda_inv, F - _apply(np.swapaxes(M_inv_JT, -1, -2), tau_posture))
     tau = _apply(np.swapaxes(J, -1, -2), task) + tau_posture + bias + gains.joint_damping * v
+    return np.minimum(np.maximum(tau, -gains.torque_limit), gains.torque_limit)
+
+
+def _impedance_one(gains: ImpedanceGains, q, v, R_WT, p_WT, J, M, bias, rotation_error, p_WC, V_WC, scale: float) -> np.ndarray:
+    M_inv_JT = spd_solve(M, J.T)
+    Lambda_inv = J @ M_inv_JT
+    error = np.concatenate([rotation_error, p_WC - p_WT])
+    velocity_error = V_WC - J @ v
+    K, B = gains.K, gains.B
+    if scale != 1.0:
+        K = K.copy()
+        K[3:5] *= scale
+        B = 2.0 * gains.damping_ratio * np.sqrt(K)
+    if gains.isotropic and scale == 1.0:
+        F = K * error + B * velocity_error
+    else:
+        R_TW = R_WT.T
+        F = np.concatenate(
+            [
+                R_WT @ (K[:3] * (R_TW @ error[:3]) + B[:3] * (R_TW @ velocity_error[:3])),
+                R_WT @ (K[3:] * (R_TW @ error[3:]) + B[3:] * (R_TW @ velocity_error[3:])),
+            ]
+        )
+    tau_posture = gains.k_posture * (gains.q_posture - q) - gains.d_posture * v
+    task = spd_solve(Lambda_inv, F - M_inv_JT.T @ tau_posture)
+    tau = J.T @ task + tau_posture + bias + gains.joint_damping * v
     return np.minimum(np.maximum(tau, -gains.torque_limit), gains.torque_limit)
 
 
@@ -204,20 +278,6 @@ def _canonical(quat: np.ndarray) -> np.ndarray:
     """Unit length, w >= 0 (q and -q are one rotation), as Drake's ToQuaternion gives it."""
     quat = quat / np.linalg.norm(quat, axis=-1, keepdims=True)
     return np.where(quat[..., :1] < 0.0, -quat, quat)
-
-
-def quaternion_to_matrix(quat: np.ndarray) -> np.ndarray:
-    """R of a wxyz quaternion (normalised first)."""
-    unit = quat / np.linalg.norm(quat, axis=-1, keepdims=True)
-    w, x, y, z = unit[..., 0], unit[..., 1], unit[..., 2], unit[..., 3]
-    return np.stack(
-        [
-            np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], axis=-1),
-            np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], axis=-1),
-            np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], axis=-1),
-        ],
-        axis=-2,
-    )
 
 
 def matrix_to_quaternion(R: np.ndarray) -> np.ndarray:

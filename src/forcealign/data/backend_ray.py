@@ -119,7 +119,8 @@ def run_ray(
                             held.append(other_batch)
                     yield from finished
                     ids = [request.sample_id for request in held[0]]
-                    running, label = ids[0], f"sample {ids[0]}" if len(ids) == 1 else f"the batch of samples {ids[0]}-{ids[-1]}"
+                    running = ids[0]
+                    label = f"sample {running}" if len(ids) == 1 else f"the batch of {len(ids)} samples from sample {running}"
                     deaths[running] = deaths.get(running, 0) + 1
                     cause = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
                     if deaths[running] >= MAX_ACTOR_DEATHS:

@@ -49,10 +49,10 @@ def collect(
 
     The rows depend only on the spec (and the scenario it names), never on ``workers``,
     ``backend`` or how often the run was interrupted. ``shard_size`` rows, or
-    ``flush_interval_s`` seconds of work, make one shard; every finished row is
-    journalled at once, so a SIGKILL loses only the samples being simulated.
-    ``batch_size`` requests go to a worker at a time (default: the engine's,
-    ``runner.DEFAULT_BATCH``); it changes no row.
+    ``flush_interval_s`` seconds of work, make one shard. ``batch_size`` requests go to
+    a worker at a time (default: the engine's, ``runner.DEFAULT_BATCH``); it changes no
+    row. A batch's rows are journalled as soon as it finishes, so a SIGKILL loses only the
+    batches being simulated.
     """
     if workers < 1:
         raise SpecError(f"workers = {workers} must be >= 1")

@@ -44,10 +44,12 @@ def measure_sample_cost(spec: DatasetSpec, samples: int = 3) -> SampleCost:
     scenario = spec.scenario_config()
     plan = plan_samples(spec, scenario)
     runner = probe_runner(scenario)
-    run_samples(runner, [plan.request(0)])
     ids = [1 + k % (len(plan) - 1) for k in range(samples)] if len(plan) > 1 else [0] * samples
+    batch = [plan.request(i) for i in ids]
+    # One batch, as a worker is handed them (MuJoCo steps its arms together; Drake runs them
+    # in turn), run once first so that what is built for a batch of that size is not timed.
+    run_samples(runner, batch)
     cpu, wall = time.process_time(), time.perf_counter()
-    # One batch, as a worker is handed them (MuJoCo steps its arms together; Drake runs them in turn).
-    run_samples(runner, [plan.request(i) for i in ids])
+    run_samples(runner, batch)
     cpu, wall = time.process_time() - cpu, time.perf_counter() - wall
     return SampleCost(cpu / samples, wall / samples, samples, os.getloadavg()[0], os.cpu_count() or 1)

@@ -76,12 +76,23 @@ def _mujoco_runner(scenario: ScenarioConfig, job) -> Runner:
     def runner(requests: Sequence[SampleRequest]) -> list:
         if not requests:
             return []
-        if len(requests) not in batches:
-            batches[len(requests)] = MujocoBatch(scenario, len(requests))
-        batch = batches[len(requests)]
-        return [result.to_dict() if isinstance(result, ProbeResult) else result for result in batch.run([job(r) for r in requests])]
+        jobs: list = []
+        for request in requests:
+            try:
+                jobs.append(job(request))
+            except Exception as exc:  # noqa: BLE001 - a request that cannot start is its own failed row
+                jobs.append(exc)
+        runnable = [j for j in jobs if not isinstance(j, Exception)]
+        if runnable and len(runnable) not in batches:
+            batches[len(runnable)] = MujocoBatch(scenario, len(runnable))
+        done = iter(batches[len(runnable)].run(runnable) if runnable else [])
+        return [j if isinstance(j, Exception) else _row(next(done)) for j in jobs]
 
     return runner
+
+
+def _row(result) -> dict | BaseException:
+    return result.to_dict() if isinstance(result, ProbeResult) else result
 
 
 def run_samples(runner: Runner, requests: Sequence[SampleRequest]) -> list[dict]:

@@ -7,7 +7,8 @@
 
 Shards are written to a temporary file, fsynced and renamed into place (os.replace is
 atomic on POSIX), so a shard is either whole or absent. The journal is appended and
-fsynced per row, so a SIGKILL loses only samples still being simulated; a torn last
+fsynced per row, so a SIGKILL loses only the samples of batches still being simulated
+(a worker's rows arrive when its batch finishes); a torn last
 line (killed mid-write) is ignored. Rows are moved from the journal into a shard
 before it is cleared, and a row found in both is taken from the shard.
 """

@@ -102,7 +102,7 @@ class SimulatedRobot(Robot):
     @abstractmethod
     def _place(self, t0: float, q0: np.ndarray, v0: np.ndarray, true_pose: PlanarPose) -> None:
         """Reset the world to time ``t0``: the arm at (q0, v0), the screw at ``true_pose``,
-        the drawn cell's link masses; the controller's diagram at its defaults."""
+        the drawn cell's link masses; the controller's and the sensor model's state at their defaults."""
 
     @abstractmethod
     def _initialize(self) -> None:

@@ -126,16 +126,18 @@ class Lockstep:
     def tick(self, arms: Sequence[MujocoSimulator]) -> dict[MujocoSimulator, Exception]:
         """The next control time of each arm: the torque from its state there, its MuJoCo
         steps to the next under it, the mean wrench read and logged, the laws' updates.
-        Returns the arms whose law or reference failed, with what it raised: they did not
-        advance, and the others are as if those arms had not been in the tick."""
+        Returns the arms whose step failed (the law, the reference, MuJoCo), with what it
+        raised: they are not to be ticked again, and the others are as if those arms had not
+        been in the tick."""
         first = arms[0]
         control = first._controller
         shape = (len(arms), first._control_model.model.nv, first._substeps)
         if shape not in self._buffers:
             self._buffers[shape] = _Buffers(*shape)
         b = self._buffers[shape]
+        failed: dict[MujocoSimulator, Exception] = {}
         for k, arm in enumerate(arms):
-            arm._begin_period(b, k)
+            _isolated(failed, arm, arm._begin_period, b, k)
         # The tip frame T from the tool frame S, for every arm at once.
         R_ST, p_STo = control.X_ST.rotation().matrix(), control.X_ST.translation()
         R_WT = b.R_WS @ R_ST
@@ -143,41 +145,46 @@ class Lockstep:
         quat_WT = laws.quaternion_multiply(b.quat_WS, control.quat_ST)
         inputs = (b.q, b.v, R_WT, p_WT, b.J, b.M, b.bias, laws.quaternion_error(b.state[:, 3:7], quat_WT),
                   b.state[:, :3], b.state[:, 7:13], b.lateral)
-        failed: dict[MujocoSimulator, Exception] = {}
         try:
             tau = laws.impedance_torque(control.gains, *inputs)
         except RuntimeError:
-            # Some arm's law has no answer (a matrix that is not positive definite): find which,
-            # each on its own rows (the same numbers as in the batch), and leave them out.
+            # Some arm's law has no answer (a matrix that is not positive definite, or a row an
+            # arm that failed left unfilled): find which, each on its own rows, and leave it out.
             tau = np.zeros_like(b.q)
             for k, arm in enumerate(arms):
-                try:
-                    tau[k] = laws.impedance_torque(control.gains, *(value[k : k + 1] for value in inputs))[0]
-                except RuntimeError as exc:
-                    failed[arm] = exc
+                if arm not in failed:
+                    try:
+                        tau[k] = laws.impedance_torque(control.gains, *(value[k : k + 1] for value in inputs))[0]
+                    except RuntimeError as exc:
+                        failed[arm] = exc
         for k, arm in enumerate(arms):
             if arm not in failed:
-                arm._step_world(tau[k], b.R_steps[k], b.flange_steps[k])
+                _isolated(failed, arm, arm._step_world, tau[k], b.R_steps[k], b.flange_steps[k])
         raw = contact_wrenches(b.R_steps, b.flange_steps, b.weight_W, b.p_SoScm_S)
         for k, arm in enumerate(arms):
-            if arm in failed:
-                continue
-            b.readings[k] = arm._log(raw[k])
-            try:
-                b.dw[k], b.dp[k] = arm._reference.displacement(arm._t_period, arm._t_period + control.period, b.readings[k])
-            except Exception as exc:  # noqa: BLE001 - the arm's own reference failed: its probe's failure
-                failed[arm] = exc
+            if arm not in failed:
+                _isolated(failed, arm, self._read_and_plan, arm, b, k, raw[k], control.period)
         updated = laws.accommodate(
             b.state, b.readings, b.dw, b.dp, gain=control.gain, force_limit=b.force_limit, accommodated=b.accommodated,
             period=control.period,
         )
         for k, arm in enumerate(arms):
             if arm not in failed:
-                arm._end_period(updated[k])
+                _isolated(failed, arm, arm._end_period, updated[k])
         return failed
 
+    @staticmethod
+    def _read_and_plan(arm: MujocoSimulator, b: _Buffers, k: int, raw: np.ndarray, period: float) -> None:
+        b.readings[k] = arm._log(raw)
+        b.dw[k], b.dp[k] = arm._reference.displacement(arm._t_period, arm._t_period + period, b.readings[k])
 
-_ALONE = Lockstep()
+
+def _isolated(failed: dict[MujocoSimulator, Exception], arm: MujocoSimulator, step, *args) -> None:
+    """``step(*args)`` of one arm; what it raises is that arm's failure (its probe's), not the tick's."""
+    try:
+        step(*args)
+    except Exception as exc:  # noqa: BLE001 - one arm's failure must not stop the others
+        failed[arm] = exc
 
 
 def contact_wrenches(R_WS: np.ndarray, flange_S: np.ndarray, weight_W: np.ndarray, p_SoScm_S: np.ndarray) -> np.ndarray:
@@ -201,6 +208,7 @@ class MujocoSimulator(SimulatedRobot):
         super().__init__(scenario, tareable)
         self._controller = controller or _controller(scenario)
         self._batch = batch
+        self._alone = Lockstep()  # its own arrays: arms that advance alone may do so in threads of their own
         self._control_model = build_control_model(scenario.fastener)
         self._control_data = mujoco.MjData(self._control_model.model)
         self._control_views = _ControlViews.of(self._control_data, self._control_model.tool_body)
@@ -387,7 +395,7 @@ class MujocoSimulator(SimulatedRobot):
         if self._batch is not None and self._due(t):
             self._batch.wait_for(self, t)
         while self._due(t):
-            for exc in _ALONE.tick([self]).values():
+            for exc in self._alone.tick([self]).values():
                 raise exc
         self._t = max(t, self._t)
         return True
@@ -464,9 +472,12 @@ class MujocoBatch:
         self._waiting: set[MujocoSimulator] = set()
         self._wake: dict[MujocoSimulator, threading.Event] = {arm: threading.Event() for arm in self.arms}
         self._failures: dict[MujocoSimulator, Exception] = {}  # what an arm's tick raised, for its thread to raise
+        self._in_round = False
 
     def wait_for(self, arm: MujocoSimulator, t: float) -> None:
         """Called from ``arm``'s thread: sleep until the batch has ticked it to ``t``."""
+        if not self._in_round:
+            raise RuntimeError("an arm of a MujocoBatch advances only inside MujocoBatch.run")
         wake = self._wake[arm]
         wake.clear()
         with self._changed:
@@ -508,6 +519,8 @@ class MujocoBatch:
         with self._changed:
             self._running = len(threads)
             self._waiting.clear()
+            self._failures.clear()
+            self._in_round = True
         for thread in threads:
             thread.start()
         with self._changed:
@@ -518,17 +531,17 @@ class MujocoBatch:
                     break
                 try:
                     self._step_waiting()
-                except BaseException as exc:
-                    # Not one arm's failure (those come back from the tick): every waiting probe ends with it.
+                except Exception as exc:  # noqa: BLE001 - not one arm's (those come back from the tick)
+                    # Every probe waiting ends with it; the finished ones keep their records.
                     for arm in self._waiting:
-                        self._failures[arm] = exc if isinstance(exc, Exception) else RuntimeError(f"the batch stopped: {exc!r}")
+                        self._failures[arm] = exc
                         arm._target = None
                         self._running += 1
                         self._wake[arm].set()
                     self._waiting.clear()
-                    raise
         for thread in threads:
             thread.join()
+        self._in_round = False
         return [result if result is not None else RuntimeError("the probe's thread ended without a record") for result in results]
 
     def _step_waiting(self) -> None:

@@ -127,11 +127,11 @@ class ControlSide:
 def add_control_side(
     builder: DiagramBuilder, scenario: ScenarioConfig, sensor: LeafSystem, arm_state: OutputPort, tool_pose: int, tareable: bool
 ) -> ControlSide:
-    """The controller's half of a simulation, the same in every engine: ``sensor``'s wrench
-    (F_So_W, its output port) read through the sensor's model where ``tareable`` or the
-    scenario perturbs the sensor (``tool_pose``: the index, in the body poses the caller
-    connects, of the body S is fixed in), and the controller from ``scenario`` reading it,
-    on ``arm_state``. The caller connects the controller's torque."""
+    """The controller's half of the Drake simulation (MuJoCo arms run the same laws without
+    a diagram): ``sensor``'s wrench (F_So_W, its output port) read through the sensor's
+    model where ``tareable`` or the scenario perturbs the sensor (``tool_pose``: the index,
+    in the body poses the caller connects, of the body S is fixed in), and the controller
+    from ``scenario`` reading it, on ``arm_state``. The caller connects the controller's torque."""
     reading = sensor
     model = None
     if tareable or not scenario.perturbation.sensor.nominal:
