@@ -176,6 +176,27 @@ def test_a_sample_that_crashes_its_ray_actor_twice_ends_the_run_and_keeps_what_f
     assert 0 < len(kept) < 27 and CRASHING_ID not in set(kept.sample_ids)
 
 
+@pytest.mark.slow
+def test_a_batch_that_crashes_its_ray_actor_twice_ends_the_run_and_keeps_what_finished(tmp_path):
+    """The same with batches of 4: the batch holding the crashing sample is what is retried
+    and then blamed, and every other finished batch is kept."""
+    pytest.importorskip("ray")
+    folder = tmp_path / "ds"
+    script = (
+        "from test_data_helpers import SMALL_SPEC, crashing_runner\n"
+        "from forcealign.data import CollectionError, collect\n"
+        "try:\n"
+        f"    collect(SMALL_SPEC, {str(folder)!r}, workers=2, backend='ray', progress=False, runner_factory=crashing_runner, batch_size=4)\n"
+        "except CollectionError as exc:\n"
+        "    print(f'REFUSED {exc}')\n"
+    )
+    done = run_without_network(script)
+    assert "REFUSED the batch of 4 samples from sample " in done.stdout, done.stdout + done.stderr[-2000:]
+    assert "'s Ray actor died 2 times (a crash inside the simulator;" in done.stdout
+    kept = load_dataset(folder)
+    assert 0 < len(kept) < 27 and CRASHING_ID not in set(kept.sample_ids) and len(kept) % 4 in (0, 3)
+
+
 def test_a_ray_address_that_does_not_answer_is_one_line_and_fast(tmp_path):
     pytest.importorskip("ray")
     script = (
