@@ -109,10 +109,13 @@ class _ControlViews:
         return cls(data.qpos, data.qvel, data.xmat[tool].reshape(3, 3), data.xpos[tool], data.xquat[tool], data.qfrc_bias)
 
 
-def _slice(indices: np.ndarray) -> slice | np.ndarray:
-    """``indices`` as a slice where they are consecutive (a view, not a copy, to read)."""
+def _slice(indices: np.ndarray) -> slice:
+    """``indices`` as a slice: reading through it is a view that the data's steps refresh.
+    The cell builds the arm first, so its coordinates lie together."""
     first = int(indices[0])
-    return slice(first, first + len(indices)) if np.array_equal(indices, np.arange(first, first + len(indices))) else indices
+    if not np.array_equal(indices, np.arange(first, first + len(indices))):
+        raise ValueError(f"the arm's coordinates {indices.tolist()} are not consecutive in the MuJoCo cell")
+    return slice(first, first + len(indices))
 
 
 class Lockstep:
@@ -137,7 +140,10 @@ class Lockstep:
         b = self._buffers[shape]
         failed: dict[MujocoSimulator, Exception] = {}
         for k, arm in enumerate(arms):
-            _isolated(failed, arm, arm._begin_period, b, k)
+            try:
+                arm._begin_period(b, k)
+            except Exception as exc:  # noqa: BLE001 - one arm's failure is its probe's, not the tick's
+                failed[arm] = exc
         # The tip frame T from the tool frame S, for every arm at once.
         R_ST, p_STo = control.X_ST.rotation().matrix(), control.X_ST.translation()
         R_WT = b.R_WS @ R_ST
@@ -158,33 +164,31 @@ class Lockstep:
                     except RuntimeError as exc:
                         failed[arm] = exc
         for k, arm in enumerate(arms):
-            if arm not in failed:
-                _isolated(failed, arm, arm._step_world, tau[k], b.R_steps[k], b.flange_steps[k])
+            if not failed or arm not in failed:
+                try:
+                    arm._step_world(tau[k], b.R_steps[k], b.flange_steps[k])
+                except Exception as exc:  # noqa: BLE001 - as above
+                    failed[arm] = exc
         raw = contact_wrenches(b.R_steps, b.flange_steps, b.weight_W, b.p_SoScm_S)
+        period = control.period
         for k, arm in enumerate(arms):
-            if arm not in failed:
-                _isolated(failed, arm, self._read_and_plan, arm, b, k, raw[k], control.period)
+            if not failed or arm not in failed:
+                try:
+                    b.readings[k] = arm._log(raw[k])
+                    b.dw[k], b.dp[k] = arm._reference.displacement(arm._t_period, arm._t_period + period, b.readings[k])
+                except Exception as exc:  # noqa: BLE001 - as above
+                    failed[arm] = exc
         updated = laws.accommodate(
             b.state, b.readings, b.dw, b.dp, gain=control.gain, force_limit=b.force_limit, accommodated=b.accommodated,
             period=control.period,
         )
         for k, arm in enumerate(arms):
-            if arm not in failed:
-                _isolated(failed, arm, arm._end_period, updated[k])
+            if not failed or arm not in failed:
+                try:
+                    arm._end_period(updated[k])
+                except Exception as exc:  # noqa: BLE001 - as above
+                    failed[arm] = exc
         return failed
-
-    @staticmethod
-    def _read_and_plan(arm: MujocoSimulator, b: _Buffers, k: int, raw: np.ndarray, period: float) -> None:
-        b.readings[k] = arm._log(raw)
-        b.dw[k], b.dp[k] = arm._reference.displacement(arm._t_period, arm._t_period + period, b.readings[k])
-
-
-def _isolated(failed: dict[MujocoSimulator, Exception], arm: MujocoSimulator, step, *args) -> None:
-    """``step(*args)`` of one arm; what it raises is that arm's failure (its probe's), not the tick's."""
-    try:
-        step(*args)
-    except Exception as exc:  # noqa: BLE001 - one arm's failure must not stop the others
-        failed[arm] = exc
 
 
 def contact_wrenches(R_WS: np.ndarray, flange_S: np.ndarray, weight_W: np.ndarray, p_SoScm_S: np.ndarray) -> np.ndarray:
@@ -194,8 +198,15 @@ def contact_wrenches(R_WS: np.ndarray, flange_S: np.ndarray, weight_W: np.ndarra
     tool's weight (``weight_W``, at ``p_SoScm_S`` from So)."""
     arms, steps = flange_S.shape[:2]
     flange_W = np.einsum("nkij,nkmj->nmi", R_WS, flange_S.reshape(arms, steps, 2, 3)).reshape(arms, 6) / steps
-    p_SoScm_W = np.einsum("nij,nj->ni", R_WS.sum(axis=1) / steps, p_SoScm_S)
-    return -flange_W - np.concatenate([weight_W, np.cross(p_SoScm_W, weight_W)], axis=-1)
+    p = np.einsum("nij,nj->ni", R_WS.sum(axis=1) / steps, p_SoScm_S)  # p_SoScm_W
+    w = weight_W
+    wrench = np.empty_like(flange_W)
+    wrench[:, :3] = -flange_W[:, :3] - w
+    # The weight's moment about So, p x w, written out (np.cross costs five times as much on small arrays).
+    wrench[:, 3] = -flange_W[:, 3] - (p[:, 1] * w[:, 2] - p[:, 2] * w[:, 1])
+    wrench[:, 4] = -flange_W[:, 4] - (p[:, 2] * w[:, 0] - p[:, 0] * w[:, 2])
+    wrench[:, 5] = -flange_W[:, 5] - (p[:, 0] * w[:, 1] - p[:, 1] * w[:, 0])
+    return wrench
 
 
 class MujocoSimulator(SimulatedRobot):
@@ -214,6 +225,7 @@ class MujocoSimulator(SimulatedRobot):
         self._control_views = _ControlViews.of(self._control_data, self._control_model.tool_body)
         self._p_STo = self._controller.X_ST.translation()
         self._sensor_model = tareable or not scenario.perturbation.sensor.nominal
+        self._period = scenario.simulation.time_step
         self._substeps = int(round(scenario.simulation.time_step / scenario.mujoco.time_step))
         self._times: list[float] = []
         self._wrenches: list[np.ndarray] = []
@@ -231,8 +243,10 @@ class MujocoSimulator(SimulatedRobot):
         self.cell: MujocoCell = build_cell(world.scenario, world.screw_tilt)
         self.data = mujoco.MjData(self.cell.model)
         model = self.cell.model
-        # The arm's coordinates (a slice where they lie together, as the arm is built first).
+        # The arm's coordinates (a slice where they lie together, as the arm is built first), and
+        # views of them and of the controls, which the data's steps refresh in place.
         self._arm_qpos, self._arm_dof = _slice(self.cell.qpos), _slice(self.cell.dof)
+        self._qpos, self._qvel, self._ctrl = self.data.qpos[self._arm_qpos], self.data.qvel[self._arm_dof], self.data.ctrl
         # Views into the data, which step with it: the tool's R_WS and the wrist sensor's reading.
         self._xmat_tool = self.data.xmat[self.cell.tool_body]
         self._flange = self.data.sensordata[self.cell.wrist_sensor]
@@ -326,12 +340,12 @@ class MujocoSimulator(SimulatedRobot):
         """The control time ``_next``: row ``k`` of the tick's arrays, the impedance law's
         inputs of the state there from the controller's model (q, v; the tool frame's pose;
         J, angular rows first, at the tip; M; the bias), and the accommodation's."""
-        self._t_period = self._next * self.sample_period
+        self._t_period = self._next * self._period
         if self._sensor_model:
             self._R_WS_read = self._R_WS().copy()
-        data, model, control, views = self.data, self._control_model.model, self._control_data, self._control_views
-        views.qpos[:] = b.q[k] = data.qpos[self._arm_qpos]
-        views.qvel[:] = b.v[k] = data.qvel[self._arm_dof]
+        model, control, views = self._control_model.model, self._control_data, self._control_views
+        views.qpos[:] = b.q[k] = self._qpos
+        views.qvel[:] = b.v[k] = self._qvel
         # Positions (kinematics, the mass matrix) and velocities (the bias): no contact, no solve.
         mujoco.mj_fwdPosition(model, control)
         mujoco.mj_fwdVelocity(model, control)
@@ -351,7 +365,7 @@ class MujocoSimulator(SimulatedRobot):
         wrench (in S, of the state it stepped from) into ``R_WS`` and ``flange_S`` for
         :func:`contact_wrenches`."""
         model, data = self.cell.model, self.data
-        data.ctrl[:] = tau
+        self._ctrl[:] = tau
         xmat, flange = self._xmat_tool, self._flange
         R_rows = R_WS.view()
         R_rows.shape = (self._substeps, 9)  # each step's R_WS as MuJoCo lays it out (a view: never a copy)
