@@ -158,43 +158,29 @@ def test_mujoco_batches_on_ray_give_the_process_pool_rows(tmp_path):
 
 
 @pytest.mark.slow
-def test_a_sample_that_crashes_its_ray_actor_twice_ends_the_run_and_keeps_what_finished(tmp_path):
+@pytest.mark.parametrize("batch_size, blamed", [(None, "sample 6"), (4, "the batch of 4 samples from sample ")])
+def test_a_sample_that_crashes_its_ray_actor_twice_ends_the_run_and_keeps_what_finished(tmp_path, batch_size, blamed):
+    """One request at a time (Drake's batch) the crashing sample is blamed; in batches of 4,
+    the batch that holds it is retried and then blamed, and every other finished batch kept."""
     pytest.importorskip("ray")
     folder = tmp_path / "ds"
     script = (
         "from test_data_helpers import SMALL_SPEC, crashing_runner\n"
         "from forcealign.data import CollectionError, collect\n"
         "try:\n"
-        f"    collect(SMALL_SPEC, {str(folder)!r}, workers=2, backend='ray', progress=False, runner_factory=crashing_runner)\n"
+        f"    collect(SMALL_SPEC, {str(folder)!r}, workers=2, backend='ray', progress=False, runner_factory=crashing_runner,"
+        f" batch_size={batch_size!r})\n"
         "except CollectionError as exc:\n"
         "    print(f'REFUSED {exc}')\n"
     )
     done = run_without_network(script)
     # A lost node would hand the sample to the actor left; a sample that kills that one too is the simulator's crash.
-    assert "REFUSED sample 6's Ray actor died 2 times (a crash inside the simulator;" in done.stdout, done.stdout + done.stderr[-2000:]
-    kept = load_dataset(folder)
-    assert 0 < len(kept) < 27 and CRASHING_ID not in set(kept.sample_ids)
-
-
-@pytest.mark.slow
-def test_a_batch_that_crashes_its_ray_actor_twice_ends_the_run_and_keeps_what_finished(tmp_path):
-    """The same with batches of 4: the batch holding the crashing sample is what is retried
-    and then blamed, and every other finished batch is kept."""
-    pytest.importorskip("ray")
-    folder = tmp_path / "ds"
-    script = (
-        "from test_data_helpers import SMALL_SPEC, crashing_runner\n"
-        "from forcealign.data import CollectionError, collect\n"
-        "try:\n"
-        f"    collect(SMALL_SPEC, {str(folder)!r}, workers=2, backend='ray', progress=False, runner_factory=crashing_runner, batch_size=4)\n"
-        "except CollectionError as exc:\n"
-        "    print(f'REFUSED {exc}')\n"
-    )
-    done = run_without_network(script)
-    assert "REFUSED the batch of 4 samples from sample " in done.stdout, done.stdout + done.stderr[-2000:]
+    assert f"REFUSED {blamed}" in done.stdout, done.stdout + done.stderr[-2000:]
     assert "'s Ray actor died 2 times (a crash inside the simulator;" in done.stdout
     kept = load_dataset(folder)
-    assert 0 < len(kept) < 27 and CRASHING_ID not in set(kept.sample_ids) and len(kept) % 4 in (0, 3)
+    assert 0 < len(kept) < 27 and CRASHING_ID not in set(kept.sample_ids)
+    if batch_size is not None:
+        assert len(kept) % batch_size in (0, 27 % batch_size)  # whole batches (the plan's last is short)
 
 
 def test_a_ray_address_that_does_not_answer_is_one_line_and_fast(tmp_path):
