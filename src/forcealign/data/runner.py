@@ -74,8 +74,6 @@ def _mujoco_runner(scenario: ScenarioConfig, job) -> Runner:
     batches: dict[int, MujocoBatch] = {}  # by size: a plan's last batch may be shorter
 
     def runner(requests: Sequence[SampleRequest]) -> list:
-        if not requests:
-            return []
         jobs: list = []
         for request in requests:
             try:

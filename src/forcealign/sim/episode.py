@@ -96,6 +96,10 @@ class SimulatedRobot(Robot):
         """The sensor model's draw for this episode, and the drift and tare carried from the last."""
 
     @abstractmethod
+    def _zero_sensor(self, reading_W: np.ndarray) -> None:
+        """Zero the sensor model on ``reading_W`` (F_So_W, what it read at rest in free space)."""
+
+    @abstractmethod
     def _reset_command(self, trajectory: PoseTrajectory, force_limit: float) -> None:
         """The accommodation controller on ``trajectory`` from now, moving with it."""
 
@@ -162,9 +166,13 @@ class SimulatedRobot(Robot):
         self.reset(self._screw_pose, trajectory, force_limit, believed_head_top=obstacle_top if math.isfinite(obstacle_top) else None)
         return trajectory
 
-    def _require_sensor_model(self) -> None:
+    def tare(self, since: float, until: float) -> None:
         if not self.reads_sensor_model:
             raise RuntimeError("this simulation reads an ideal sensor that cannot be tared: build it with tareable=True")
+        wrenches = self.readings_between(since, until)
+        if not len(wrenches):
+            raise RuntimeError(f"no readings from {since:.3f} s to {until:.3f} s to tare the sensor on")
+        self._zero_sensor(wrenches.mean(axis=0))
 
     def pickup_time(self, trajectory: PoseTrajectory, screw_pose: PlanarPose, believed_head_top: float) -> float:
         """Where an episode picks the reference up: its start, or with
@@ -294,12 +302,8 @@ class ProbeSimulator(SimulatedRobot):
         reading = self.scene.reading
         return reading.get_output_port().Eval(reading.GetMyContextFromRoot(self._root())).copy()
 
-    def tare(self, since: float, until: float) -> None:
-        self._require_sensor_model()
-        wrenches = self.readings_between(since, until)
-        if not len(wrenches):
-            raise RuntimeError(f"no readings from {since:.3f} s to {until:.3f} s to tare the sensor on")
-        self._sensor_model.tare(self._sensor_context(), wrenches.mean(axis=0))
+    def _zero_sensor(self, reading_W: np.ndarray) -> None:
+        self._sensor_model.tare(self._sensor_context(), reading_W)
 
     @property
     def time(self) -> float:

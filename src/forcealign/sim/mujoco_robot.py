@@ -324,12 +324,8 @@ class MujocoSimulator(SimulatedRobot):
         self._t_period = self._t
         return self._read(np.zeros(6))
 
-    def tare(self, since: float, until: float) -> None:
-        self._require_sensor_model()
-        wrenches = self.readings_between(since, until)
-        if not len(wrenches):
-            raise RuntimeError(f"no readings from {since:.3f} s to {until:.3f} s to tare the sensor on")
-        self._tare_S = self._tare_S + rotate_wrench(self._R_WS_read.T, wrenches.mean(axis=0))
+    def _zero_sensor(self, reading_W: np.ndarray) -> None:
+        self._tare_S = self._tare_S + rotate_wrench(self._R_WS_read.T, reading_W)
 
     # One control period, in the order Lockstep.tick calls them.
 
@@ -547,12 +543,8 @@ class MujocoBatch:
                     self._step_waiting()
                 except Exception as exc:  # noqa: BLE001 - not one arm's (those come back from the tick)
                     # Every probe waiting ends with it; the finished ones keep their records.
-                    for arm in self._waiting:
-                        self._failures[arm] = exc
-                        arm._target = None
-                        self._running += 1
-                        self._wake[arm].set()
-                    self._waiting.clear()
+                    self._failures.update(dict.fromkeys(self._waiting, exc))
+                    self._release(list(self._waiting))
         for thread in threads:
             thread.join()
         self._in_round = False
@@ -571,7 +563,11 @@ class MujocoBatch:
                 self._failures.update(failed)
                 reached = list(failed)
                 break
-        for arm in reached:
+        self._release(reached)
+
+    def _release(self, arms: list[MujocoSimulator]) -> None:
+        """Wake ``arms`` (under the lock): they compute again, no longer waiting."""
+        for arm in arms:
             self._waiting.discard(arm)
             arm._target = None
             self._running += 1
