@@ -162,6 +162,16 @@ def _mesh(spec: mujoco.MjSpec, name: str, vertices: np.ndarray) -> str:
     return name
 
 
+def _arm_spec(name: str, fastener: FastenerConfig) -> mujoco.MjSpec:
+    """A model named ``name`` holding the arm and ``fastener``'s tool (:func:`_add_arm`), under Drake's gravity."""
+    spec = mujoco.MjSpec()
+    spec.modelname = name
+    spec.compiler.degree = False  # joint ranges in rad, as everywhere in forcealign (MJCF's default is degrees)
+    spec.option.gravity = _drake_arm()[1]
+    _add_arm(spec, fastener)
+    return spec
+
+
 def build_cell(scenario: ScenarioConfig, screw_tilt: tuple[float, float] = (0.0, 0.0)) -> MujocoCell:
     """The cell of ``scenario`` (a drawn world's scenario for a perturbed trial): the arm
     and tool, the socket, the screw (upright, or tilted by ``screw_tilt`` about its foot,
@@ -169,18 +179,14 @@ def build_cell(scenario: ScenarioConfig, screw_tilt: tuple[float, float] = (0.0,
     follows the scenario's hydroelastic modulus (``scenario.mujoco_timeconst``)."""
     fastener, contact, config = scenario.fastener, scenario.contact, scenario.mujoco
     timeconst = mujoco_timeconst(config, contact.hydroelastic_modulus)
-    spec = mujoco.MjSpec()
-    spec.modelname = "forcealign_probe_cell"
-    spec.compiler.degree = False  # joint ranges in rad, as everywhere in forcealign (MJCF's default is degrees)
+    spec = _arm_spec("forcealign_probe_cell", fastener)
     option = spec.option
     option.timestep = config.time_step
-    option.gravity = _drake_arm()[1]
     option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
     option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
     option.impratio = config.impratio
     # MuJoCo 4 finds several contacts per convex pair by default (multiccd), so a flat
     # face resting on a flat face is held at its corners, not at one point.
-    _add_arm(spec, fastener)
     friction = contact.static_friction
 
     tool = spec.body(TOOL_BODY)
@@ -249,10 +255,5 @@ class ControlModel:
 @lru_cache(maxsize=4)
 def build_control_model(fastener: FastenerConfig) -> ControlModel:
     """The arm and ``fastener``'s tool as :func:`build_cell` builds them, nothing else."""
-    spec = mujoco.MjSpec()
-    spec.modelname = "forcealign_control_model"
-    spec.compiler.degree = False
-    spec.option.gravity = _drake_arm()[1]
-    _add_arm(spec, fastener)
-    model = spec.compile()
+    model = _arm_spec("forcealign_control_model", fastener).compile()
     return ControlModel(model, mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, TOOL_BODY))

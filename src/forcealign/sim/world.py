@@ -145,7 +145,7 @@ class SensorModel(LeafSystem):
     def __init__(self, period: float, sensor: SensorPerturbation, tool_pose: int):
         super().__init__()
         self._law = SensorLaw.of(sensor, period)
-        self._delay = sensor.delay_steps
+        self._delay = self._law.delay_steps
         self._tool_pose = tool_pose
         self._input = self.DeclareVectorInputPort("wrench", 6)
         self._poses = self.DeclareAbstractInputPort("body_poses", AbstractValue.Make([RigidTransform()]))
