@@ -54,3 +54,41 @@ def batch_core_seconds(scenario: ScenarioConfig, misalignments: list[PlanarPose]
     start = time.process_time()
     results = batch.run([(world, ProbeRequest(m)) for m in misalignments])
     return (time.process_time() - start) / len(misalignments), results
+
+
+def interleaved_batch_ratios(
+    paper: ScenarioConfig, scenario: ScenarioConfig, misalignments: list[PlanarPose], size: int, rounds: int
+) -> list[tuple[float, float]]:
+    """(paper protocol, MuJoCo batch) CPU seconds per probe in each of ``rounds`` rounds:
+    one probe of the paper's protocol, then a batch of ``size`` MuJoCo probes
+    (``misalignments``, of one draw), in turn. Each round's ratio compares the two at one
+    time, so a drift in the machine's speed between rounds (this kind of VM drifts by up to
+    2x within minutes) does not enter it."""
+    from forcealign.sim.mujoco_robot import MujocoBatch
+    from forcealign.sim.world import draw_world
+
+    reference = engines.simulator(paper)
+    batch = MujocoBatch(scenario, size)
+    world = draw_world(scenario, 0, "sample")
+    jobs = [(world, ProbeRequest(m)) for m in misalignments]
+    batch.run(jobs[:size])  # builds what is built lazily
+    costs = []
+    for k in range(rounds):
+        start = time.process_time()
+        reference.run(ProbeRequest(misalignments[k % len(misalignments)]))
+        paper_cost = time.process_time() - start
+        start = time.process_time()
+        batch.run(jobs)
+        costs.append((paper_cost, (time.process_time() - start) / len(jobs)))
+    return costs
+
+
+def print_rounds(label: str, costs: list[tuple[float, float]], goal: float) -> float:
+    """Each round's ratio and their median (returned), against ``goal``."""
+    ratios = [paper / batch for paper, batch in costs]
+    median = float(np.median(ratios))
+    print(f"{label}, each round's paper protocol probe over its batch's probe: "
+          + ", ".join(f"{paper:.2f}/{batch:.3f} = {ratio:.1f}x" for (paper, batch), ratio in zip(costs, ratios)))
+    print(f"  median {median:.1f}x over {len(ratios)} rounds (range {min(ratios):.1f}-{max(ratios):.1f}x; goal {goal:.0f}x, "
+          f"{'met' if median >= goal else 'not met'})")
+    return median

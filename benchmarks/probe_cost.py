@@ -1,7 +1,7 @@
 """Core-seconds per probe episode: the paper's protocol beside ours, and the ratio between
 them measured in the same run (the figure that travels between machines).
 
-    .venv/bin/python benchmarks/probe_cost.py [--samples N]
+    .venv/bin/python benchmarks/probe_cost.py [--samples N] [--batch N] [--rounds N]
 
 Rows, each with its engine: the paper's protocol (Drake, TAMSI, 1 ms, 4 s descent + 2 s
 settle), the reference (the same protocol with SAP), the default probe (SAP, 20 ms,
@@ -9,8 +9,10 @@ contact phase only), the same probe at the scan preset's 10 ms step, and the def
 probe in MuJoCo (MuJoCo steps 2 ms between the controller's 20 ms updates), one arm and
 ``--batch`` arms stepped together (``--batch`` misalignments of the same draw; how a MuJoCo
 collection worker runs them). The headlines are the default's ratio to the paper's
-protocol in each engine (MuJoCo's in a batch) against the goal of 100x;
-benchmarks/scan_cost.py is the tilt scan's counterpart.
+protocol in each engine against the goal of 100x; MuJoCo's batch headline is the median over
+``--rounds`` rounds, each timing one paper-protocol probe and then one batch, so that the
+machine's drift between rounds stays out of the ratio. benchmarks/scan_cost.py is the tilt
+scan's counterpart.
 """
 
 from __future__ import annotations
@@ -19,7 +21,7 @@ import argparse
 
 import numpy as np
 
-from _common import PAPER_CORE_SECONDS_PER_SAMPLE, batch_core_seconds, core_seconds, machine
+from _common import PAPER_CORE_SECONDS_PER_SAMPLE, batch_core_seconds, core_seconds, interleaved_batch_ratios, machine, print_rounds
 from forcealign.scenario import PlanarPose, ScenarioConfig, apply_overrides, load_scenario
 
 GOAL = 100.0
@@ -30,9 +32,10 @@ def main() -> None:
     parser.add_argument("--samples", type=int, default=4)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--batch", type=int, default=16, help="MuJoCo arms stepped together")
+    parser.add_argument("--rounds", type=int, default=5, help="rounds of the paper protocol and a MuJoCo batch in turn")
     args = parser.parse_args()
-    if args.samples < 1 or args.batch < 1:
-        parser.error(f"--samples {args.samples} --batch {args.batch}: each must be >= 1")
+    if args.samples < 1 or args.batch < 1 or args.rounds < 1:
+        parser.error(f"--samples {args.samples} --batch {args.batch} --rounds {args.rounds}: each must be >= 1")
     rng = np.random.default_rng(args.seed)
     count = max(args.samples, args.batch)
     drawn = [
@@ -62,10 +65,14 @@ def main() -> None:
             f"{scenario.simulation.engine:<7} {name:<44} {cost:6.3f} core-s/sample  {baseline / cost:6.1f}x cheaper than the paper protocol here  "
             f"{PAPER_CORE_SECONDS_PER_SAMPLE / cost:6.1f}x cheaper than the paper's  failed {sum(not r.ok for r in results)}"
         )
-    for engine, row in (("Drake", 2), ("MuJoCo, one arm", 4), (f"MuJoCo, batch of {args.batch}", 5)):
+    for engine, row in (("Drake", 2), ("MuJoCo, one arm", 4)):
         ratio = costs[0] / costs[row]  # the paper protocol over the default
         print(f"headline, {engine}: the default probe costs {100.0 / ratio:.1f} % of the paper protocol ({ratio:.1f}x; goal {GOAL:.0f}x, "
               f"{'met' if ratio >= GOAL else 'not met'})")
+    median = print_rounds(f"MuJoCo, {args.batch} arms in lockstep", interleaved_batch_ratios(load_scenario("paper"), mujoco, drawn[: args.batch],
+                                                                                           args.batch, args.rounds), GOAL)
+    print(f"headline, MuJoCo, batch of {args.batch}: the default probe costs {100.0 / median:.1f} % of the paper protocol ({median:.1f}x, "
+          f"the median of {args.rounds} interleaved rounds; goal {GOAL:.0f}x, {'met' if median >= GOAL else 'not met'})")
 
 
 if __name__ == "__main__":

@@ -2,14 +2,16 @@
 protocol for a plain probe, measured in the same run, and the scan's fidelity to the
 1 ms reference scan on the same misalignments.
 
-    .venv/bin/python benchmarks/scan_cost.py [--samples N]
+    .venv/bin/python benchmarks/scan_cost.py [--samples N] [--batch N] [--rounds N]
 
 Rows: the paper's protocol (a plain probe: TAMSI, 1 ms, 4 s + 2 s; the baseline of the
 ratio), the reference scan (the same protocol with SAP and the scan, 1 ms) and the
 `scan` preset (10 ms) in each engine, and in MuJoCo also ``--batch`` arms stepped together
 (``--batch`` misalignments of the same draw, as a MuJoCo collection worker runs them). The
-headline is the scan's ratio to the paper's protocol against the goal of 33x. Half the misalignments lie within the fine scan model's
-3 mm, half over the whole +-15 mm.
+headline is the scan's ratio to the paper's protocol against the goal of 33x. MuJoCo's batch
+headline is the median over ``--rounds`` rounds, each timing one paper-protocol probe and
+then one batch, so that the machine's drift between rounds stays out of the ratio. Half the
+misalignments lie within the fine scan model's 3 mm, half over the whole +-15 mm.
 """
 
 from __future__ import annotations
@@ -18,7 +20,7 @@ import argparse
 
 import numpy as np
 
-from _common import batch_core_seconds, core_seconds, machine, print_report
+from _common import batch_core_seconds, core_seconds, interleaved_batch_ratios, machine, print_report, print_rounds
 from forcealign.analysis.fidelity import ScanFidelityTolerance, compare_scans, reference_scan_scenario
 from forcealign.scenario import PlanarPose, apply_overrides, load_scenario
 
@@ -39,9 +41,10 @@ def main() -> None:
     parser.add_argument("--samples", type=int, default=4)
     parser.add_argument("--seed", type=int, default=5)
     parser.add_argument("--batch", type=int, default=16, help="MuJoCo arms stepped together")
+    parser.add_argument("--rounds", type=int, default=5, help="rounds of the paper protocol and a MuJoCo batch in turn")
     args = parser.parse_args()
-    if args.samples < 1 or args.batch < 1:
-        parser.error(f"--samples {args.samples} --batch {args.batch}: each must be >= 1")
+    if args.samples < 1 or args.batch < 1 or args.rounds < 1:
+        parser.error(f"--samples {args.samples} --batch {args.batch} --rounds {args.rounds}: each must be >= 1")
     drawn = scan_misalignments(max(args.samples, args.batch), args.seed)
     misalignments = drawn[: args.samples]
     print(f"machine: {machine()}; {args.samples} misalignments")
@@ -63,8 +66,11 @@ def main() -> None:
     cost, _ = batch_core_seconds(apply_overrides(scenario, ["simulation.engine=mujoco"]), drawn, args.batch)
     ratio = paper_cost / cost
     print(f"{f'mujoco: scan preset, {args.batch} arms in lockstep':<44} {cost:6.3f} core-s/sample  {ratio:5.1f}x cheaper than the paper protocol")
-    print(f"headline, mujoco in a batch of {args.batch}: a scan probe costs {100.0 / ratio:.1f} % of the paper protocol ({ratio:.1f}x; "
-          f"goal {GOAL:.0f}x, {'met' if ratio >= GOAL else 'not met'})")
+    costs = interleaved_batch_ratios(load_scenario("paper"), apply_overrides(scenario, ["simulation.engine=mujoco"]), drawn[: args.batch],
+                                     args.batch, args.rounds)
+    median = print_rounds(f"mujoco: scan preset, {args.batch} arms in lockstep", costs, GOAL)
+    print(f"headline, mujoco in a batch of {args.batch}: a scan probe costs {100.0 / median:.1f} % of the paper protocol "
+          f"({median:.1f}x, the median of {args.rounds} interleaved rounds; goal {GOAL:.0f}x, {'met' if median >= GOAL else 'not met'})")
 
 
 if __name__ == "__main__":

@@ -85,6 +85,26 @@ def test_ik_reaches_a_probe_start_pose_and_is_deterministic():
     assert np.allclose(X.rotation().matrix(), target.rotation().matrix(), atol=1e-8)
 
 
+def test_ik_leaves_no_pull_toward_the_seed_in_the_null_space():
+    """The redundancy is resolved: at the answer, the seed's offset has no part in the
+    Jacobian's null space (checked with an SVD pseudo-inverse, not the solver's own
+    projector); a context handed in gives the same answer as a fresh one."""
+    scenario = ScenarioConfig()
+    plant, arm = build_control_plant(scenario.fastener)
+    seed = np.array(scenario.scene.arm_home)
+    target = tip_pose_over(PlanarPose(x=0.53, y=0.02, theta=-0.3), 0.02)
+    q = solve_tip_pose(plant, arm.tip_frame, target, seed)
+    context = plant.CreateDefaultContext()
+    plant.SetPositions(context, q)
+    J = plant.CalcJacobianSpatialVelocity(
+        context, JacobianWrtVariable.kQDot, arm.tip_frame, np.zeros(3), plant.world_frame(), plant.world_frame()
+    )
+    null_projector = np.eye(len(q)) - np.linalg.pinv(J) @ J
+    assert np.linalg.norm(null_projector @ (seed - q)) < 1e-8
+    assert np.linalg.norm(seed - q) > 1e-3  # the arm did move: the check is not of the seed itself
+    assert np.array_equal(solve_tip_pose(plant, arm.tip_frame, target, seed, context=context), q)
+
+
 def test_ik_outside_workspace_fails_with_a_clear_error():
     scenario = ScenarioConfig()
     plant, arm = build_control_plant(scenario.fastener)
@@ -137,3 +157,43 @@ def test_joint_velocity_for_tip_moves_the_tip_at_the_requested_velocity():
         context, JacobianWrtVariable.kV, arm.tip_frame, np.zeros(3), plant.world_frame(), plant.world_frame()
     )
     assert np.allclose(J @ v, V, atol=1e-12)
+
+
+def test_lookups_by_bisection_agree_with_a_scan_of_every_segment():
+    """pose, velocity and displacement find their segments by bisection: at and around every
+    segment boundary, before the start and after the end, they equal a plain scan."""
+    trajectory = (
+        PoseTrajectory(RigidTransform([0.5, 0.0, 0.1]), start_time=0.3)
+        .then_move_to(RigidTransform(RotationMatrix.MakeZRotation(0.4), [0.52, 0.01, 0.06]), 0.7)
+        .then_hold(0.25)
+        .then_move_to(RigidTransform(RotationMatrix.MakeXRotation(0.1), [0.5, -0.02, 0.04]), 0.4)
+        .then_move_to(RigidTransform([0.51, 0.0, 0.03]), 0.05)
+    )
+    segments = trajectory._segments
+
+    def scan_pose(t):
+        for seg in segments:
+            if t < seg.start_time + seg.duration:
+                return seg.pose(seg.progress(t))
+        return trajectory._X_end  # the target as given, after the end
+
+    def scan_displacement(t0, t1):
+        dw, dp = np.zeros(3), np.zeros(3)
+        for seg in segments:
+            if seg.start_time + seg.duration <= t0 or seg.start_time >= t1:
+                continue
+            ds = seg.progress(t1) - seg.progress(t0)
+            dp += ds * seg.translation
+            dw += (ds * seg.angle) * seg.axis_W
+        return dw, dp
+
+    boundaries = [segments[0].start_time] + [seg.start_time + seg.duration for seg in segments]
+    times = sorted({0.0, 2.5, *boundaries, *(b + d for b in boundaries for d in (-1e-12, 1e-12, -0.01, 0.01, 0.02))})
+    for t in times:
+        assert np.array_equal(trajectory.pose(t).GetAsMatrix4(), scan_pose(t).GetAsMatrix4()), t
+        for t1 in (t + 0.01, t + 0.3):
+            dw, dp = trajectory.displacement(t, t1)
+            expected = scan_displacement(t, t1)
+            assert np.array_equal(dw, expected[0]) and np.array_equal(dp, expected[1]), (t, t1)
+    inside = trajectory.velocity(0.5)
+    assert np.linalg.norm(inside) > 0.0 and np.array_equal(trajectory.velocity(10.0), np.zeros(6))

@@ -16,7 +16,8 @@ from forcealign.control.impedance import gains_of_plant
 from forcealign.models.arm import build_control_plant
 from forcealign.scenario import PlanarPose, ScenarioConfig, apply_overrides, load_scenario
 from forcealign.sim.episode import ProbeRequest
-from forcealign.sim.mujoco_robot import MujocoBatch, MujocoSimulator
+from forcealign.sim.mujoco_cell import build_control_model
+from forcealign.sim.mujoco_robot import MujocoBatch, MujocoSimulator, _WrenchLog
 from forcealign.sim.world import draw_world
 from test_data_helpers import CHEAP
 
@@ -165,14 +166,16 @@ def test_an_arm_whose_law_fails_mid_batch_fails_alone(monkeypatch):
     jobs = [(draw_world(scenario, 0, "sample"), ProbeRequest(m)) for m in (PlanarPose(x=0.002), PlanarPose(y=0.001), PlanarPose())]
     batch = MujocoBatch(scenario, 3)
     sick = batch.arms[1]
-    healthy_begin = sick._begin_period
+    lockstep = batch._lockstep
+    healthy_inputs = lockstep._law_inputs
 
-    def begin(b, k):
-        healthy_begin(b, k)
-        if sick._t_period > 0.5:
-            b.M[k] = 0.0
+    def law_inputs(arms, rows):
+        inputs = healthy_inputs(arms, rows)
+        if sick in arms and sick._t_period > 0.5:
+            inputs[5][list(arms).index(sick)] = 0.0  # its mass matrix
+        return inputs
 
-    monkeypatch.setattr(sick, "_begin_period", begin)
+    monkeypatch.setattr(lockstep, "_law_inputs", law_inputs)
     records = batch.run(jobs)
     assert records[1].status == "failed" and "positive definite" in records[1].error
     alone = MujocoSimulator(scenario)
@@ -193,10 +196,10 @@ def test_an_arm_that_raises_mid_batch_ends_its_probe_and_the_batch_runs_again(mo
     sick = batch.arms[0]
     healthy_step = sick._step_world
 
-    def step(tau, R_WS, flange_S):
+    def step(tau):
         if sick._t_period > 0.4:
             raise ValueError("injected")
-        healthy_step(tau, R_WS, flange_S)
+        healthy_step(tau)
 
     monkeypatch.setattr(sick, "_step_world", step)
     outcomes = []
@@ -210,3 +213,55 @@ def test_an_arm_that_raises_mid_batch_ends_its_probe_and_the_batch_runs_again(mo
     assert outcomes[0][1].wrench == outcomes[1][1].wrench
     outside = batch.arms[1].run(ProbeRequest(PlanarPose()))  # an arm of a batch, used on its own: refused, not hung
     assert outside.status == "failed" and "only inside MujocoBatch.run" in outside.error
+
+
+def test_a_control_model_of_many_arms_gives_each_arm_what_a_model_of_it_alone_gives():
+    """One MuJoCo model holding three arms (a lockstep's controller): each arm's Jacobian at
+    its tip, mass matrix and bias at its own (q, v) equal, bit for bit, a one-arm model's."""
+    import mujoco
+
+    fastener = ScenarioConfig().fastener
+    many, one = build_control_model(fastener, 3), build_control_model(fastener, 1)
+    rng = np.random.default_rng(4)
+    q, v = rng.uniform(-1.0, 1.0, (3, many.nv)), rng.uniform(-0.5, 0.5, (3, many.nv))
+    data = mujoco.MjData(many.model)
+    data.qpos[:], data.qvel[:] = q.reshape(-1), v.reshape(-1)
+    mujoco.mj_forward(many.model, data)
+    M_many = np.zeros((many.model.nv, many.model.nv))
+    mujoco.mj_fullM(many.model, data, M_many)
+    alone = mujoco.MjData(one.model)
+    for k in range(3):
+        alone.qpos[:], alone.qvel[:] = q[k], v[k]
+        mujoco.mj_forward(one.model, alone)
+        M = np.zeros((one.nv, one.nv))
+        mujoco.mj_fullM(one.model, alone, M)
+        block = slice(k * many.nv, (k + 1) * many.nv)
+        assert np.array_equal(M_many[block, block], M)
+        others = np.delete(M_many[block, :], np.arange(block.start, block.stop), axis=1)
+        assert not others.any()  # nothing couples one arm to another
+        assert np.array_equal(data.qfrc_bias[block], alone.qfrc_bias)
+        point = alone.xpos[one.tool_bodies[0]].copy()
+        jacp, jacr = np.zeros((3, one.nv)), np.zeros((3, one.nv))
+        mujoco.mj_jac(one.model, alone, jacp, jacr, point, int(one.tool_bodies[0]))
+        jacp_many, jacr_many = np.zeros((3, many.model.nv)), np.zeros((3, many.model.nv))
+        mujoco.mj_jac(many.model, data, jacp_many, jacr_many, point, int(many.tool_bodies[k]))
+        assert np.array_equal(jacp_many[:, block], jacp) and np.array_equal(jacr_many[:, block], jacr)
+        assert np.array_equal(data.xpos[many.tool_bodies[k]], point)
+
+
+def test_the_wrench_log_grows_and_reads_what_a_filter_of_every_entry_reads():
+    log = _WrenchLog(capacity=4)
+    times = np.arange(0, 50) * 0.02
+    wrenches = np.random.default_rng(1).normal(size=(len(times), 6))
+    for t, w in zip(times, wrenches):
+        log.append(t, w)
+    assert len(log) == len(times) and np.array_equal(log.last(), wrenches[-1])
+    for since in (-1.0, 0.0, 0.3, 0.3 + 5e-10, 0.31, 0.98, 5.0):
+        got_t, got_w = log.since(since)
+        keep = times >= since - 1e-9
+        assert np.array_equal(got_t, times[keep]) and np.array_equal(got_w, wrenches[keep]), since
+    got_t, _ = log.since(0.0)
+    got_t[0] = -7.0  # a copy: the log is not changed through it
+    assert log.since(0.0)[0][0] == 0.0
+    log.clear()
+    assert len(log) == 0 and log.since(-1.0)[0].shape == (0,)

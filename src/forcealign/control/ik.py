@@ -13,6 +13,7 @@ import numpy as np
 from pydrake.math import RigidTransform
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import Frame, JacobianWrtVariable
+from pydrake.systems.framework import Context
 
 from forcealign.control.trajectory import rotation_error
 
@@ -27,13 +28,18 @@ def solve_tip_pose(
     X_WT: RigidTransform,
     q_seed: np.ndarray,
     *,
+    context: Context | None = None,
     tolerance: float = 1e-9,
     max_iterations: int = 500,
     damping: float = 1e-3,
 ) -> np.ndarray:
-    context = plant.CreateDefaultContext()
+    """Joint angles that put ``frame`` at X_WT, the redundancy resolved toward ``q_seed``.
+    ``context``: a context of ``plant`` to compute in (its positions are overwritten), so
+    that a caller solving many poses does not build one each time."""
+    context = context or plant.CreateDefaultContext()
     lower, upper = plant.GetPositionLowerLimits(), plant.GetPositionUpperLimits()
     q = np.clip(np.asarray(q_seed, dtype=float), lower, upper)
+    damped = damping**2 * np.eye(6)
     for _ in range(max_iterations):
         plant.SetPositions(context, q)
         X = frame.CalcPoseInWorld(context)
@@ -43,11 +49,20 @@ def solve_tip_pose(
         J = plant.CalcJacobianSpatialVelocity(
             context, JacobianWrtVariable.kQDot, frame, np.zeros(3), plant.world_frame(), plant.world_frame()
         )
-        posture_pull = (np.eye(len(q)) - np.linalg.pinv(J) @ J) @ (q_seed - q)
-        if np.linalg.norm(error) < tolerance and np.linalg.norm(posture_pull) < tolerance:
-            return q
-        J_pinv = J.T @ np.linalg.inv(J @ J.T + damping**2 * np.eye(6))
-        q = np.clip(q + J_pinv @ error + 0.5 * posture_pull, lower, upper)
+        JJT = J @ J.T
+        try:
+            # The pull toward the seed in the null space, (I - J^+ J)(q_seed - q), with
+            # J^+ = J^T (J J^T)^-1 for a J of full row rank: two 6x6 solves cost a sixth of an SVD.
+            offset = q_seed - q
+            posture_pull = offset - J.T @ np.linalg.solve(JJT, J @ offset)
+            if np.linalg.norm(error) < tolerance and np.linalg.norm(posture_pull) < tolerance:
+                return q
+            q = np.clip(q + J.T @ np.linalg.solve(JJT + damped, error) + 0.5 * posture_pull, lower, upper)
+        except np.linalg.LinAlgError as exc:
+            raise IkFailure(
+                f"no joint angles reach tip pose p={np.round(X_WT.translation(), 4).tolist()}: the arm came to a "
+                "singular configuration on the way (stretched out or folded); the target may be outside its workspace"
+            ) from exc
     raise IkFailure(
         f"no joint angles reach tip pose p={np.round(X_WT.translation(), 4).tolist()} "
         f"within {tolerance} after {max_iterations} iterations (residual {np.linalg.norm(error):.2e}); "
@@ -55,11 +70,14 @@ def solve_tip_pose(
     )
 
 
-def joint_velocity_for_tip(plant: MultibodyPlant, frame: Frame, q: np.ndarray, V_WT: np.ndarray) -> np.ndarray:
+def joint_velocity_for_tip(
+    plant: MultibodyPlant, frame: Frame, q: np.ndarray, V_WT: np.ndarray, *, context: Context | None = None
+) -> np.ndarray:
     """Joint velocities that move the tip at V_WT (angular first, in W) with no motion in
     the dynamically consistent null space: v = M^-1 J^T Lambda V_WT, the state an arm
-    under the impedance controller's null-space damping settles into while tracking."""
-    context = plant.CreateDefaultContext()
+    under the impedance controller's null-space damping settles into while tracking.
+    ``context``: as :func:`solve_tip_pose`'s."""
+    context = context or plant.CreateDefaultContext()
     plant.SetPositions(context, q)
     J = plant.CalcJacobianSpatialVelocity(
         context, JacobianWrtVariable.kV, frame, np.zeros(3), plant.world_frame(), plant.world_frame()

@@ -252,16 +252,16 @@ def _apply(A: np.ndarray, x: np.ndarray) -> np.ndarray:
 # Rotations as arrays (wxyz quaternions, 3x3 matrices, rotation vectors), batched.
 
 
+# The Hamilton product's terms, row i of the product being sum_j _SIGN[i, j] a_j b_{_PAIR[i, j]}
+# (in the order of the written-out product, so the sums round as it does).
+_PAIR = np.array([[0, 1, 2, 3], [1, 0, 3, 2], [2, 3, 0, 1], [3, 2, 1, 0]])
+_SIGN = np.array([[1.0, -1.0, -1.0, -1.0], [1.0, 1.0, 1.0, -1.0], [1.0, -1.0, 1.0, 1.0], [1.0, 1.0, -1.0, 1.0]])
+_CONJUGATE = np.array([1.0, -1.0, -1.0, -1.0])
+
+
 def quaternion_multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """The Hamilton product a b (wxyz): the rotation b, then a."""
-    aw, ax, ay, az = a[..., 0], a[..., 1], a[..., 2], a[..., 3]
-    bw, bx, by, bz = b[..., 0], b[..., 1], b[..., 2], b[..., 3]
-    product = np.empty(np.broadcast_shapes(a.shape, b.shape))
-    product[..., 0] = aw * bw - ax * bx - ay * by - az * bz
-    product[..., 1] = aw * bx + ax * bw + ay * bz - az * by
-    product[..., 2] = aw * by - ax * bz + ay * bw + az * bx
-    product[..., 3] = aw * bz + ax * by - ay * bx + az * bw
-    return product
+    return (a[..., None, :] * b[..., _PAIR] * _SIGN).sum(axis=-1)
 
 
 def axis_angle_quaternion(direction: np.ndarray, angle: np.ndarray, norm: np.ndarray) -> np.ndarray:
@@ -308,7 +308,7 @@ def rotation_vector(R: np.ndarray) -> np.ndarray:
 def quaternion_error(quat_desired: np.ndarray, quat: np.ndarray) -> np.ndarray:
     """The angle-axis vector of R_desired R^-1 from wxyz quaternions: :func:`rotation_vector`
     of the same rotation, without the matrices."""
-    conjugate = quat * np.array([1.0, -1.0, -1.0, -1.0])
+    conjugate = quat * _CONJUGATE
     return _quaternion_vector(_canonical(quaternion_multiply(quat_desired, conjugate)))
 
 

@@ -47,7 +47,8 @@ class ForceRegulated:
     def displacement(self, t0: float, t1: float, wrench: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         dw, dp = self.trajectory.displacement(t0, t1)
         error = self.axial.force - wrench[2]  # F_z > 0 pushes the bit up
-        dp[2] = -float(np.clip(self.axial.gain * error, -self.axial.max_speed, self.axial.max_speed)) * (t1 - t0)
+        speed = self.axial.max_speed
+        dp[2] = -min(max(self.axial.gain * float(error), -speed), speed) * (t1 - t0)
         return dw, dp
 
 

@@ -9,6 +9,8 @@ axis, so the reference's displacement between two times is exact and cheap
 
 from __future__ import annotations
 
+import bisect
+import itertools
 import math
 from dataclasses import dataclass
 from typing import Protocol
@@ -64,6 +66,7 @@ class PoseTrajectory:
 
     def __init__(self, X_start: RigidTransform, start_time: float = 0.0):
         self._segments: list[Segment] = []
+        self._ends: list[float] = []  # each segment's end time, increasing: where a time falls, by bisection
         self._X_end = X_start
         self._start_time = start_time
         self._end_time = start_time
@@ -78,6 +81,7 @@ class PoseTrajectory:
         self._segments.append(Segment(self._end_time, duration, self._X_end, translation, angle, axis))
         self._X_end = X_end
         self._end_time += duration
+        self._ends.append(self._segments[-1].start_time + duration)
         return self
 
     def then_hold(self, duration: float) -> PoseTrajectory:
@@ -102,19 +106,22 @@ class PoseTrajectory:
     def end_time(self) -> float:
         return self._end_time
 
+    def _segment_at(self, t: float) -> Segment | None:
+        """The first segment that ends after ``t``; None after the last."""
+        k = bisect.bisect_right(self._ends, t)
+        return self._segments[k] if k < len(self._segments) else None
+
     def pose(self, t: float) -> RigidTransform:
-        for seg in self._segments:
-            if t < seg.start_time + seg.duration:
-                return seg.pose(seg.progress(t))
-        return self._X_end
+        seg = self._segment_at(t)
+        return self._X_end if seg is None else seg.pose(seg.progress(t))
 
     def velocity(self, t: float) -> np.ndarray:
         """V_WT(t): the reference's spatial velocity in W, angular first."""
-        for seg in self._segments:
-            if t < seg.start_time + seg.duration:
-                rate = seg.rate(t)
-                return np.concatenate([(rate * seg.angle) * seg.axis_W, rate * seg.translation])
-        return np.zeros(6)
+        seg = self._segment_at(t)
+        if seg is None:
+            return np.zeros(6)
+        rate = seg.rate(t)
+        return np.concatenate([(rate * seg.angle) * seg.axis_W, rate * seg.translation])
 
     def time_at_height(self, z: float, tolerance: float = 1e-6) -> float:
         """The first time the reference's z falls to ``z`` (bisection; the reference must
@@ -131,9 +138,10 @@ class PoseTrajectory:
         """(rotation vector in W, translation in W) the reference moves from t0 to t1;
         a planned motion ignores the wrench."""
         dp, dw = np.zeros(3), np.zeros(3)
-        for seg in self._segments:
-            if seg.start_time + seg.duration <= t0 or seg.start_time >= t1:
-                continue
+        # The segments that overlap (t0, t1): from the first that ends after t0 to the last that starts before t1.
+        for seg in itertools.islice(self._segments, bisect.bisect_right(self._ends, t0), None):
+            if seg.start_time >= t1:
+                break
             ds = seg.progress(t1) - seg.progress(t0)
             dp += ds * seg.translation
             dw += (ds * seg.angle) * seg.axis_W

@@ -65,6 +65,7 @@ class SimulatedRobot(Robot):
         self._world = draw_world(scenario, 0)
         self._episodes = 0
         self._screw_pose = scenario.scene.screw_pose
+        self._ik: tuple[MultibodyPlant, Context] | None = None  # a context of the control plant for a reset's kinematics
 
     # What an engine supplies.
 
@@ -221,8 +222,11 @@ class SimulatedRobot(Robot):
         carried = self._sensor_state() if self.reads_sensor_model and self._episodes and carry_sensor else None
         t0 = self.pickup_time(trajectory, true_pose, self.probe.belief.head_top if believed_head_top is None else believed_head_top)
         plant, tip_frame = self.control_plant, self.tip_frame
-        q0 = solve_tip_pose(plant, tip_frame, trajectory.pose(t0), np.array(self.scenario.scene.arm_home))
-        v0 = joint_velocity_for_tip(plant, tip_frame, q0, trajectory.velocity(t0))
+        if self._ik is None or self._ik[0] is not plant:
+            self._ik = (plant, plant.CreateDefaultContext())
+        context = self._ik[1]
+        q0 = solve_tip_pose(plant, tip_frame, trajectory.pose(t0), np.array(self.scenario.scene.arm_home), context=context)
+        v0 = joint_velocity_for_tip(plant, tip_frame, q0, trajectory.velocity(t0), context=context)
         self._place(t0, q0, v0, true_pose)
         if self.reads_sensor_model:
             self._episodes += 1

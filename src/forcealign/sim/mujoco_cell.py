@@ -126,24 +126,25 @@ def _drake_arm() -> tuple[tuple[_Link, ...], np.ndarray]:
     return tuple(ordered), plant.gravity_field().gravity_vector().copy()
 
 
-def _add_arm(spec: mujoco.MjSpec, fastener: FastenerConfig) -> None:
+def _add_arm(spec: mujoco.MjSpec, fastener: FastenerConfig, prefix: str = "") -> None:
     """The arm and the tool of ``fastener`` (welded at the sensor face below the flange),
     body by body, with the joints' axes, limits and damping, and a torque motor per joint
-    (unclipped: the controller clips to the effort limits, as on the Drake plant)."""
+    (unclipped: the controller clips to the effort limits, as on the Drake plant). Every
+    name starts with ``prefix`` (a model may hold several arms)."""
     links, _ = _drake_arm()
     tool = _link(TOOL_BODY, ARM_LINKS[-1], RigidTransform([0.0, 0.0, FLANGE_OFFSET]), tool_inertia(fastener))
     bodies = {"world": spec.worldbody}
     for link in (*links, tool):
         body = bodies[link.parent].add_body(
-            name=link.name, pos=link.p_PB, quat=link.quat_PB, mass=link.mass, ipos=link.com, fullinertia=link.inertia,
+            name=prefix + link.name, pos=link.p_PB, quat=link.quat_PB, mass=link.mass, ipos=link.com, fullinertia=link.inertia,
         )
         bodies[link.name] = body
         if link.joint is not None:
             body.add_joint(
-                name=link.joint, type=mujoco.mjtJoint.mjJNT_HINGE, pos=link.joint_pos, axis=link.axis, range=list(link.limits),
-                limited=mujoco.mjtLimited.mjLIMITED_TRUE, damping=link.damping,
+                name=prefix + link.joint, type=mujoco.mjtJoint.mjJNT_HINGE, pos=link.joint_pos, axis=link.axis,
+                range=list(link.limits), limited=mujoco.mjtLimited.mjLIMITED_TRUE, damping=link.damping,
             )
-            spec.add_actuator(name=link.joint, target=link.joint, trntype=mujoco.mjtTrn.mjTRN_JOINT,
+            spec.add_actuator(name=prefix + link.joint, target=prefix + link.joint, trntype=mujoco.mjtTrn.mjTRN_JOINT,
                               ctrllimited=mujoco.mjtLimited.mjLIMITED_FALSE)
 
 
@@ -162,13 +163,15 @@ def _mesh(spec: mujoco.MjSpec, name: str, vertices: np.ndarray) -> str:
     return name
 
 
-def _arm_spec(name: str, fastener: FastenerConfig) -> mujoco.MjSpec:
-    """A model named ``name`` holding the arm and ``fastener``'s tool (:func:`_add_arm`), under Drake's gravity."""
+def _arm_spec(name: str, fastener: FastenerConfig, arms: int = 1) -> mujoco.MjSpec:
+    """A model named ``name`` holding ``arms`` arms with ``fastener``'s tool (:func:`_add_arm`;
+    the first unprefixed, the others' names prefixed ``arm<k>/``), under Drake's gravity."""
     spec = mujoco.MjSpec()
     spec.modelname = name
     spec.compiler.degree = False  # joint ranges in rad, as everywhere in forcealign (MJCF's default is degrees)
     spec.option.gravity = _drake_arm()[1]
-    _add_arm(spec, fastener)
+    for k in range(arms):
+        _add_arm(spec, fastener, f"arm{k}/" if k else "")
     return spec
 
 
@@ -244,16 +247,30 @@ def build_cell(scenario: ScenarioConfig, screw_tilt: tuple[float, float] = (0.0,
 
 @dataclass(frozen=True)
 class ControlModel:
-    """The controller's model of the arm and tool in MuJoCo (no world, no geometry), as
-    Drake's control plant is: what the impedance law's mass matrix, Jacobian and bias
-    come from for MuJoCo arms, so a drawn cell's link masses do not reach the controller."""
+    """The controller's model of ``arms`` arms and their tools in MuJoCo (no world, no
+    geometry; the arms stand in one place and do not touch), as Drake's control plant is:
+    what the impedance law's mass matrix, Jacobian and bias come from for MuJoCo arms, so
+    a drawn cell's link masses do not reach the controller. Arm k's coordinates are
+    ``qpos[k * nv : (k + 1) * nv]`` (and the same in the dofs): the arms' trees are
+    independent, so one arm's quantities are those a model of it alone gives."""
 
     model: mujoco.MjModel
-    tool_body: int
+    tool_bodies: np.ndarray  # arm k's tool body
+    nv: int  # one arm's dofs
+
+    @property
+    def arms(self) -> int:
+        return len(self.tool_bodies)
 
 
-@lru_cache(maxsize=4)
-def build_control_model(fastener: FastenerConfig) -> ControlModel:
-    """The arm and ``fastener``'s tool as :func:`build_cell` builds them, nothing else."""
-    model = _arm_spec("forcealign_control_model", fastener).compile()
-    return ControlModel(model, mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, TOOL_BODY))
+@lru_cache(maxsize=8)
+def build_control_model(fastener: FastenerConfig, arms: int = 1) -> ControlModel:
+    """``arms`` copies of the arm and ``fastener``'s tool as :func:`build_cell` builds them, nothing else."""
+    model = _arm_spec("forcealign_control_model", fastener, arms).compile()
+    nv = model.nv // arms
+    joints = [[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, (f"arm{k}/" if k else "") + name) for name in ARM_JOINTS]
+              for k in range(arms)]
+    if model.nq != model.nv or [int(model.jnt_dofadr[j]) for arm in joints for j in arm] != list(range(model.nv)):
+        raise RuntimeError("the control model's arms do not lie one after another in its coordinates")
+    tools = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, (f"arm{k}/" if k else "") + TOOL_BODY) for k in range(arms)]
+    return ControlModel(model, np.array(tools), nv)

@@ -18,12 +18,13 @@ sensor's model update. Between control times nothing moves, so ``advance_to`` st
 any time, as Drake's simulator does.
 
 :class:`Lockstep` steps a set of arms one period at a time with the laws evaluated once
-for all of them (the arms may stand in different cells: each has its own ``MjModel``).
-:class:`MujocoBatch` runs many probes that way: each probe's unchanged motions
-(``forcealign.control.probe``) in a thread of its own, which waits in ``advance_to``
-while the arms that are due step together; the threads take turns under the GIL, so a
-batch uses one core and shares the controller's Python cost among its arms. A probe's
-record does not depend on the batch it ran in.
+for all of them (the arms may stand in different cells: each has its own ``MjModel``;
+the controller's model holds one copy of the arm per slot, so one call computes every
+arm's kinematics and dynamics). :class:`MujocoBatch` runs many probes that way: each
+probe's unchanged motions (``forcealign.control.probe``) in a greenlet of their own,
+which waits in ``advance_to`` while the arms that are due step together; a batch uses one
+core and shares the controller's Python cost among its arms. A probe's record does not
+depend on the batch it ran in, nor on its slot.
 
 The wrist sensor is MuJoCo's force and torque sensors at the sensor face S: what the
 flange exerts on the tool, in S. As in ``forcealign.sim.wrist_sensor``, the reading is
@@ -33,11 +34,12 @@ tool's weight.
 
 from __future__ import annotations
 
+import functools
 import math
-import threading
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+import greenlet
 import mujoco
 import numpy as np
 from pydrake.common.eigen_geometry import Quaternion
@@ -50,7 +52,7 @@ from forcealign.control.impedance import gains_of_plant
 from forcealign.control.record import ProbeResult
 from forcealign.control.trajectory import PoseTrajectory, Reference
 from forcealign.models.arm import build_control_plant, rotate_wrench
-from forcealign.scenario import PlanarPose, ScenarioConfig
+from forcealign.scenario import FastenerConfig, PlanarPose, ScenarioConfig
 from forcealign.sim.episode import ProbeRequest, SimulatedRobot
 from forcealign.sim.mujoco_cell import MujocoCell, build_cell, build_control_model
 from forcealign.sim.world import ARM_LINKS, SensorLaw, WorldDraw
@@ -79,34 +81,9 @@ def _controller(scenario: ScenarioConfig) -> _Controller:
                        X_ST.rotation().ToQuaternion().wxyz(), SensorLaw.of(scenario.perturbation.sensor, period))
 
 
-class _Buffers:
-    """One tick's arrays for ``n`` arms, which each arm fills in its own row."""
-
-    def __init__(self, n: int, nv: int, substeps: int):
-        self.q, self.v, self.bias = np.zeros((n, nv)), np.zeros((n, nv)), np.zeros((n, nv))
-        self.J, self.M = np.zeros((n, 6, nv)), np.zeros((n, nv, nv))  # J's angular rows first
-        self.R_WS, self.p_WSo, self.quat_WS = np.zeros((n, 3, 3)), np.zeros((n, 3)), np.zeros((n, 4))
-        self.state, self.lateral = np.zeros((n, laws.STATE_SIZE)), np.zeros(n)
-        self.R_steps, self.flange_steps = np.zeros((n, substeps, 3, 3)), np.zeros((n, substeps, 6))
-        self.weight_W, self.p_SoScm_S = np.zeros((n, 3)), np.zeros((n, 3))
-        self.readings, self.dw, self.dp = np.zeros((n, 6)), np.zeros((n, 3)), np.zeros((n, 3))
-        self.force_limit, self.accommodated = np.zeros(n), np.zeros(n, dtype=bool)
-
-
-@dataclass(frozen=True)
-class _ControlViews:
-    """Views into the control model's data that its computations refresh in place."""
-
-    qpos: np.ndarray
-    qvel: np.ndarray
-    R_WS: np.ndarray  # the tool frame's
-    p_WSo: np.ndarray
-    quat_WS: np.ndarray
-    bias: np.ndarray
-
-    @classmethod
-    def of(cls, data: mujoco.MjData, tool: int) -> _ControlViews:
-        return cls(data.qpos, data.qvel, data.xmat[tool].reshape(3, 3), data.xpos[tool], data.xquat[tool], data.qfrc_bias)
+def _substeps(scenario: ScenarioConfig) -> int:
+    """MuJoCo's steps per control period."""
+    return int(round(scenario.simulation.time_step / scenario.mujoco.time_step))
 
 
 def _slice(indices: np.ndarray) -> slice:
@@ -121,10 +98,40 @@ def _slice(indices: np.ndarray) -> slice:
 class Lockstep:
     """Steps arms of one scenario one control period at a time, the laws evaluated once for
     all the arms due (:meth:`tick`). Arms that advance on their own (no :class:`MujocoBatch`)
-    tick alone."""
+    each have one of their own.
 
-    def __init__(self) -> None:
-        self._buffers: dict[tuple[int, int, int], _Buffers] = {}  # by arms ticked, their dofs and MuJoCo steps per period
+    Each arm holds a slot (:meth:`join`): its rows of the arrays the laws read and write
+    (the accommodation's state, the reference's settings, the period's steps) and its copy
+    of the arm in the controller's model (``mujoco_cell.build_control_model``, one arm per
+    slot). So a tick computes every arm's kinematics, mass matrix and bias in one call,
+    and a row that changes only with a reference or a cell is written only then."""
+
+    def __init__(self, controller: _Controller, fastener: FastenerConfig, capacity: int, substeps: int):
+        self._controller = controller
+        self._control = build_control_model(fastener, capacity)
+        self._data = mujoco.MjData(self._control.model)
+        n, nv = capacity, self._control.nv
+        self._slots = 0
+        # Views of the controller's model, which its computations refresh in place.
+        self.q, self.v = self._data.qpos.reshape(n, nv), self._data.qvel.reshape(n, nv)
+        self._bias = self._data.qfrc_bias.reshape(n, nv)
+        self._M = np.zeros((n * nv, n * nv))
+        self._jac = np.zeros((n, 6, n * nv))  # each arm's tip Jacobian over every dof, angular rows first
+        self._jac_rows = [(self._jac[k, 3:], self._jac[k, :3]) for k in range(n)]  # mj_jac's outputs: translational, angular
+        self._tools = self._control.tool_bodies
+        self._everyone = list(range(n))
+        # Rows by slot.
+        self.state = np.zeros((n, laws.STATE_SIZE))
+        self.lateral, self.force_limit, self.accommodated = np.ones(n), np.full(n, math.inf), np.ones(n, dtype=bool)
+        self.R_steps, self.flange_steps = np.zeros((n, substeps, 3, 3)), np.zeros((n, substeps, 6))
+        self.weight_W, self.p_SoScm_S = np.zeros((n, 3)), np.zeros((n, 3))
+
+    def join(self) -> int:
+        """A free slot, for an arm to hold."""
+        if self._slots == len(self._tools):
+            raise ValueError(f"a lockstep of {len(self._tools)} arms is full")
+        self._slots += 1
+        return self._slots - 1
 
     def tick(self, arms: Sequence[MujocoSimulator]) -> dict[MujocoSimulator, Exception]:
         """The next control time of each arm: the torque from its state there, its MuJoCo
@@ -132,31 +139,23 @@ class Lockstep:
         Returns the arms whose step failed (the law, the reference, MuJoCo), with what it
         raised: they are not to be ticked again, and the others are as if those arms had not
         been in the tick."""
-        first = arms[0]
-        control = first._controller
-        shape = (len(arms), first._control_model.model.nv, first._substeps)
-        if shape not in self._buffers:
-            self._buffers[shape] = _Buffers(*shape)
-        b = self._buffers[shape]
+        control = self._controller
+        slots = [arm._slot for arm in arms]
+        # Every arm in slot order reads the arrays whole (views); a subset, its rows gathered.
+        rows: slice | list[int] = slice(None) if slots == self._everyone else slots
         failed: dict[MujocoSimulator, Exception] = {}
-        for k, arm in enumerate(arms):
+        for arm in arms:
             try:
-                arm._begin_period(b, k)
+                arm._begin_period()
             except Exception as exc:  # noqa: BLE001 - one arm's failure is its probe's, not the tick's
                 failed[arm] = exc
-        # The tip frame T from the tool frame S, for every arm at once.
-        R_ST, p_STo = control.X_ST.rotation().matrix(), control.X_ST.translation()
-        R_WT = b.R_WS @ R_ST
-        p_WT = b.p_WSo + b.R_WS @ p_STo
-        quat_WT = laws.quaternion_multiply(b.quat_WS, control.quat_ST)
-        inputs = (b.q, b.v, R_WT, p_WT, b.J, b.M, b.bias, laws.quaternion_error(b.state[:, 3:7], quat_WT),
-                  b.state[:, :3], b.state[:, 7:13], b.lateral)
+        inputs = self._law_inputs(arms, rows)
         try:
             tau = laws.impedance_torque(control.gains, *inputs)
         except RuntimeError:
             # Some arm's law has no answer (a matrix that is not positive definite, or a row an
             # arm that failed left unfilled): find which, each on its own rows, and leave it out.
-            tau = np.zeros_like(b.q)
+            tau = np.zeros((len(arms), self._control.nv))
             for k, arm in enumerate(arms):
                 if arm not in failed:
                     try:
@@ -166,29 +165,59 @@ class Lockstep:
         for k, arm in enumerate(arms):
             if not failed or arm not in failed:
                 try:
-                    arm._step_world(tau[k], b.R_steps[k], b.flange_steps[k])
+                    arm._step_world(tau[k])
                 except Exception as exc:  # noqa: BLE001 - as above
                     failed[arm] = exc
-        raw = contact_wrenches(b.R_steps, b.flange_steps, b.weight_W, b.p_SoScm_S)
+        raw = contact_wrenches(self.R_steps[rows], self.flange_steps[rows], self.weight_W[rows], self.p_SoScm_S[rows])
         period = control.period
+        readings, dw, dp = np.zeros((len(arms), 6)), np.zeros((len(arms), 3)), np.zeros((len(arms), 3))
         for k, arm in enumerate(arms):
             if not failed or arm not in failed:
                 try:
-                    b.readings[k] = arm._log(raw[k])
-                    b.dw[k], b.dp[k] = arm._reference.displacement(arm._t_period, arm._t_period + period, b.readings[k])
+                    readings[k] = arm._log(raw[k])
+                    dw[k], dp[k] = arm._reference.displacement(arm._t_period, arm._t_period + period, readings[k])
+                    arm._end_period()
                 except Exception as exc:  # noqa: BLE001 - as above
                     failed[arm] = exc
+        # Eq. 1's update of every arm's command at once (an arm's own period ends with the sensor's).
         updated = laws.accommodate(
-            b.state, b.readings, b.dw, b.dp, gain=control.gain, force_limit=b.force_limit, accommodated=b.accommodated,
-            period=control.period,
+            self.state[rows], readings, dw, dp, gain=control.gain, force_limit=self.force_limit[rows],
+            accommodated=self.accommodated[rows], period=period,
         )
-        for k, arm in enumerate(arms):
-            if not failed or arm not in failed:
-                try:
-                    arm._end_period(updated[k])
-                except Exception as exc:  # noqa: BLE001 - as above
-                    failed[arm] = exc
+        if failed:
+            kept = [k for k, arm in enumerate(arms) if arm not in failed]
+            self.state[[slots[k] for k in kept]] = updated[kept]
+        else:
+            self.state[rows] = updated
         return failed
+
+    def _law_inputs(self, arms: Sequence[MujocoSimulator], rows: slice | list[int]) -> tuple[np.ndarray, ...]:
+        """The impedance law's inputs for ``arms`` (slots ``rows``) from the state each arm's
+        :meth:`MujocoSimulator._begin_period` put in the controller's model: q, v; the tip
+        frame's pose; J, angular rows first, at the tip; M; the bias; the orientation error,
+        the command's position and velocity; the reference's lateral scale."""
+        model, data, control = self._control.model, self._data, self._controller
+        # Positions (kinematics, the mass matrix) and velocities (the bias): no contact, no solve.
+        mujoco.mj_fwdPosition(model, data)
+        mujoco.mj_fwdVelocity(model, data)
+        tools = self._tools[rows]
+        R_WS = data.xmat[tools].reshape(-1, 3, 3)
+        # The tip frame T from the tool frame S, for every arm at once.
+        R_WT = R_WS @ control.X_ST.rotation().matrix()
+        p_WT = data.xpos[tools] + R_WS @ control.X_ST.translation()
+        quat_WT = laws.quaternion_multiply(data.xquat[tools], control.quat_ST)
+        for arm, p_WTo in zip(arms, p_WT):
+            jacp, jacr = self._jac_rows[arm._slot]
+            mujoco.mj_jac(model, data, jacp, jacr, p_WTo, int(self._tools[arm._slot]))
+        mujoco.mj_fullM(model, data, self._M)
+        # Each arm's own block: its tip's Jacobian over its dofs, its mass matrix.
+        n, nv = len(self._tools), self._control.nv
+        blocks = self._everyone if isinstance(rows, slice) else rows
+        J = self._jac.reshape(n, 6, n, nv)[blocks, :, blocks, :]
+        M = self._M.reshape(n, nv, n, nv)[blocks, :, blocks, :]
+        state = self.state[rows]
+        return (self.q[rows], self.v[rows], R_WT, p_WT, J, M, self._bias[rows],
+                laws.quaternion_error(state[:, 3:7], quat_WT), state[:, :3], state[:, 7:13], self.lateral[rows])
 
 
 def contact_wrenches(R_WS: np.ndarray, flange_S: np.ndarray, weight_W: np.ndarray, p_SoScm_S: np.ndarray) -> np.ndarray:
@@ -209,6 +238,35 @@ def contact_wrenches(R_WS: np.ndarray, flange_S: np.ndarray, weight_W: np.ndarra
     return wrench
 
 
+class _WrenchLog:
+    """The readings logged at control times, in arrays that grow by doubling: an append
+    and a read of the recent ones cost the same however long the episode has run."""
+
+    def __init__(self, capacity: int = 1024):
+        self._times, self._wrenches, self._n = np.empty(capacity), np.empty((capacity, 6)), 0
+
+    def __len__(self) -> int:
+        return self._n
+
+    def append(self, t: float, wrench: np.ndarray) -> None:
+        if self._n == len(self._times):
+            self._times = np.concatenate([self._times, np.empty(self._n)])
+            self._wrenches = np.concatenate([self._wrenches, np.empty((self._n, 6))])
+        self._times[self._n], self._wrenches[self._n] = t, wrench
+        self._n += 1
+
+    def last(self) -> np.ndarray:
+        return self._wrenches[self._n - 1].copy()
+
+    def since(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """The times at or after ``t`` (to 1e-9 s) and their readings; the times increase."""
+        start = int(np.searchsorted(self._times[: self._n], t - 1e-9, side="left"))
+        return self._times[start : self._n].copy(), self._wrenches[start : self._n].copy()
+
+    def clear(self) -> None:
+        self._n = 0
+
+
 class MujocoSimulator(SimulatedRobot):
     """One arm in MuJoCo, behind the same primitives as the Drake simulation
     (:class:`forcealign.sim.episode.ProbeSimulator`). ``batch``: the :class:`MujocoBatch`
@@ -219,23 +277,27 @@ class MujocoSimulator(SimulatedRobot):
         super().__init__(scenario, tareable)
         self._controller = controller or _controller(scenario)
         self._batch = batch
-        self._alone = Lockstep()  # its own arrays: arms that advance alone may do so in threads of their own
-        self._control_model = build_control_model(scenario.fastener)
-        self._control_data = mujoco.MjData(self._control_model.model)
-        self._control_views = _ControlViews.of(self._control_data, self._control_model.tool_body)
-        self._p_STo = self._controller.X_ST.translation()
+        # The lockstep that advances it and its slot there: the batch's, or one of its own
+        # (arms that advance alone may do so in threads of their own).
+        self._lockstep = batch._lockstep if batch is not None else Lockstep(self._controller, scenario.fastener, 1, _substeps(scenario))
+        self._slot = self._lockstep.join()
+        # Views of its rows: the controller's state, which the lockstep's laws update, and its
+        # coordinates in the controller's model.
+        self._state = self._lockstep.state[self._slot]
+        self._q_control, self._v_control = self._lockstep.q[self._slot], self._lockstep.v[self._slot]
+        # Each MuJoCo step's rows: its R_WS as MuJoCo lays it out (9 numbers), its flange wrench.
+        steps_R = self._lockstep.R_steps[self._slot].reshape(-1, 9)
+        self._step_rows = list(zip(steps_R, self._lockstep.flange_steps[self._slot]))
         self._sensor_model = tareable or not scenario.perturbation.sensor.nominal
         self._period = scenario.simulation.time_step
-        self._substeps = int(round(scenario.simulation.time_step / scenario.mujoco.time_step))
-        self._times: list[float] = []
-        self._wrenches: list[np.ndarray] = []
+        self._substeps = _substeps(scenario)
+        self._log_W = _WrenchLog()
         self._t = 0.0
         self._next = 0  # the next control time, as a multiple of the period
         self._t_period = 0.0  # the control time being ticked
         self._target: float | None = None  # where a batched advance_to waits to get to
-        self._reference: Reference = PoseTrajectory(RigidTransform())
-        self._force_limit = math.inf
-        self._state = laws.initial_state(np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0]), np.zeros(6))
+        self._reference: Reference
+        self._reset_command(PoseTrajectory(RigidTransform()), math.inf)
         self._clear_sensor()
         self._rebuild(self._world)
 
@@ -254,8 +316,8 @@ class MujocoSimulator(SimulatedRobot):
         self._link_masses = model.body_mass[self._arm_bodies].copy()
         self._link_inertias = model.body_inertia[self._arm_bodies].copy()
         tool = self.cell.tool_body
-        self._tool_weight_W = float(model.body_mass[tool]) * model.opt.gravity.copy()
-        self._p_SoScm_S = model.body_ipos[tool].copy()
+        self._lockstep.weight_W[self._slot] = float(model.body_mass[tool]) * model.opt.gravity
+        self._lockstep.p_SoScm_S[self._slot] = model.body_ipos[tool]
 
     # The controller's models and state.
 
@@ -293,14 +355,19 @@ class MujocoSimulator(SimulatedRobot):
             self._drift_S, self._tare_S = (value.copy() for value in carried)
 
     def _reset_command(self, trajectory: PoseTrajectory, force_limit: float) -> None:
-        self._reference, self._force_limit = trajectory, force_limit
+        self._use_reference(trajectory)
+        self._lockstep.force_limit[self._slot] = force_limit
         X0 = trajectory.pose(self._t)
-        self._state = laws.initial_state(X0.translation(), X0.rotation().ToQuaternion().wxyz(), trajectory.velocity(self._t))
+        self._state[:] = laws.initial_state(X0.translation(), X0.rotation().ToQuaternion().wxyz(), trajectory.velocity(self._t))
 
     def follow(self, reference: Reference) -> None:
-        self._reference = reference
-        self._state = self._state.copy()
+        self._use_reference(reference)
         self._state[14] = 0.0
+
+    def _use_reference(self, reference: Reference) -> None:
+        self._reference = reference
+        lockstep, slot = self._lockstep, self._slot
+        lockstep.lateral[slot], lockstep.accommodated[slot] = reference.lateral_stiffness_scale, reference.accommodated
 
     def commanded_pose(self) -> RigidTransform:
         return RigidTransform(Quaternion(self._state[3:7]), self._state[:3])
@@ -319,8 +386,8 @@ class MujocoSimulator(SimulatedRobot):
     def wrench(self) -> np.ndarray:
         # The last reading logged: the wrench of the period that ended now (Drake's reads the
         # step that begins now, which MuJoCo has not taken yet); before the first, no contact.
-        if self._wrenches:
-            return self._wrenches[-1].copy()
+        if len(self._log_W):
+            return self._log_W.last()
         self._t_period = self._t
         return self._read(np.zeros(6))
 
@@ -332,55 +399,37 @@ class MujocoSimulator(SimulatedRobot):
     def _R_WS(self) -> np.ndarray:
         return self.data.xmat[self.cell.tool_body].reshape(3, 3)
 
-    def _begin_period(self, b: _Buffers, k: int) -> None:
-        """The control time ``_next``: row ``k`` of the tick's arrays, the impedance law's
-        inputs of the state there from the controller's model (q, v; the tool frame's pose;
-        J, angular rows first, at the tip; M; the bias), and the accommodation's."""
+    def _begin_period(self) -> None:
+        """The control time ``_next``: the arm's state there into its slot of the controller's
+        model, from which the lockstep computes the impedance law's inputs."""
         self._t_period = self._next * self._period
         if self._sensor_model:
             self._R_WS_read = self._R_WS().copy()
-        model, control, views = self._control_model.model, self._control_data, self._control_views
-        views.qpos[:] = b.q[k] = self._qpos
-        views.qvel[:] = b.v[k] = self._qvel
-        # Positions (kinematics, the mass matrix) and velocities (the bias): no contact, no solve.
-        mujoco.mj_fwdPosition(model, control)
-        mujoco.mj_fwdVelocity(model, control)
-        R_WS = views.R_WS
-        b.R_WS[k], b.p_WSo[k], b.quat_WS[k] = R_WS, views.p_WSo, views.quat_WS
-        mujoco.mj_jac(model, control, b.J[k, 3:], b.J[k, :3], views.p_WSo + R_WS @ self._p_STo, self._control_model.tool_body)
-        mujoco.mj_fullM(model, control, b.M[k])
-        # MuJoCo's bias is C(q, v) v less the gravity torques: what Drake's law adds when it compensates gravity.
-        b.bias[k] = views.bias
-        b.state[k] = self._state
-        reference = self._reference
-        b.lateral[k], b.force_limit[k], b.accommodated[k] = reference.lateral_stiffness_scale, self._force_limit, reference.accommodated
-        b.weight_W[k], b.p_SoScm_S[k] = self._tool_weight_W, self._p_SoScm_S
+        self._q_control[:] = self._qpos
+        self._v_control[:] = self._qvel
 
-    def _step_world(self, tau: np.ndarray, R_WS: np.ndarray, flange_S: np.ndarray) -> None:
+    def _step_world(self, tau: np.ndarray) -> None:
         """MuJoCo's steps to the next control time under ``tau``, each step's R_WS and flange
-        wrench (in S, of the state it stepped from) into ``R_WS`` and ``flange_S`` for
-        :func:`contact_wrenches`."""
-        model, data = self.cell.model, self.data
+        wrench (in S, of the state it stepped from) into the arm's rows of the lockstep's
+        arrays, for :func:`contact_wrenches`."""
+        model, data, step = self.cell.model, self.data, mujoco.mj_step
         self._ctrl[:] = tau
         xmat, flange = self._xmat_tool, self._flange
-        R_rows = R_WS.view()
-        R_rows.shape = (self._substeps, 9)  # each step's R_WS as MuJoCo lays it out (a view: never a copy)
-        for k in range(self._substeps):
-            mujoco.mj_step(model, data)
-            R_rows[k] = xmat
-            flange_S[k] = flange
+        for R_rows, flange_row in self._step_rows:
+            step(model, data)
+            R_rows[:] = xmat
+            flange_row[:] = flange
         mujoco.mj_kinematics(model, data)  # the poses of the state stepped to, for tip_pose and the next period
 
     def _log(self, raw: np.ndarray) -> np.ndarray:
         """The period's contact wrench ``raw`` read and logged at its control time."""
         self._raw = raw
         reading = self._read(raw)
-        self._times.append(self._t_period)
-        self._wrenches.append(reading)
+        self._log_W.append(self._t_period, reading)
         return reading
 
-    def _end_period(self, state: np.ndarray) -> None:
-        self._state = state
+    def _end_period(self) -> None:
+        """The sensor's model and the clock move on to the next control time (the lockstep updates the command)."""
         sensor = self._controller.sensor
         if self._sensor_model:
             if sensor.delay_steps:
@@ -402,11 +451,13 @@ class MujocoSimulator(SimulatedRobot):
                 if self.aborted():
                     return False
             return True
-        if self._batch is not None and self._due(t):
-            self._batch.wait_for(self, t)
-        while self._due(t):
-            for exc in self._alone.tick([self]).values():
-                raise exc
+        if self._batch is not None:
+            if self._due(t):
+                self._batch.wait_for(self, t)
+        else:
+            while self._due(t):
+                for exc in self._lockstep.tick([self]).values():
+                    raise exc
         self._t = max(t, self._t)
         return True
 
@@ -421,14 +472,10 @@ class MujocoSimulator(SimulatedRobot):
         return self.data.qpos[self.cell.qpos].copy()
 
     def wrench_history(self, since: float) -> tuple[np.ndarray, np.ndarray]:
-        times = np.array(self._times)
-        wrenches = np.array(self._wrenches).reshape(-1, 6)
-        keep = times >= since - 1e-9
-        return times[keep], wrenches[keep]
+        return self._log_W.since(since)
 
     def _clear_log(self) -> None:
-        self._times.clear()
-        self._wrenches.clear()
+        self._log_W.clear()
 
     def _place(self, t0: float, q0: np.ndarray, v0: np.ndarray, true_pose: PlanarPose) -> None:
         cell, model, data = self.cell, self.cell.model, self.data
@@ -466,36 +513,33 @@ class MujocoSimulator(SimulatedRobot):
 class MujocoBatch:
     """``size`` MuJoCo arms of one scenario that run probes in lockstep (:meth:`run`).
 
-    Each probe runs in a thread of its own on its own arm; an arm's ``advance_to`` hands
-    its target to :meth:`wait_for` and sleeps, and once every arm's thread is asleep or
-    done, the arms still short of their targets tick together (:meth:`Lockstep.tick`)
-    until one reaches its target and is woken."""
+    Each probe's motions run in a greenlet of their own on their own arm: an arm's
+    ``advance_to`` hands its target to :meth:`wait_for`, which switches back to
+    :meth:`run`'s loop. Once every probe is waiting or done, the loop ticks the arms still
+    short of their targets together (:meth:`Lockstep.tick`) until one reaches its target,
+    and switches back to it. Greenlets switch in one thread at points the code names, so a
+    batch runs on one core without the operating system's thread switches, locks or the
+    interpreter's lock handed between threads (which on two cores moved the work between
+    them and cost a third of a scan's time)."""
 
     def __init__(self, scenario: ScenarioConfig, size: int, tareable: bool = False):
         if size < 1:
             raise ValueError(f"batch size = {size} must be >= 1")
         controller = _controller(scenario)
+        self._lockstep = Lockstep(controller, scenario.fastener, size, _substeps(scenario))
         self.arms = [MujocoSimulator(scenario, tareable, batch=self, controller=controller) for _ in range(size)]
-        self._lockstep = Lockstep()
-        self._changed = threading.Condition()
-        self._running = 0  # threads that are computing (not waiting in wait_for, not done)
+        self._probes: dict[MujocoSimulator, greenlet.greenlet] = {}  # the round's probe of each arm
+        self._loop: greenlet.greenlet | None = None  # the greenlet running the round's loop
         self._waiting: set[MujocoSimulator] = set()
-        self._wake: dict[MujocoSimulator, threading.Event] = {arm: threading.Event() for arm in self.arms}
-        self._failures: dict[MujocoSimulator, Exception] = {}  # what an arm's tick raised, for its thread to raise
-        self._in_round = False
+        self._failures: dict[MujocoSimulator, Exception] = {}  # what an arm's tick raised, for its probe to raise
 
     def wait_for(self, arm: MujocoSimulator, t: float) -> None:
-        """Called from ``arm``'s thread: sleep until the batch has ticked it to ``t``."""
-        if not self._in_round:
+        """Called from ``arm``'s probe: back to the batch's loop until it has ticked the arm to ``t``."""
+        if self._loop is None or greenlet.getcurrent() is not self._probes.get(arm):
             raise RuntimeError("an arm of a MujocoBatch advances only inside MujocoBatch.run")
-        wake = self._wake[arm]
-        wake.clear()
-        with self._changed:
-            arm._target = t
-            self._waiting.add(arm)
-            self._running -= 1
-            self._changed.notify()
-        wake.wait()
+        arm._target = t
+        self._waiting.add(arm)
+        self._loop.switch()
         failure = self._failures.pop(arm, None)
         if failure is not None:
             raise failure
@@ -503,6 +547,8 @@ class MujocoBatch:
     def run(self, jobs: Sequence[tuple[WorldDraw, ProbeRequest]]) -> list[ProbeResult | BaseException]:
         """Each (cell, request) as one probe on an arm of its own, at most ``size`` at a time;
         the records (or what a probe raised) in the order of ``jobs``."""
+        if self._loop is not None:
+            raise RuntimeError("a MujocoBatch runs one set of jobs at a time")
         results: list[ProbeResult | BaseException] = []
         for start in range(0, len(jobs), len(self.arms)):
             results += self._run_round(jobs[start : start + len(self.arms)])
@@ -517,58 +563,46 @@ class MujocoBatch:
                 results[k] = arm.run(request)
             except BaseException as exc:  # noqa: BLE001 - handed to the caller with its probe
                 results[k] = exc
-            finally:
-                with self._changed:
-                    self._running -= 1
-                    self._changed.notify()
 
-        threads = [
-            threading.Thread(target=probe, args=(k, arm, world, request), daemon=True)
+        self._loop = greenlet.getcurrent()
+        self._waiting.clear()
+        self._failures.clear()
+        # Each probe's greenlet returns here (its parent) when it ends.
+        self._probes = {
+            arm: greenlet.greenlet(functools.partial(probe, k, arm, world, request))
             for k, (arm, (world, request)) in enumerate(zip(self.arms, jobs))
-        ]
-        with self._changed:
-            self._running = len(threads)
-            self._waiting.clear()
-            self._failures.clear()
-            self._in_round = True
-        for thread in threads:
-            thread.start()
-        with self._changed:
-            while True:
-                while self._running:
-                    self._changed.wait()
-                if not self._waiting:
-                    break
+        }
+        try:
+            for resume in self._probes.values():
+                resume.switch()  # runs until it first waits, or ends
+            while self._waiting:
                 try:
-                    self._step_waiting()
+                    woken = self._step_waiting()
                 except Exception as exc:  # noqa: BLE001 - not one arm's (those come back from the tick)
                     # Every probe waiting ends with it; the finished ones keep their records.
-                    self._failures.update(dict.fromkeys(self._waiting, exc))
-                    self._release(list(self._waiting))
-        for thread in threads:
-            thread.join()
-        self._in_round = False
-        return [result if result is not None else RuntimeError("the probe's thread ended without a record") for result in results]
+                    woken = [arm for arm in self.arms if arm in self._waiting]
+                    self._failures.update(dict.fromkeys(woken, exc))
+                for arm in woken:
+                    self._waiting.discard(arm)
+                    arm._target = None
+                    self._probes[arm].switch()
+        finally:
+            self._loop = None
+            self._probes = {}
+        return [result if result is not None else RuntimeError("the probe ended without a record") for result in results]
 
-    def _step_waiting(self) -> None:
+    def _step_waiting(self) -> list[MujocoSimulator]:
         """Tick the waiting arms together until at least one has reached its target or
-        failed; wake those (a failed arm's thread raises what its tick raised)."""
+        failed; those, to wake (a failed arm's probe raises what its tick raised)."""
+        waiting = [arm for arm in self.arms if arm in self._waiting]  # in slot order: a tick of all reads whole arrays
         while True:
-            due = [arm for arm in self._waiting if arm._target is not None and arm._due(arm._target)]
-            reached = [arm for arm in self._waiting if arm not in due]
+            due: list[MujocoSimulator] = []
+            reached: list[MujocoSimulator] = []
+            for arm in waiting:
+                (due if arm._target is not None and arm._due(arm._target) else reached).append(arm)
             if reached:
-                break
+                return reached
             failed = self._lockstep.tick(due)
             if failed:
                 self._failures.update(failed)
-                reached = list(failed)
-                break
-        self._release(reached)
-
-    def _release(self, arms: list[MujocoSimulator]) -> None:
-        """Wake ``arms`` (under the lock): they compute again, no longer waiting."""
-        for arm in arms:
-            self._waiting.discard(arm)
-            arm._target = None
-            self._running += 1
-            self._wake[arm].set()
+                return list(failed)
