@@ -13,6 +13,7 @@ import bisect
 import itertools
 import math
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Protocol
 
 import numpy as np
@@ -45,6 +46,14 @@ class Segment:
 
     def progress(self, t: float) -> float:
         return minimum_jerk((t - self.start_time) / self.duration)
+
+    @cached_property
+    def steps(self) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
+        """The translation and the axis times the angle as floats, for displacements in plain
+        arithmetic (the control loop asks for one every period)."""
+        tx, ty, tz = (float(c) for c in self.translation)
+        ax, ay, az = (float(c) for c in self.axis_W)
+        return (tx, ty, tz), (ax, ay, az)
 
     def rate(self, t: float) -> float:
         """d progress / dt in 1/s."""
@@ -137,15 +146,17 @@ class PoseTrajectory:
     def displacement(self, t0: float, t1: float, wrench: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """(rotation vector in W, translation in W) the reference moves from t0 to t1;
         a planned motion ignores the wrench."""
-        dp, dw = np.zeros(3), np.zeros(3)
+        px = py = pz = wx = wy = wz = 0.0
         # The segments that overlap (t0, t1): from the first that ends after t0 to the last that starts before t1.
         for seg in itertools.islice(self._segments, bisect.bisect_right(self._ends, t0), None):
             if seg.start_time >= t1:
                 break
             ds = seg.progress(t1) - seg.progress(t0)
-            dp += ds * seg.translation
-            dw += (ds * seg.angle) * seg.axis_W
-        return dw, dp
+            (tx, ty, tz), (ax, ay, az) = seg.steps
+            px, py, pz = px + ds * tx, py + ds * ty, pz + ds * tz
+            turn = ds * seg.angle
+            wx, wy, wz = wx + turn * ax, wy + turn * ay, wz + turn * az
+        return np.array([wx, wy, wz]), np.array([px, py, pz])
 
 
 def move_duration(distance: float, max_speed: float, max_acceleration: float) -> float:
