@@ -8,11 +8,12 @@ import math
 
 import numpy as np
 import pytest
-from pydrake.common.eigen_geometry import AngleAxis, Quaternion
+from pydrake.common.eigen_geometry import AngleAxis
 from pydrake.math import RotationMatrix
 
 from forcealign.control import laws
 from forcealign.control.impedance import gains_of_plant
+from forcealign.control.trajectory import rotation_error
 from forcealign.models.arm import build_control_plant
 from forcealign.scenario import PlanarPose, ScenarioConfig, apply_overrides, load_scenario
 from forcealign.sim.episode import ProbeRequest
@@ -33,24 +34,28 @@ def _random_rotations(rng, n, near_pi=False):
 
 
 @pytest.mark.parametrize("near_pi", [False, True])
-def test_rotations_agree_with_drakes_at_every_angle(near_pi):
+def test_the_quaternion_error_is_drakes_rotation_error_at_every_angle(near_pi):
+    """quaternion_error(q_C, q_T), batched, is the angle-axis vector of R_WC R_WT^T that
+    Drake's ``trajectory.rotation_error`` gives, for relative turns up to 180 degrees and
+    for either sign of either quaternion."""
     rng = np.random.default_rng(1)
-    rotations = _random_rotations(rng, 20, near_pi)
-    R = np.stack([r.matrix() for r in rotations])
-    quat = laws.matrix_to_quaternion(R)
-    for k, r in enumerate(rotations):
-        q_drake = r.ToQuaternion().wxyz()
-        # One rotation, q or -q: the product with Drake's is +-1.
-        assert abs(abs(quat[k] @ q_drake) - 1.0) < 1e-12
-        assert np.allclose(RotationMatrix(Quaternion(quat[k])).matrix(), r.matrix(), atol=1e-12)
-        vector = laws.rotation_vector(R[k])
-        angle_axis = r.ToAngleAxis()
+    targets = _random_rotations(rng, 20)
+    turns = _random_rotations(rng, 20, near_pi)
+    commands = [turn.multiply(target) for turn, target in zip(turns, targets)]
+    signs = rng.choice([-1.0, 1.0], size=(20, 2))
+    q_C = np.stack([r.ToQuaternion().wxyz() for r in commands]) * signs[:, :1]
+    q_T = np.stack([r.ToQuaternion().wxyz() for r in targets]) * signs[:, 1:]
+    vectors = laws.quaternion_error(q_C, q_T)
+    for k, (command, target) in enumerate(zip(commands, targets)):
+        expected = rotation_error(command, target)
         if near_pi:  # at 180 degrees +axis and -axis are one rotation
-            assert abs(np.linalg.norm(vector) - angle_axis.angle()) < 1e-9
-            assert abs(abs(vector @ angle_axis.axis()) - angle_axis.angle()) < 1e-6
+            assert abs(np.linalg.norm(vectors[k]) - np.linalg.norm(expected)) < 1e-9
+            assert abs(abs(vectors[k] @ expected) - np.linalg.norm(expected) ** 2) < 1e-6
         else:
-            assert np.allclose(vector, angle_axis.angle() * angle_axis.axis(), atol=1e-10)
-    assert np.allclose(laws.rotation_vector(np.eye(3)), 0.0)
+            assert np.allclose(vectors[k], expected, atol=1e-10)
+        assert np.array_equal(laws.quaternion_error(q_C[k], q_T[k]), vectors[k])  # one arm, the batch's row
+    identity = np.array([1.0, 0.0, 0.0, 0.0])
+    assert np.array_equal(laws.quaternion_error(identity, identity), np.zeros(3))
 
 
 def test_a_batch_of_arms_is_each_arms_law():
@@ -68,10 +73,9 @@ def test_a_batch_of_arms_is_each_arms_law():
         p_WC=rng.normal(size=(n, 3)), V_WC=rng.normal(size=(n, 6)),
     )
     R_WC = np.stack([r.matrix() for r in _random_rotations(rng, n)])
-    inputs["rotation_error"] = laws.rotation_vector(R_WC @ np.swapaxes(inputs["R_WT"], 1, 2))
-    # The quaternions' error is the matrices' (the MuJoCo arms use one, Drake's system the other).
-    from_quaternions = laws.quaternion_error(laws.matrix_to_quaternion(R_WC), laws.matrix_to_quaternion(inputs["R_WT"]))
-    assert np.allclose(from_quaternions, inputs["rotation_error"], atol=1e-12)
+    inputs["rotation_error"] = np.stack(
+        [rotation_error(RotationMatrix(R_WC[k]), RotationMatrix(inputs["R_WT"][k])) for k in range(n)]
+    )
     scales = np.array([1.0, 2.0, 1.0, 0.5, 1.0])
     batched = laws.impedance_torque(gains, **inputs, lateral_scale=scales)
     for k in range(n):

@@ -150,7 +150,7 @@ def impedance_torque(
 ) -> np.ndarray:
     """Eq. 2: the joint torques that pull the tip frame T (pose R_WT, p_WT; spatial-velocity
     Jacobian J, angular rows first, in W) toward the command C (``rotation_error``, the
-    angle-axis vector of R_WC R_WT^T from :func:`rotation_vector` or :func:`quaternion_error`;
+    angle-axis vector of R_WC R_WT^T from :func:`quaternion_error` or Drake's rotations;
     p_WC; V_WC), with the task frame's x-y stiffness times ``lateral_scale`` (damping kept
     at the ratio).
 
@@ -249,7 +249,7 @@ def _apply(A: np.ndarray, x: np.ndarray) -> np.ndarray:
     return A @ x if A.ndim == 2 else np.einsum("...ij,...j->...i", A, x)
 
 
-# Rotations as arrays (wxyz quaternions, 3x3 matrices, rotation vectors), batched.
+# Rotations as arrays (wxyz quaternions, rotation vectors), batched.
 
 
 # The Hamilton product's terms, row i of the product being sum_j _SIGN[i, j] a_j b_{_PAIR[i, j]}
@@ -277,37 +277,10 @@ def _canonical(quat: np.ndarray) -> np.ndarray:
     return np.where(quat[..., :1] < 0.0, -quat, quat)
 
 
-def matrix_to_quaternion(R: np.ndarray) -> np.ndarray:
-    """The wxyz quaternion (w >= 0) of a rotation matrix, accurate at every angle: the
-    largest of 1 + trace and the three diagonal forms picks the branch (Shepperd)."""
-    m00, m11, m22 = R[..., 0, 0], R[..., 1, 1], R[..., 2, 2]
-    candidates = np.stack([1.0 + m00 + m11 + m22, 1.0 + m00 - m11 - m22, 1.0 - m00 + m11 - m22, 1.0 - m00 - m11 + m22], axis=-1)
-    branch = np.argmax(candidates, axis=-1)
-    s = 2.0 * np.sqrt(np.maximum(np.take_along_axis(candidates, branch[..., None], axis=-1)[..., 0], 1e-300))
-    d21, d02, d10 = R[..., 2, 1] - R[..., 1, 2], R[..., 0, 2] - R[..., 2, 0], R[..., 1, 0] - R[..., 0, 1]
-    s21, s02, s10 = R[..., 2, 1] + R[..., 1, 2], R[..., 0, 2] + R[..., 2, 0], R[..., 1, 0] + R[..., 0, 1]
-    options = np.stack(
-        [
-            np.stack([s / 4.0, d21 / s, d02 / s, d10 / s], axis=-1),
-            np.stack([d21 / s, s / 4.0, s10 / s, s02 / s], axis=-1),
-            np.stack([d02 / s, s10 / s, s / 4.0, s21 / s], axis=-1),
-            np.stack([d10 / s, s02 / s, s21 / s, s / 4.0], axis=-1),
-        ],
-        axis=-2,
-    )
-    quat = np.take_along_axis(options, branch[..., None, None], axis=-2)[..., 0, :]
-    return _canonical(quat)
-
-
-def rotation_vector(R: np.ndarray) -> np.ndarray:
-    """The angle-axis vector (angle in [0, pi] times the unit axis) of a rotation matrix:
-    correct for any angle, where the small-angle vee(skew) form vanishes at 180 degrees."""
-    return _quaternion_vector(matrix_to_quaternion(R))
-
-
 def quaternion_error(quat_desired: np.ndarray, quat: np.ndarray) -> np.ndarray:
-    """The angle-axis vector of R_desired R^-1 from wxyz quaternions: :func:`rotation_vector`
-    of the same rotation, without the matrices."""
+    """The angle-axis vector (angle in [0, pi] times the unit axis) of R_desired R^-1 from
+    wxyz quaternions: correct for any angle, where the small-angle vee(skew) form of the
+    matrices vanishes at 180 degrees."""
     conjugate = quat * _CONJUGATE
     return _quaternion_vector(_canonical(quaternion_multiply(quat_desired, conjugate)))
 
