@@ -10,12 +10,13 @@ from pathlib import Path
 from forcealign.data.backend_process import run_process_pool
 from forcealign.data.errors import SpecError
 from forcealign.data.plan import SampleRequest, plan_samples, random_order
-from forcealign.data.runner import DEFAULT_BATCH, RunnerFactory, probe_runner
+from forcealign.data.runner import RunnerFactory, probe_runner
 from forcealign.data.spec import DatasetSpec
 from forcealign.data.writer import DatasetWriter
 from forcealign.parallel import Backend
 from forcealign.progress import progress_bar
 from forcealign.scenario import ScenarioConfig
+from forcealign.sim.engines import ENGINES
 
 
 @dataclass(frozen=True)
@@ -50,8 +51,8 @@ def collect(
     The rows depend only on the spec (and the scenario it names), never on ``workers``,
     ``backend`` or how often the run was interrupted. ``shard_size`` rows, or
     ``flush_interval_s`` seconds of work, make one shard. ``batch_size`` requests go to
-    a worker at a time (default: the engine's, ``runner.DEFAULT_BATCH``); it changes no
-    row. A batch's rows are journalled as soon as it finishes, so a SIGKILL loses only the
+    a worker at a time (default: the engine's ``default_batch``, ``forcealign.sim.engines``);
+    it changes no row. A batch's rows are journalled as soon as it finishes, so a SIGKILL loses only the
     batches being simulated.
     """
     if workers < 1:
@@ -65,7 +66,7 @@ def collect(
     if batch_size is not None and batch_size < 1:
         raise SpecError(f"batch_size = {batch_size} must be >= 1")
     scenario = spec.scenario_config()
-    batch = batch_size or DEFAULT_BATCH[scenario.simulation.engine]
+    batch = batch_size or ENGINES[scenario.simulation.engine].default_batch
     plan = plan_samples(spec, scenario)
     folder = Path(out_dir)
     writer = DatasetWriter.open(folder, spec, scenario, plan, shard_size, flush_interval_s)

@@ -3,9 +3,9 @@
 A runner factory is a picklable callable ``factory(scenario) -> runner`` called once
 per worker; ``runner(requests) -> list`` gives, for each request in order, a
 :class:`ProbeResult`'s fields or the exception that stopped it. Making the factory a
-parameter lets tests inject failures and lets an engine run a batch its own way: Drake
-one probe after another, MuJoCo a batch of arms in lockstep
-(``forcealign.sim.mujoco_robot.MujocoBatch``), the Python cost of a step shared.
+parameter lets tests inject failures; the default runs the engine's own batch
+(``forcealign.sim.engines``): Drake one probe after another, MuJoCo a batch of arms in
+lockstep, the Python cost of a step shared.
 A row does not depend on the batch it ran in.
 """
 
@@ -13,17 +13,13 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Sequence
-from typing import get_args
 
 from forcealign.control.record import ProbeResult, describe_failure
 from forcealign.data.plan import SampleRequest
-from forcealign.scenario import EngineName, PlanarPose, ScenarioConfig
+from forcealign.scenario import PlanarPose, ScenarioConfig
 
 Runner = Callable[[Sequence[SampleRequest]], list]
 RunnerFactory = Callable[[ScenarioConfig], Runner]
-# Requests a worker is handed at once: MuJoCo steps that many arms together; Drake gains nothing from more than one.
-DEFAULT_BATCH: dict[EngineName, int] = {"drake": 1, "mujoco": 16}
-assert set(DEFAULT_BATCH) == set(get_args(EngineName)), "every EngineName needs a batch size"
 
 
 def one_by_one(run: Callable[[SampleRequest], dict]) -> Runner:
@@ -42,36 +38,21 @@ def one_by_one(run: Callable[[SampleRequest], dict]) -> Runner:
 
 
 def probe_runner(scenario: ScenarioConfig) -> Runner:
-    """The default: the scenario's engine, built here once per worker; each request in its
-    own cell when the scenario is perturbed (``forcealign.sim.world``)."""
+    """The default: the scenario's engine's batch (``forcealign.sim.engines.batch``), built
+    here once per worker for the first batch's size; each request in its own cell when the
+    scenario is perturbed (``forcealign.sim.world``)."""
     # The engine loads in the worker that simulates, not in the process that plans a collection.
+    from forcealign.sim import engines
     from forcealign.sim.episode import ProbeRequest
     from forcealign.sim.world import draw_world
+
+    built: list[engines.ProbeBatch] = []
 
     def job(request: SampleRequest):
         x, y, theta = request.screw_pose
         dx, dy, dtheta = request.misalignment
         probe = ProbeRequest(misalignment=PlanarPose(x=dx, y=dy, theta=dtheta), screw_pose=PlanarPose(x=x, y=y, theta=theta))
         return draw_world(scenario, request.sample_id, "sample"), probe
-
-    if scenario.simulation.engine == "mujoco":
-        return _mujoco_runner(scenario, job)
-    from forcealign.sim import engines
-
-    simulator = engines.simulator(scenario)
-
-    def run(request: SampleRequest) -> dict:
-        world, probe = job(request)
-        simulator.use_world(world)
-        return simulator.run(probe).to_dict()
-
-    return one_by_one(run)
-
-
-def _mujoco_runner(scenario: ScenarioConfig, job) -> Runner:
-    from forcealign.sim.mujoco_robot import MujocoBatch
-
-    batches: dict[int, MujocoBatch] = {}  # by size: a plan's last batch may be shorter
 
     def runner(requests: Sequence[SampleRequest]) -> list:
         jobs: list = []
@@ -81,9 +62,11 @@ def _mujoco_runner(scenario: ScenarioConfig, job) -> Runner:
             except Exception as exc:  # noqa: BLE001 - a request that cannot start is its own failed row
                 jobs.append(exc)
         runnable = [j for j in jobs if not isinstance(j, Exception)]
-        if runnable and len(runnable) not in batches:
-            batches[len(runnable)] = MujocoBatch(scenario, len(runnable))
-        done = iter(batches[len(runnable)].run(runnable) if runnable else [])
+        if not runnable:
+            return jobs
+        if not built:
+            built.append(engines.batch(scenario, len(runnable)))
+        done = iter(built[0].run(runnable))
         return [j if isinstance(j, Exception) else _row(next(done)) for j in jobs]
 
     return runner
