@@ -216,6 +216,7 @@ class Lockstep:
         J = self._jac.reshape(n, 6, n, nv)[blocks, :, blocks, :]
         M = self._M.reshape(n, nv, n, nv)[blocks, :, blocks, :]
         state = self.state[rows]
+        # MuJoCo's bias is C(q, v) v less the gravity torques: what Drake's law adds when it compensates gravity.
         return (self.q[rows], self.v[rows], R_WT, p_WT, J, M, self._bias[rows],
                 laws.quaternion_error(state[:, 3:7], quat_WT), state[:, :3], state[:, 7:13], self.lateral[rows])
 
