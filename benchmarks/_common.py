@@ -43,7 +43,7 @@ def core_seconds(scenario: ScenarioConfig, misalignments: list[PlanarPose]) -> t
 
 def batch_core_seconds(scenario: ScenarioConfig, misalignments: list[PlanarPose], size: int) -> tuple[float, list]:
     """Mean CPU seconds per probe of MuJoCo arms stepped ``size`` at a time in lockstep
-    (``MujocoBatch``; its threads share one core, and process time counts them all), after
+    (``MujocoBatch``: its probes share one core and one thread), after
     one batch to build what is built lazily."""
     from forcealign.sim.mujoco_robot import MujocoBatch
     from forcealign.sim.world import draw_world
@@ -56,7 +56,7 @@ def batch_core_seconds(scenario: ScenarioConfig, misalignments: list[PlanarPose]
     return (time.process_time() - start) / len(misalignments), results
 
 
-def interleaved_batch_ratios(
+def interleaved_batch_costs(
     paper: ScenarioConfig, scenario: ScenarioConfig, misalignments: list[PlanarPose], size: int, rounds: int
 ) -> list[tuple[float, float]]:
     """(paper protocol, MuJoCo batch) CPU seconds per probe in each of ``rounds`` rounds:
@@ -71,7 +71,8 @@ def interleaved_batch_ratios(
     batch = MujocoBatch(scenario, size)
     world = draw_world(scenario, 0, "sample")
     jobs = [(world, ProbeRequest(m)) for m in misalignments]
-    batch.run(jobs[:size])  # builds what is built lazily
+    batch.run(jobs[:size])  # builds what is built lazily, in both
+    reference.run(ProbeRequest(misalignments[0]))
     costs = []
     for k in range(rounds):
         start = time.process_time()
@@ -83,12 +84,11 @@ def interleaved_batch_ratios(
     return costs
 
 
-def print_rounds(label: str, costs: list[tuple[float, float]], goal: float) -> float:
-    """Each round's ratio and their median (returned), against ``goal``."""
+def print_rounds(label: str, costs: list[tuple[float, float]]) -> float:
+    """Each round's ratio and their median (returned)."""
     ratios = [paper / batch for paper, batch in costs]
     median = float(np.median(ratios))
     print(f"{label}, each round's paper protocol probe over its batch's probe: "
           + ", ".join(f"{paper:.2f}/{batch:.3f} = {ratio:.1f}x" for (paper, batch), ratio in zip(costs, ratios)))
-    print(f"  median {median:.1f}x over {len(ratios)} rounds (range {min(ratios):.1f}-{max(ratios):.1f}x; goal {goal:.0f}x, "
-          f"{'met' if median >= goal else 'not met'})")
+    print(f"  median {median:.1f}x over {len(ratios)} rounds (range {min(ratios):.1f}-{max(ratios):.1f}x)")
     return median

@@ -21,7 +21,7 @@ import argparse
 
 import numpy as np
 
-from _common import PAPER_CORE_SECONDS_PER_SAMPLE, batch_core_seconds, core_seconds, interleaved_batch_ratios, machine, print_rounds
+from _common import PAPER_CORE_SECONDS_PER_SAMPLE, batch_core_seconds, core_seconds, interleaved_batch_costs, machine, print_rounds
 from forcealign.scenario import PlanarPose, ScenarioConfig, apply_overrides, load_scenario
 
 GOAL = 100.0
@@ -69,8 +69,8 @@ def main() -> None:
         ratio = costs[0] / costs[row]  # the paper protocol over the default
         print(f"headline, {engine}: the default probe costs {100.0 / ratio:.1f} % of the paper protocol ({ratio:.1f}x; goal {GOAL:.0f}x, "
               f"{'met' if ratio >= GOAL else 'not met'})")
-    median = print_rounds(f"MuJoCo, {args.batch} arms in lockstep", interleaved_batch_ratios(load_scenario("paper"), mujoco, drawn[: args.batch],
-                                                                                           args.batch, args.rounds), GOAL)
+    costs = interleaved_batch_costs(load_scenario("paper"), mujoco, drawn[: args.batch], args.batch, args.rounds)
+    median = print_rounds(f"MuJoCo, {args.batch} arms in lockstep", costs)
     print(f"headline, MuJoCo, batch of {args.batch}: the default probe costs {100.0 / median:.1f} % of the paper protocol ({median:.1f}x, "
           f"the median of {args.rounds} interleaved rounds; goal {GOAL:.0f}x, {'met' if median >= GOAL else 'not met'})")
 

@@ -20,7 +20,7 @@ import argparse
 
 import numpy as np
 
-from _common import batch_core_seconds, core_seconds, interleaved_batch_ratios, machine, print_report, print_rounds
+from _common import batch_core_seconds, core_seconds, interleaved_batch_costs, machine, print_report, print_rounds
 from forcealign.analysis.fidelity import ScanFidelityTolerance, compare_scans, reference_scan_scenario
 from forcealign.scenario import PlanarPose, apply_overrides, load_scenario
 
@@ -66,9 +66,9 @@ def main() -> None:
     cost, _ = batch_core_seconds(apply_overrides(scenario, ["simulation.engine=mujoco"]), drawn, args.batch)
     ratio = paper_cost / cost
     print(f"{f'mujoco: scan preset, {args.batch} arms in lockstep':<44} {cost:6.3f} core-s/sample  {ratio:5.1f}x cheaper than the paper protocol")
-    costs = interleaved_batch_ratios(load_scenario("paper"), apply_overrides(scenario, ["simulation.engine=mujoco"]), drawn[: args.batch],
+    costs = interleaved_batch_costs(load_scenario("paper"), apply_overrides(scenario, ["simulation.engine=mujoco"]), drawn[: args.batch],
                                      args.batch, args.rounds)
-    median = print_rounds(f"mujoco: scan preset, {args.batch} arms in lockstep", costs, GOAL)
+    median = print_rounds(f"mujoco: scan preset, {args.batch} arms in lockstep", costs)
     print(f"headline, mujoco in a batch of {args.batch}: a scan probe costs {100.0 / median:.1f} % of the paper protocol "
           f"({median:.1f}x, the median of {args.rounds} interleaved rounds; goal {GOAL:.0f}x, {'met' if median >= GOAL else 'not met'})")
 

@@ -105,6 +105,28 @@ def test_ik_leaves_no_pull_toward_the_seed_in_the_null_space():
     assert np.array_equal(solve_tip_pose(plant, arm.tip_frame, target, seed, context=context), q)
 
 
+def test_the_null_space_part_is_the_pseudo_inverses_away_from_and_at_a_singular_arm():
+    """The IK's pull toward its seed: from two 6x6 solves where J J^T is well conditioned,
+    and at the stretched-out arm (q = 0, J of rank 5) the pseudo-inverse's, still a projection."""
+    from forcealign.control.ik import _null_space_part
+
+    scenario = ScenarioConfig()
+    plant, arm = build_control_plant(scenario.fastener)
+    context = plant.CreateDefaultContext()
+    offset = np.random.default_rng(3).normal(size=plant.num_positions())
+    for q in (np.array(scenario.scene.arm_home), np.zeros(plant.num_positions())):
+        plant.SetPositions(context, q)
+        J = plant.CalcJacobianSpatialVelocity(
+            context, JacobianWrtVariable.kQDot, arm.tip_frame, np.zeros(3), plant.world_frame(), plant.world_frame()
+        )
+        part = _null_space_part(J, offset)
+        expected = (np.eye(len(q)) - np.linalg.pinv(J) @ J) @ offset
+        assert np.allclose(part, expected, atol=1e-9)
+        assert np.allclose(_null_space_part(J, part), part, atol=1e-9)  # a projection
+        assert np.linalg.norm(J @ part) < 1e-9  # moves no part of the tip
+    assert np.linalg.matrix_rank(J) < 6  # the second arm pose is singular
+
+
 def test_ik_outside_workspace_fails_with_a_clear_error():
     scenario = ScenarioConfig()
     plant, arm = build_control_plant(scenario.fastener)

@@ -269,3 +269,52 @@ def test_the_wrench_log_grows_and_reads_what_a_filter_of_every_entry_reads():
     assert log.since(0.0)[0][0] == 0.0
     log.clear()
     assert len(log) == 0 and log.since(-1.0)[0].shape == (0,)
+
+
+def test_an_interrupt_in_a_batch_ends_the_run_and_the_batch_runs_again(monkeypatch):
+    """A KeyboardInterrupt raised inside one probe is not that probe's record: it leaves
+    run() (so a collection stops and journals nothing for the batch), and the batch runs
+    the same jobs again afterwards with the records they get alone."""
+    scenario = apply_overrides(ScenarioConfig(), ["simulation.engine=mujoco", *CHEAP])
+    jobs = [(draw_world(scenario, 0, "sample"), ProbeRequest(m)) for m in (PlanarPose(x=0.002), PlanarPose())]
+    batch = MujocoBatch(scenario, 2)
+    sick = batch.arms[1]
+    healthy_end = sick._end_period
+
+    def end():
+        healthy_end()
+        if sick._t_period > 0.3:
+            raise KeyboardInterrupt
+
+    monkeypatch.setattr(sick, "_end_period", end)
+    with pytest.raises(KeyboardInterrupt):
+        batch.run(jobs)
+    monkeypatch.setattr(sick, "_end_period", healthy_end)
+    again = batch.run(jobs)
+    alone = MujocoSimulator(scenario)
+    for (world, request), record in zip(jobs, again):
+        alone.use_world(world)
+        assert record.ok and record.wrench == alone.run(request).wrench
+
+
+def test_a_reference_whose_settings_change_is_read_every_period():
+    """The lateral stiffness scale and the accommodation flag are read from the reference
+    each control period (as Drake's systems read them), not once when it is followed."""
+    from forcealign.control.trajectory import PoseTrajectory
+
+    scenario = apply_overrides(ScenarioConfig(), ["simulation.engine=mujoco", *CHEAP])
+    arm = MujocoSimulator(scenario)
+
+    class Softening(PoseTrajectory):
+        @property
+        def lateral_stiffness_scale(self) -> float:
+            return 1.0 if arm.time < self.start_time + 0.1 else 0.25
+
+    arm.run(ProbeRequest(PlanarPose()))
+    reference = Softening(arm.commanded_pose(), start_time=arm.time)
+    reference.then_hold(0.3)
+    arm.follow(reference)
+    arm.advance_to(reference.start_time + 0.05)
+    seen_early = float(arm._lockstep.lateral[arm._slot])
+    arm.advance_to(reference.start_time + 0.2)
+    assert seen_early == 1.0 and arm._lockstep.lateral[arm._slot] == 0.25

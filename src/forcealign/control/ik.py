@@ -36,7 +36,7 @@ def solve_tip_pose(
     """Joint angles that put ``frame`` at X_WT, the redundancy resolved toward ``q_seed``.
     ``context``: a context of ``plant`` to compute in (its positions are overwritten), so
     that a caller solving many poses does not build one each time."""
-    context = context or plant.CreateDefaultContext()
+    context = plant.CreateDefaultContext() if context is None else context
     lower, upper = plant.GetPositionLowerLimits(), plant.GetPositionUpperLimits()
     q = np.clip(np.asarray(q_seed, dtype=float), lower, upper)
     damped = damping**2 * np.eye(6)
@@ -49,25 +49,31 @@ def solve_tip_pose(
         J = plant.CalcJacobianSpatialVelocity(
             context, JacobianWrtVariable.kQDot, frame, np.zeros(3), plant.world_frame(), plant.world_frame()
         )
-        JJT = J @ J.T
-        try:
-            # The pull toward the seed in the null space, (I - J^+ J)(q_seed - q), with
-            # J^+ = J^T (J J^T)^-1 for a J of full row rank: two 6x6 solves cost a sixth of an SVD.
-            offset = q_seed - q
-            posture_pull = offset - J.T @ np.linalg.solve(JJT, J @ offset)
-            if np.linalg.norm(error) < tolerance and np.linalg.norm(posture_pull) < tolerance:
-                return q
-            q = np.clip(q + J.T @ np.linalg.solve(JJT + damped, error) + 0.5 * posture_pull, lower, upper)
-        except np.linalg.LinAlgError as exc:
-            raise IkFailure(
-                f"no joint angles reach tip pose p={np.round(X_WT.translation(), 4).tolist()}: the arm came to a "
-                "singular configuration on the way (stretched out or folded); the target may be outside its workspace"
-            ) from exc
+        posture_pull = _null_space_part(J, q_seed - q)
+        if np.linalg.norm(error) < tolerance and np.linalg.norm(posture_pull) < tolerance:
+            return q
+        q = np.clip(q + J.T @ np.linalg.solve(J @ J.T + damped, error) + 0.5 * posture_pull, lower, upper)
     raise IkFailure(
         f"no joint angles reach tip pose p={np.round(X_WT.translation(), 4).tolist()} "
         f"within {tolerance} after {max_iterations} iterations (residual {np.linalg.norm(error):.2e}); "
         "the target may be outside the arm's workspace"
     )
+
+
+def _null_space_part(J: np.ndarray, offset: np.ndarray) -> np.ndarray:
+    """(I - J^+ J) offset: the part of a joint offset that does not move the tip. Where J
+    J^T is well conditioned, J^+ = J^T (J J^T)^-1 from a 6x6 solve (a sixth of an SVD's
+    cost); near a singular arm (stretched out, folded), the pseudo-inverse, whose cut-off
+    drops the directions the arm cannot move in."""
+    JJT = J @ J.T
+    try:
+        pivots = np.diag(np.linalg.cholesky(JJT))
+        well_conditioned = bool(pivots.min() > 1e-4 * pivots.max())  # cond(J J^T) below about 1e8
+    except np.linalg.LinAlgError:
+        well_conditioned = False
+    if well_conditioned:
+        return offset - J.T @ np.linalg.solve(JJT, J @ offset)
+    return offset - np.linalg.pinv(J) @ (J @ offset)
 
 
 def joint_velocity_for_tip(
@@ -77,7 +83,7 @@ def joint_velocity_for_tip(
     the dynamically consistent null space: v = M^-1 J^T Lambda V_WT, the state an arm
     under the impedance controller's null-space damping settles into while tracking.
     ``context``: as :func:`solve_tip_pose`'s."""
-    context = context or plant.CreateDefaultContext()
+    context = plant.CreateDefaultContext() if context is None else context
     plant.SetPositions(context, q)
     J = plant.CalcJacobianSpatialVelocity(
         context, JacobianWrtVariable.kV, frame, np.zeros(3), plant.world_frame(), plant.world_frame()

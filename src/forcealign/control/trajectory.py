@@ -49,8 +49,8 @@ class Segment:
 
     @cached_property
     def steps(self) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
-        """The translation and the axis times the angle as floats, for displacements in plain
-        arithmetic (the control loop asks for one every period)."""
+        """The translation and the unit axis as floats, for displacements in plain arithmetic
+        (the control loop asks for one every period)."""
         tx, ty, tz = (float(c) for c in self.translation)
         ax, ay, az = (float(c) for c in self.axis_W)
         return (tx, ty, tz), (ax, ay, az)

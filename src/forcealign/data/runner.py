@@ -38,15 +38,18 @@ def one_by_one(run: Callable[[SampleRequest], dict]) -> Runner:
 
 
 def probe_runner(scenario: ScenarioConfig) -> Runner:
-    """The default: the scenario's engine's batch (``forcealign.sim.engines.batch``), built
-    here once per worker for the first batch's size; each request in its own cell when the
-    scenario is perturbed (``forcealign.sim.world``)."""
+    """The default: the scenario's engine's batch (``forcealign.sim.engines.batch``), one per
+    batch size a worker is handed where the engine steps its arms together (a plan's last
+    batch may be shorter), one for every size otherwise; each request in its own cell when
+    the scenario is perturbed (``forcealign.sim.world``). The first is built here, so that
+    an engine that cannot be built fails the worker at once rather than every row."""
     # The engine loads in the worker that simulates, not in the process that plans a collection.
     from forcealign.sim import engines
     from forcealign.sim.episode import ProbeRequest
     from forcealign.sim.world import draw_world
 
-    built: list[engines.ProbeBatch] = []
+    by_size = engines.ENGINES[scenario.simulation.engine].steps_together
+    batches: dict[int, engines.ProbeBatch] = {1: engines.batch(scenario, 1)}
 
     def job(request: SampleRequest):
         x, y, theta = request.screw_pose
@@ -64,9 +67,10 @@ def probe_runner(scenario: ScenarioConfig) -> Runner:
         runnable = [j for j in jobs if not isinstance(j, Exception)]
         if not runnable:
             return jobs
-        if not built:
-            built.append(engines.batch(scenario, len(runnable)))
-        done = iter(built[0].run(runnable))
+        size = len(runnable) if by_size else 1
+        if size not in batches:
+            batches[size] = engines.batch(scenario, size)
+        done = iter(batches[size].run(runnable))
         return [j if isinstance(j, Exception) else _row(next(done)) for j in jobs]
 
     return runner

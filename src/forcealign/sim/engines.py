@@ -54,11 +54,14 @@ class OneAtATime:
 
 @dataclass(frozen=True)
 class Engine:
-    """An engine: its simulated arm and its batch (each imported when called), the batch
-    size a collection worker is handed by default, and whether it draws in Meshcat."""
+    """An engine: its simulated arm and its batch (each imported when called), whether a
+    batch steps its arms together (so that one is built per size; otherwise one runs any
+    number in turn), the batch size a collection worker is handed by default, and whether
+    it draws in Meshcat."""
 
     robot: Callable[[], type[SimulatedRobot]]
     batch: Callable[[ScenarioConfig, int], ProbeBatch]
+    steps_together: bool
     default_batch: int  # MuJoCo steps that many arms together; Drake gains nothing from more than one
     viewable: bool
 
@@ -86,8 +89,8 @@ def _mujoco_batch(scenario: ScenarioConfig, size: int) -> ProbeBatch:
 
 
 ENGINES: dict[EngineName, Engine] = {
-    "drake": Engine(robot=_drake, batch=_drake_batch, default_batch=1, viewable=True),
-    "mujoco": Engine(robot=_mujoco, batch=_mujoco_batch, default_batch=16, viewable=False),
+    "drake": Engine(robot=_drake, batch=_drake_batch, steps_together=False, default_batch=1, viewable=True),
+    "mujoco": Engine(robot=_mujoco, batch=_mujoco_batch, steps_together=True, default_batch=16, viewable=False),
 }
 assert set(ENGINES) == set(get_args(EngineName)), "every EngineName needs an engine"
 # The engines that draw in Meshcat (a recording, a live view).

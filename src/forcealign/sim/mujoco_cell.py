@@ -258,10 +258,6 @@ class ControlModel:
     tool_bodies: np.ndarray  # arm k's tool body
     nv: int  # one arm's dofs
 
-    @property
-    def arms(self) -> int:
-        return len(self.tool_bodies)
-
 
 @lru_cache(maxsize=8)
 def build_control_model(fastener: FastenerConfig, arms: int = 1) -> ControlModel:

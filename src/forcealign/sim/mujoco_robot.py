@@ -138,7 +138,8 @@ class Lockstep:
         steps to the next under it, the mean wrench read and logged, the laws' updates.
         Returns the arms whose step failed (the law, the reference, MuJoCo), with what it
         raised: they are not to be ticked again, and the others are as if those arms had not
-        been in the tick."""
+        been in the tick. What the arms share (the controller's model) raising ends the tick
+        for all of them (:class:`MujocoBatch` then ends every probe waiting)."""
         control = self._controller
         slots = [arm._slot for arm in arms]
         # Every arm in slot order reads the arrays whole (views); a subset, its rows gathered.
@@ -287,11 +288,11 @@ class MujocoSimulator(SimulatedRobot):
         self._state = self._lockstep.state[self._slot]
         self._q_control, self._v_control = self._lockstep.q[self._slot], self._lockstep.v[self._slot]
         # Each MuJoCo step's rows: its R_WS as MuJoCo lays it out (9 numbers), its flange wrench.
-        steps_R = self._lockstep.R_steps[self._slot].reshape(-1, 9)
+        steps_R = self._lockstep.R_steps[self._slot].view()
+        steps_R.shape = (-1, 9)  # a view, never a copy (which would leave the lockstep's rows unfilled)
         self._step_rows = list(zip(steps_R, self._lockstep.flange_steps[self._slot]))
         self._sensor_model = tareable or not scenario.perturbation.sensor.nominal
         self._period = scenario.simulation.time_step
-        self._substeps = _substeps(scenario)
         self._log_W = _WrenchLog()
         self._t = 0.0
         self._next = 0  # the next control time, as a multiple of the period
@@ -356,19 +357,14 @@ class MujocoSimulator(SimulatedRobot):
             self._drift_S, self._tare_S = (value.copy() for value in carried)
 
     def _reset_command(self, trajectory: PoseTrajectory, force_limit: float) -> None:
-        self._use_reference(trajectory)
+        self._reference = trajectory
         self._lockstep.force_limit[self._slot] = force_limit
         X0 = trajectory.pose(self._t)
         self._state[:] = laws.initial_state(X0.translation(), X0.rotation().ToQuaternion().wxyz(), trajectory.velocity(self._t))
 
     def follow(self, reference: Reference) -> None:
-        self._use_reference(reference)
-        self._state[14] = 0.0
-
-    def _use_reference(self, reference: Reference) -> None:
         self._reference = reference
-        lockstep, slot = self._lockstep, self._slot
-        lockstep.lateral[slot], lockstep.accommodated[slot] = reference.lateral_stiffness_scale, reference.accommodated
+        self._state[14] = 0.0
 
     def commanded_pose(self) -> RigidTransform:
         return RigidTransform(Quaternion(self._state[3:7]), self._state[:3])
@@ -401,13 +397,16 @@ class MujocoSimulator(SimulatedRobot):
         return self.data.xmat[self.cell.tool_body].reshape(3, 3)
 
     def _begin_period(self) -> None:
-        """The control time ``_next``: the arm's state there into its slot of the controller's
-        model, from which the lockstep computes the impedance law's inputs."""
+        """The control time ``_next``: the arm's state there and its reference's settings into
+        its slot, from which the lockstep computes the laws' inputs."""
         self._t_period = self._next * self._period
         if self._sensor_model:
             self._R_WS_read = self._R_WS().copy()
         self._q_control[:] = self._qpos
         self._v_control[:] = self._qvel
+        # The reference's settings as they are now (as Drake's systems read them each period).
+        lockstep, slot, reference = self._lockstep, self._slot, self._reference
+        lockstep.lateral[slot], lockstep.accommodated[slot] = reference.lateral_stiffness_scale, reference.accommodated
 
     def _step_world(self, tau: np.ndarray) -> None:
         """MuJoCo's steps to the next control time under ``tau``, each step's R_WS and flange
@@ -562,8 +561,9 @@ class MujocoBatch:
             try:
                 arm.use_world(world)
                 results[k] = arm.run(request)
-            except BaseException as exc:  # noqa: BLE001 - handed to the caller with its probe
+            except Exception as exc:  # noqa: BLE001 - handed to the caller with its probe
                 results[k] = exc
+            # Anything else (an interrupt, SystemExit) leaves the greenlet for the loop, which ends the run with it.
 
         self._loop = greenlet.getcurrent()
         self._waiting.clear()
@@ -588,6 +588,11 @@ class MujocoBatch:
                     arm._target = None
                     self._probes[arm].switch()
         finally:
+            # After an interrupt, end the probes still suspended here, in this thread, so that
+            # their own clean-up runs now (not whenever the collector finds them).
+            for suspended in self._probes.values():
+                if suspended:
+                    suspended.throw(greenlet.GreenletExit)
             self._loop = None
             self._probes = {}
         return [result if result is not None else RuntimeError("the probe ended without a record") for result in results]
