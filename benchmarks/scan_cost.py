@@ -62,7 +62,11 @@ def main() -> None:
               f"{ratio:5.1f}x cheaper than the paper protocol, {reference_cost / cost:.1f}x than the reference scan")
         print(f"headline, {engine}: a scan probe costs {100.0 / ratio:.1f} % of the paper protocol ({ratio:.1f}x; goal {GOAL:.0f}x, "
               f"{'met' if ratio >= GOAL else 'not met'})")
-        print_report(f"scan fidelity, {engine}'s scan preset vs the reference scan (Drake, 1 ms):", compare_scans(scans, reference, tolerance), tolerance)
+        # The guard is Drake's (its 10 ms preset against its 1 ms reference); MuJoCo's row is a
+        # cross-engine comparison against the same reference, whose differences docs/engines.md explains.
+        title = (f"scan fidelity, {engine}'s scan preset vs the reference scan (Drake, 1 ms):" if engine == "drake" else
+                 f"cross-engine, {engine}'s scan preset vs Drake's reference scan (not a guard; docs/engines.md's cross-check):")
+        print_report(title, compare_scans(scans, reference, tolerance), tolerance)
     cost, _ = batch_core_seconds(apply_overrides(scenario, ["simulation.engine=mujoco"]), drawn, args.batch)
     ratio = paper_cost / cost
     print(f"{f'mujoco: scan preset, {args.batch} arms in lockstep':<44} {cost:6.3f} core-s/sample  {ratio:5.1f}x cheaper than the paper protocol")
