@@ -422,6 +422,35 @@ def test_a_surface_further_off_than_half_the_reach_is_found_by_two_touches_that_
     assert simulator.tip_pose().translation()[1] == pytest.approx(estimate.y + config.touch_off_offsets[1][1], abs=1e-3)
 
 
+def test_a_surface_beyond_the_touch_offs_reach_is_refused_without_reaching_further():
+    from forcealign.control.touch_off import HeadInTheWay, TouchOffFailed
+    from forcealign.fasten.config import ScanTurnConfig
+
+    configured = load_scenario("scan")
+    config = ScanTurnConfig()
+    low = config.touch_off_reach + 0.004  # the real surface lies below everything the touch-off looks at
+    cell = apply_overrides(configured, [f"scene.surface_height={configured.scene.surface_height - low}"])
+    true = configured.scene.screw_pose
+    estimate = true + PlanarPose(x=0.003, y=0.002)
+    simulator = ProbeSimulator(cell)
+    simulator.place_screw(true)
+    fastening = FasteningConfig(strategy=config)
+    first = config.touch_off_offsets[0]
+    with pytest.raises(TouchOffFailed, match=r"found no surface within 6\.0 mm below the believed") as refused:
+        touch_surface(Probe(simulator, configured), estimate + PlanarPose(x=first[0], y=first[1]), config.touch_off_reach,
+                      config.axial.max_speed, fastening.force_limit)
+    assert not isinstance(refused.value, HeadInTheWay)
+    # It looked down to the reach and no further: the bit stopped in free space above the real surface.
+    lowest = simulator.tip_pose().translation()[2]
+    assert lowest == pytest.approx(configured.scene.surface_height - config.touch_off_reach, abs=0.5e-3)
+    assert lowest > cell.scene.surface_height + 0.003
+    # In the loop the refusal is the controller's: no descent, counted as a surface not found.
+    trial = FasteningLoop(simulator, configured, fastening, OraclePredictor(true, "misalignment_E")).run(
+        FasteningTrial(0, true, estimate))
+    assert (trial.status, trial.success, trial.failure_cause, trial.attempts) == ("ok", False, "surface_not_found", 0)
+    assert "found no surface within" in trial.error
+
+
 def test_a_tare_at_the_start_of_the_descent_takes_the_bias_out_of_the_scan():
     base = load_scenario("scan")
     biased = apply_overrides(base, ["perturbation.sensor.force_bias=0.3", "perturbation.sensor.torque_bias=0.01"])
