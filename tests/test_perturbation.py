@@ -4,6 +4,7 @@ readings, and the robustness study's rows."""
 
 import math
 import pickle
+import re
 from pathlib import Path
 
 import numpy as np
@@ -436,7 +437,7 @@ def test_a_surface_beyond_the_touch_offs_reach_is_refused_without_reaching_furth
     simulator.place_screw(true)
     fastening = FasteningConfig(strategy=config)
     first = config.touch_off_offsets[0]
-    with pytest.raises(TouchOffFailed, match=r"found no surface within 6\.0 mm below the believed") as refused:
+    with pytest.raises(TouchOffFailed, match=re.escape(f"found no surface within {config.touch_off_reach * 1e3:.1f} mm below the believed")) as refused:
         touch_surface(Probe(simulator, configured), estimate + PlanarPose(x=first[0], y=first[1]), config.touch_off_reach,
                       config.axial.max_speed, fastening.force_limit)
     assert not isinstance(refused.value, HeadInTheWay)
