@@ -154,3 +154,21 @@ def test_study_runs_resumes_and_reports(tmp_path):
     for name in ("learning_curve", "wrench_map", "wrench_sweeps"):
         assert_figure(tmp_path / "figures" / f"{name}.png")
     assert page.read_text().count("data:image/png;base64") == 3
+
+
+def test_the_learning_curves_size_axis_is_labelled_at_the_studys_sizes_only():
+    import matplotlib.pyplot as plt
+
+    from forcealign.reports.xy_study import _size_axis
+
+    sizes = np.array([3000, 10000, 30000, 83349])
+    fig, ax = plt.subplots()
+    ax.plot(sizes, [1.0, 2.0, 3.0, 4.0])
+    _size_axis(ax, sizes)
+    fig.canvas.draw()
+    try:
+        assert ax.get_xscale() == "log"
+        assert [t.get_text() for t in ax.get_xticklabels()] == ["3,000", "10,000", "30,000", "83,349"]
+        assert list(ax.get_xticks(minor=True)) == []  # no 4x10^3, 5x10^3, ... crowding the points
+    finally:
+        plt.close(fig)

@@ -11,6 +11,7 @@ import matplotlib
 matplotlib.use("Agg")  # headless: plots are files, never windows
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from matplotlib.ticker import NullLocator  # noqa: E402
 
 from forcealign.evaluate import EvaluationSummary  # noqa: E402
 from forcealign.fasten.tasks import PaperResult  # noqa: E402
@@ -68,6 +69,15 @@ def study_figures(study: XyStudy, folder: Path, wrench_map: WrenchMap | None) ->
     return paths
 
 
+def _size_axis(ax: plt.Axes, n: np.ndarray) -> None:
+    """A log axis of training-set sizes ticked at the study's sizes only: the default minor
+    labels (3x10^3, 4x10^3, ...) overlap between points a few thousand apart."""
+    ax.set_xscale("log")
+    ax.set_xticks(n, [f"{v:,}" for v in n])
+    ax.xaxis.set_minor_locator(NullLocator())
+    ax.set_xlabel("training samples")
+
+
 def _curve_figure(study: XyStudy, path: Path) -> Path:
     rows = sorted(study.curve, key=lambda r: r.samples)
     n = np.array([r.samples for r in rows])
@@ -82,9 +92,8 @@ def _curve_figure(study: XyStudy, path: Path) -> Path:
     paper = study.paper
     if paper is not None:
         ax_s.axhline(paper.success_rate * 100, color="k", linestyle="--", linewidth=1, label=f"paper: {100 * paper.success_rate:.0f} %")
-    ax_s.set_xscale("log")
+    _size_axis(ax_s, n)
     ax_s.set_ylim(-2, 102)
-    ax_s.set_xlabel("training samples")
     ax_s.set_ylabel("fastening success (%)")
     ax_s.set_title(f"Table III {_row_name(study)}, {rows[0].uniform.trials} trials each", fontsize=10)
     ax_s.legend(fontsize=8)
@@ -96,8 +105,7 @@ def _curve_figure(study: XyStudy, path: Path) -> Path:
     ax_e.plot(n, [v.rmse_dx_mm for v in validation], "o--", color="C0", label="dx, validation (training poses)")
     ax_e.plot(n, [v.rmse_dy_mm for v in validation], "s--", color="C1", label="dy, validation (training poses)")
     ax_e.axhline(0.75, color="k", linestyle="--", linewidth=1, label="clearance per side, 0.75 mm")
-    ax_e.set_xscale("log")
-    ax_e.set_xlabel("training samples")
+    _size_axis(ax_e, n)
     ax_e.set_yscale("log")
     ax_e.set_ylabel("RMSE (mm)")
     ax_e.set_title("Held-out probes", fontsize=10)
