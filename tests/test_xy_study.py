@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 
+import matplotlib.pyplot as plt
 import numpy as np
 import pytest
 
@@ -14,7 +15,7 @@ from forcealign.evaluate import read_results
 from forcealign.fasten.config import FasteningConfig
 from forcealign.fasten.tasks import load_task, make_trials, on_training_grid
 from forcealign.pipeline.xy_study import STAGES_FILE, STUDY_FILE, XyStudy, XyStudyConfig, load_wrench_map, run
-from forcealign.reports.xy_study import write_study_report
+from forcealign.reports.xy_study import _size_axis, write_study_report
 from forcealign.scenario import ScenarioConfig
 from test_data_helpers import write_fake_dataset
 
@@ -157,10 +158,6 @@ def test_study_runs_resumes_and_reports(tmp_path):
 
 
 def test_the_learning_curves_size_axis_is_labelled_at_the_studys_sizes_only():
-    import matplotlib.pyplot as plt
-
-    from forcealign.reports.xy_study import _size_axis
-
     sizes = np.array([3000, 10000, 30000, 83349])
     fig, ax = plt.subplots()
     ax.plot(sizes, [1.0, 2.0, 3.0, 4.0])
